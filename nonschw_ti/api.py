@@ -1,0 +1,257 @@
+"""Python API: integrate one orbit or a batch, get numpy arrays and status codes back.
+
+    >>> from nonschw_ti import Params, integrate
+    >>> res = integrate(Params(), r0=[15.0, 50.0], scheme="S4", step=4.0, until=1e5)
+    >>> res.max_dJ, res.status_labels
+
+``integrate`` solves the initial states on H = -1/2 and calls ``propagate``, which advances
+explicit states (any point of phase space) with the Taichi kernels.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import time
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from . import physics, runtime
+from .errors import NonschwError
+from .physics import PARAM_NAMES, Params
+from .schemes import Scheme, get_scheme
+from .status import Status
+
+#: Names that ``integrate(vary=...)`` accepts besides the parameters.
+START_NAMES = ("r0", "theta0", "pr0")
+#: Orbit-steps per thread handed to one kernel launch (about a second of work).
+LAUNCH_WORK = 4_000_000
+MAX_STEPS = 2**62
+
+
+@dataclasses.dataclass(frozen=True)
+class OrbitResult:
+    """What a batch integration returns; arrays are indexed by orbit (shape (N,) or (N, ...)).
+
+    Attributes:
+        params: (N, 7) E, L, Q, k0, k1, k2, k3.   initial, state: (N, 5) r, theta, p_r, p_theta, tau.
+        status: (N,) ``Status`` codes.            steps: (N,) steps taken; w = steps * sigma.
+        max_dJ, final_dJ: (N,) max over checked steps and final |H + 1/2| (NaN if never started).
+        history: with ``samples``: dict of (N, S) arrays w, tau, dJ, r, theta, p_r, p_theta
+            (NaN past ``history_count``); row 0 is the initial state.
+    """
+
+    params: np.ndarray
+    initial: np.ndarray
+    state: np.ndarray
+    status: np.ndarray
+    steps: np.ndarray
+    sigma: np.ndarray
+    max_dJ: np.ndarray
+    final_dJ: np.ndarray
+    history: dict | None
+    history_count: np.ndarray | None
+    scheme: str
+    fused: bool
+    arch: str
+    threads: int
+    wall_s: float
+
+    @property
+    def n(self) -> int:
+        return int(self.status.shape[0])
+
+    @property
+    def w(self) -> np.ndarray:
+        return self.steps * self.sigma
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == Status.OK
+
+    @property
+    def status_labels(self) -> list[str]:
+        return [Status(int(c)).label for c in self.status]
+
+    def final(self, name: str) -> np.ndarray:
+        return self.state[:, physics.STATE_NAMES.index(name)]
+
+    def summary(self, i: int = 0) -> dict:
+        """The JSON summary of orbit ``i`` (keys as printed by ``nonschw-ti orbit --json``)."""
+        y = self.state[i]
+        return {
+            "status": Status(int(self.status[i])).label,
+            "steps": int(self.steps[i]),
+            "w": float(self.w[i]),
+            "max_dJ": float(self.max_dJ[i]),
+            "final_dJ": float(self.final_dJ[i]),
+            "final": {name: float(v) for name, v in zip(physics.STATE_NAMES, y)},
+            "wall_s": float(self.wall_s),
+        }
+
+
+def _n_blocks(n: int, threads: int) -> int:
+    """Blocks of 512 iterations to spread n orbits over: enough for every orbit, and at
+    least 4 per thread (for balance) when there are that many orbits."""
+    return max(-(-n // 512), min(n, 4 * threads))
+
+
+def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fused: bool = False,
+              samples: int | None = None, escape_radius: float = 1e5, dj_stride: int = 1,
+              status=None, arch: str = "cpu", threads: int | None = None,
+              progress: Callable[[int, int], None] | None = None) -> OrbitResult:
+    """Advance explicit states with the Taichi kernels.
+
+    Args:
+        state: (N, 5) r, theta, p_r, p_theta, tau.   params: (N, 7) or (7,).
+        sigma: step in w, scalar or (N,) (negative steps integrate backwards).
+        n_steps: steps per orbit, scalar or (N,).
+        scheme: a registered composition (``nonschw_ti.schemes.SCHEMES``); fused: D..G as one
+            flow with merged half-steps (same map to rounding, faster).
+        samples: keep a strided history of about this many rows per orbit (plus the start).
+        escape_radius: r beyond which an orbit is stopped as escaped.
+        dj_stride: evaluate |H + 1/2| for max_dJ every this many steps (1 = every step).
+        status: (N,) initial status codes; orbits not OK are not advanced.
+        progress: called as progress(steps_done, steps_total) after every launch.
+    """
+    scheme = get_scheme(scheme) if isinstance(scheme, str) else scheme
+    y = np.ascontiguousarray(np.array(state, dtype=np.float64, ndmin=2))
+    n = y.shape[0]
+    if y.shape != (n, 5):
+        raise NonschwError(f"state has shape {y.shape}; expected (N, 5)")
+    p = np.ascontiguousarray(np.broadcast_to(np.asarray(params, dtype=np.float64), (n, 7)))
+    s = np.ascontiguousarray(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n,)))
+    if not np.all(np.isfinite(s) & (s != 0.0)):
+        raise NonschwError(f"step = {s[~(np.isfinite(s) & (s != 0.0))][0]!r} must be finite and non-zero")
+    target = np.ascontiguousarray(np.broadcast_to(np.asarray(n_steps, dtype=np.int64), (n,)))
+    if np.any(target < 0) or np.any(target > MAX_STEPS):
+        raise NonschwError(f"n_steps = {int(target.max())} out of range [0, 2^62]")
+    if not (escape_radius > 2.0):
+        raise NonschwError(f"escape_radius = {escape_radius!r} must be > 2")
+    if int(dj_stride) < 1:
+        raise NonschwError(f"dj_stride = {dj_stride!r} must be >= 1")
+    st = np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32)
+    desc = runtime.ensure(arch, threads)
+    from .kernels import propagate_kernel  # imports taichi: only once Taichi is initialised
+
+    steps = np.zeros(n, np.int64)
+    with np.errstate(all="ignore"):
+        dj0 = physics.constraint_error(y, p)
+    max_dj = np.where(st == Status.OK, dj0, np.nan)
+    final_dj = max_dj.copy()
+    total = int(target[st == Status.OK].sum())
+    if samples is not None:
+        samples = int(samples)
+        if samples < 1:
+            raise NonschwError(f"samples = {samples} must be >= 1")
+        hist_stride = max(1, -(-int(target.max(initial=0)) // samples))
+        cap = int(target.max(initial=0)) // hist_stride + 1
+        hist = np.full((n, cap, 7), np.nan)
+        hist[:, 0, 0] = 0.0
+        hist[:, 0, 1] = y[:, 4]
+        hist[:, 0, 2] = dj0
+        hist[:, 0, 3:7] = y[:, :4]
+        hist_count = np.where(st == Status.OK, 1, 0).astype(np.int32)
+        hist[st != Status.OK] = np.nan
+    else:
+        hist_stride, hist = 1, np.zeros((1, 1, 7))
+        hist_count = np.zeros(1, np.int32)
+    spread = desc["arch"] == "cpu"
+    kernel = propagate_kernel(scheme, fused, samples is not None, spread)
+    t0 = time.perf_counter()
+    while True:
+        live = (st == Status.OK) & (steps < target)
+        n_live = int(live.sum())
+        if n_live == 0:
+            break
+        n_launch = int(min(2**31 - 1, max(1000, LAUNCH_WORK * desc["threads"] // n_live)))
+        kernel(y, p, s, target, steps, st, max_dj, final_dj, hist, hist_count, hist_stride,
+               n_launch, int(dj_stride), float(escape_radius), _n_blocks(n, desc["threads"]))
+        if progress is not None:
+            progress(int(steps.sum()), total)
+    wall = time.perf_counter() - t0
+    history = None
+    if samples is not None:
+        history = {name: hist[:, :, c] for c, name in enumerate(("w", "tau", "dJ", "r", "theta", "p_r", "p_theta"))}
+    return OrbitResult(params=p, initial=np.array(state, dtype=np.float64, ndmin=2), state=y, status=st,
+                       steps=steps, sigma=s, max_dJ=max_dj, final_dJ=final_dj, history=history,
+                       history_count=hist_count if samples is not None else None, scheme=scheme.name,
+                       fused=bool(fused), arch=desc["arch"], threads=desc["threads"], wall_s=wall)
+
+
+def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
+    """Broadcast a base point and per-orbit overrides into (N, 7) params and start arrays."""
+    if isinstance(params, Params):
+        base = {name: getattr(params, name) for name in PARAM_NAMES}
+        rows = None
+    else:
+        rows = [q.as_row() if isinstance(q, Params) else None for q in params]
+        if any(r is None for r in rows):
+            raise NonschwError("params must be a Params or a sequence of Params")
+        base = {}
+    columns = dict(base)
+    columns.update(r0=r0, theta0=theta0, pr0=pr0)
+    for name, values in (vary or {}).items():
+        if name not in PARAM_NAMES + START_NAMES:
+            near = difflib.get_close_matches(name, PARAM_NAMES + START_NAMES, n=1, cutoff=0.0)
+            raise NonschwError(f"unknown parameter {name!r} in vary (did you mean {near[0]!r}?)")
+        if rows is not None and name in PARAM_NAMES:
+            raise NonschwError(f"vary[{name!r}] needs a single Params base point")
+        columns[name] = values
+    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in columns.items()}
+    if rows is not None:
+        arrays["_rows"] = np.stack(rows)[:, 0]  # placeholder of the right length for broadcasting
+    shaped = np.broadcast_arrays(*arrays.values())
+    flat = {k: a.ravel() for k, a in zip(arrays, shaped)}
+    n = flat["r0"].shape[0]
+    if rows is not None:
+        if np.asarray(r0).ndim == 0 and len(rows) != n:
+            pass
+        p = np.stack(rows)
+        if p.shape[0] != n:
+            raise NonschwError(f"{p.shape[0]} Params but {n} starts")
+    else:
+        p = np.stack([flat[k] for k in PARAM_NAMES], axis=-1)
+    bad = ~np.isfinite(p)
+    if bad.any():
+        i, c = np.argwhere(bad)[0]
+        raise NonschwError(f"{PARAM_NAMES[c]} = {p[i, c]!r} is not finite")
+    if np.any(p[:, 0] <= 0):
+        raise NonschwError(f"E = {p[p[:, 0] <= 0, 0][0]!r} must be positive")
+    return p, flat["r0"], flat["theta0"], flat["pr0"]
+
+
+def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=None,
+              theta0=math.pi / 2, pr0=0.0, scheme: str | Scheme = "S4", step: float = 1.0,
+              until: float = 1e5, samples: int | None = None, fused: bool = False,
+              escape_radius: float = 1e5, dj_stride: int = 1, arch: str = "cpu",
+              threads: int | None = None, progress=None) -> OrbitResult:
+    """Integrate orbits started on H = -1/2 (theta0, p_r0 given, p_theta > 0 solved for).
+
+    Args:
+        params: a base ``Params`` (with ``vary`` overriding any of E L Q k0..k3 r0 theta0 pr0
+            per orbit, all broadcast together), or one ``Params`` per orbit.
+        r0, theta0, pr0: start radius, polar angle and radial momentum (scalars or arrays).
+        step: sigma, the step in w.  until: integrate to w = ceil(until/step) * step.
+        See ``propagate`` for the other arguments.
+    Orbits with an invalid deformation (status ``INVALID``) or a forbidden start
+    (``FORBIDDEN``) are not advanced; their results are NaN.
+    """
+    try:
+        step = float(step)
+        until = float(until)
+    except (TypeError, ValueError):
+        raise NonschwError(f"step = {step!r} and until = {until!r} must be numbers") from None
+    if not (math.isfinite(step) and step != 0.0):
+        raise NonschwError(f"step = {step!r} must be finite and non-zero")
+    if not (math.isfinite(until) and until >= 0.0):
+        raise NonschwError(f"until = {until!r} must be finite and >= 0")
+    n_steps = math.ceil(until / abs(step) - 1e-9)
+    if n_steps > MAX_STEPS:
+        raise NonschwError(f"until/step = {until / abs(step):g} steps is too many")
+    p, r0a, th0, pr0a = _batch(params, r0, vary, theta0, pr0)
+    state, status = physics.initial_states(p, r0a, theta0=th0, pr0=pr0a)
+    return propagate(state, p, step, n_steps, scheme=scheme, fused=fused, samples=samples,
+                     escape_radius=escape_radius, dj_stride=dj_stride, status=status, arch=arch,
+                     threads=threads, progress=progress)

@@ -1,0 +1,200 @@
+"""The exact sub-flows of the time-transformed Hamiltonian, as Taichi functions.
+
+Extended phase space (r, theta, p_r, p_theta; q0 = tau, p0 = 1/2); new time w with
+d tau = (1 + h) dw. The Hamiltonian (1 + h) (H + p0) splits into seven parts, each solved
+exactly over a step s (Zhang, Zhou, Liu & Wu, Universe 8 (2022), with the typos of the
+printed operators corrected; see README "Equations"):
+
+    H1 = -E^2/(2f) + (1+h) u^2/(2 r^2 sin^2) + p0 (1+h)     -> flow_A (kick)
+    H2 = p_r^2/2                                              -> flow_B (drift)
+    H3 = -p_r^2/r                                             -> flow_C
+    H4..H7 = c p_theta^2/(2 r^m), (c, m) = (1+k0, 2), (k1, 3), (k2, 4), (k3, 5)  -> flow_n
+
+A state ``y`` is a local ``ti.Vector`` of 5 (r, theta, p_r, p_theta, tau), updated in place;
+``p`` is a ``ti.Vector`` of 7 (E, L, Q, k0, k1, k2, k3). The NumPy twins live in
+``nonschw_ti.reference`` with the same operation order.
+"""
+
+import taichi as ti
+
+vec5 = ti.types.vector(5, ti.f64)
+vec7 = ti.types.vector(7, ti.f64)
+
+#: Initial guess of the cube root from the exponent bits (x >= 0): bits/3 + CBRT_MAGIC.
+CBRT_MAGIC = 0x2A9F7893782DA1CE
+
+
+@ti.func
+def cbrt_pos(x: ti.f64) -> ti.f64:
+    """Cube root of x > 0 from IEEE operations only (Taichi has no cbrt).
+
+    A bit-level initial guess (within 4%) and four Newton steps c <- (2c + x/c^2)/3; within
+    1 ulp of libm's cbrt, and bit-identical to ``reference.cbrt_pos`` (same operations).
+    """
+    c = ti.bit_cast(ti.bit_cast(x, ti.i64) // ti.i64(3) + ti.i64(CBRT_MAGIC), ti.f64)
+    for _ in ti.static(range(4)):
+        c = (2.0 * c + x / (c * c)) / 3.0
+    return c
+
+
+@ti.func
+def flow_A(y: ti.template(), p: ti.template(), s: ti.f64):
+    """Kick of H1 (r, theta fixed). With u = L - Q r^2 sin^2/2, W = Q + u/(r^2 sin^2) and
+    h' = -k1/r^2 - 2 k2/r^3 - 3 k3/r^4:
+
+        p_r     += s [ -E^2/(r^2 f^2) - h' u^2/(2 r^2 sin^2) + (1+h) u W / r - p0 h' ]
+        p_theta += s (1+h) u W cot(theta)
+        tau     += s (1+h)
+
+    (the p0 term appears once; the paper prints it twice).
+    """
+    E, L, Q, k0, k1, k2, k3 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    r = y[0]
+    sn = ti.sin(y[1])
+    cs = ti.cos(y[1])
+    f = 1.0 - 2.0 / r
+    ir = 1.0 / r
+    hh = k0 + ir * (k1 + ir * (k2 + ir * k3))
+    dh = -ir * ir * (k1 + ir * (2.0 * k2 + ir * 3.0 * k3))
+    s2 = sn * sn
+    u = L - 0.5 * Q * r * r * s2
+    W = Q + u / (r * r * s2)
+    f1 = -E * E / (r * r * f * f) - dh * u * u / (2.0 * r * r * s2) + (1.0 + hh) * u * W / r - 0.5 * dh
+    f2 = (1.0 + hh) * u * W * cs / sn
+    y[2] += s * f1
+    y[3] += s * f2
+    y[4] += s * (1.0 + hh)
+
+
+@ti.func
+def flow_B(y: ti.template(), s: ti.f64):
+    """Drift of H2 = p_r^2/2: r += s p_r (the paper prints d/dp_r; it is d/dr)."""
+    y[0] += s * y[2]
+
+
+@ti.func
+def flow_C(y: ti.template(), s: ti.f64) -> ti.f64:
+    """Exact flow of H3 = -p_r^2/r, along which p_r^2/r is conserved:
+
+        r_new = (r^(3/2) - 3 s p_r / sqrt(r))^(2/3),   p_r,new = p_r sqrt(r_new / r)
+
+    Returns the bracket; a bracket <= 0 means the orbit plunged (status captured).
+    """
+    r = y[0]
+    pr = y[2]
+    b = r * ti.sqrt(r) - 3.0 * s * pr / ti.sqrt(r)
+    rn = cbrt_pos(b * b)
+    y[2] = pr * ti.sqrt(rn / r)
+    y[0] = rn
+    return b
+
+
+@ti.func
+def flow_n(y: ti.template(), c: ti.f64, m: ti.template(), s: ti.f64):
+    """Exact flow of c p_theta^2/(2 r^m) (r, p_theta fixed):
+
+        theta += s c p_theta / r^m,    p_r += s (m/2) c p_theta^2 / r^(m+1)
+
+    (D, E, F, G for (c, m) = (1+k0, 2), (k1, 3), (k2, 4), (k3, 5); the p_r sign is plus.)
+    """
+    r = y[0]
+    pt = y[3]
+    rm = r * r
+    for _ in ti.static(range(2, m)):
+        rm = rm * r
+    y[1] += s * c * pt / rm
+    y[2] += s * 0.5 * m * c * pt * pt / (rm * r)
+
+
+@ti.func
+def flow_DG(y: ti.template(), p: ti.template(), s: ti.f64):
+    """D E F G fused: the exact flow of (1+h) p_theta^2/(2 r^2) (the four commute):
+
+        theta += s p_theta (1+h) / r^2
+        p_r   += s p_theta^2 [ (1+k0) + 3 k1/(2r) + 2 k2/r^2 + 5 k3/(2 r^3) ] / r^3
+    """
+    k0, k1, k2, k3 = p[3], p[4], p[5], p[6]
+    r = y[0]
+    pt = y[3]
+    ir = 1.0 / r
+    ir2 = ir * ir
+    y[1] += s * pt * ir2 * ((1.0 + k0) + ir * (k1 + ir * (k2 + ir * k3)))
+    y[2] += s * pt * pt * ir2 * ir * ((1.0 + k0) + ir * (1.5 * k1 + ir * (2.0 * k2 + ir * 2.5 * k3)))
+
+
+@ti.func
+def s2_literal(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
+    """S2(s) = G F E D C B . A(s) . B C D E F G, each outer factor with s/2.
+
+    Returns the smaller of the two C brackets (<= 0: captured)."""
+    hs = 0.5 * s
+    flow_n(y, p[6], 5, hs)
+    flow_n(y, p[5], 4, hs)
+    flow_n(y, p[4], 3, hs)
+    flow_n(y, 1.0 + p[3], 2, hs)
+    b1 = flow_C(y, hs)
+    flow_B(y, hs)
+    flow_A(y, p, s)
+    flow_B(y, hs)
+    b2 = flow_C(y, hs)
+    flow_n(y, 1.0 + p[3], 2, hs)
+    flow_n(y, p[4], 3, hs)
+    flow_n(y, p[5], 4, hs)
+    flow_n(y, p[6], 5, hs)
+    return ti.min(b1, b2)
+
+
+@ti.func
+def s2_core(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
+    """C B A(s) B C with s/2 on the outer factors: S2 without its D..G half-steps."""
+    hs = 0.5 * s
+    b1 = flow_C(y, hs)
+    flow_B(y, hs)
+    flow_A(y, p, s)
+    flow_B(y, hs)
+    b2 = flow_C(y, hs)
+    return ti.min(b1, b2)
+
+
+@ti.func
+def hamiltonian(y: ti.template(), p: ti.template()) -> ti.f64:
+    """H of (H1): -E^2/(2 f (1+h)) + u^2/(2 r^2 sin^2) + f p_r^2/(2 (1+h)) + p_theta^2/(2 r^2)."""
+    E, L, Q, k0, k1, k2, k3 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
+    r = y[0]
+    sn = ti.sin(y[1])
+    f = 1.0 - 2.0 / r
+    ir = 1.0 / r
+    g = 1.0 + (k0 + ir * (k1 + ir * (k2 + ir * k3)))
+    s2 = sn * sn
+    u = L - 0.5 * Q * r * r * s2
+    return (-E * E / (2.0 * f * g) + u * u / (2.0 * r * r * s2)
+            + f * y[2] * y[2] / (2.0 * g) + y[3] * y[3] / (2.0 * r * r))
+
+
+def make_step(stages: tuple[float, ...], fused: bool):
+    """A ``ti.func`` advancing y by one step of the composition with S2 stage weights
+    ``stages``; returns the smallest C bracket of the step.
+
+    literal: each stage is ``s2_literal``. fused: D..G as one flow and the two half-steps
+    of D..G between neighbouring stages merged into one (same map up to rounding)."""
+    n = len(stages)
+    if not fused:
+        @ti.func
+        def step(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
+            bmin = ti.math.inf
+            for i in ti.static(range(n)):
+                bmin = ti.min(bmin, s2_literal(y, p, ti.static(stages[i]) * s))
+            return bmin
+        return step
+
+    merged = tuple(0.5 * (stages[i] + (stages[i + 1] if i + 1 < n else 0.0)) for i in range(n))
+
+    @ti.func
+    def step_f(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
+        bmin = ti.math.inf
+        flow_DG(y, p, ti.static(0.5 * stages[0]) * s)
+        for i in ti.static(range(n)):
+            bmin = ti.min(bmin, s2_core(y, p, ti.static(stages[i]) * s))
+            flow_DG(y, p, ti.static(merged[i]) * s)
+        return bmin
+    return step_f

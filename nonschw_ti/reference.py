@@ -1,0 +1,177 @@
+"""NumPy reference of the exact sub-flows and their compositions, vectorised over orbits.
+
+The oracle for the Taichi kernels (same formulas, same operation order) and the NumPy
+baseline of the benchmark. States are arrays (N, 5) = (r, theta, p_r, p_theta, tau), updated
+in place; params are arrays (N, 7) = (E, L, Q, k0, k1, k2, k3); sigma is a scalar or (N,).
+The formulas are documented in ``nonschw_ti.flows``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .physics import constraint_error
+from .schemes import Scheme, get_scheme
+from .status import Status
+
+
+CBRT_MAGIC = 0x2A9F7893782DA1CE
+
+
+def cbrt_pos(x):
+    """Cube root of x > 0, the same IEEE operations as ``flows.cbrt_pos`` (bit-identical)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    c = ((x.view(np.int64) // 3) + CBRT_MAGIC).view(np.float64)
+    for _ in range(4):
+        c = (2.0 * c + x / (c * c)) / 3.0
+    return c
+
+
+def flow_A(y, p, s):
+    """Kick of H1 = -E^2/(2f) + (1+h) u^2/(2 r^2 s^2) + p0 (1+h), p0 = 1/2."""
+    E, L, Q, k0, k1, k2, k3 = p.T
+    r, th = y[:, 0], y[:, 1]
+    sn, cs = np.sin(th), np.cos(th)
+    f = 1.0 - 2.0 / r
+    ir = 1.0 / r
+    hh = k0 + ir * (k1 + ir * (k2 + ir * k3))
+    dh = -ir * ir * (k1 + ir * (2.0 * k2 + ir * 3.0 * k3))
+    s2 = sn * sn
+    u = L - 0.5 * Q * r * r * s2
+    W = Q + u / (r * r * s2)
+    f1 = -E * E / (r * r * f * f) - dh * u * u / (2.0 * r * r * s2) + (1.0 + hh) * u * W / r - 0.5 * dh
+    f2 = (1.0 + hh) * u * W * cs / sn
+    y[:, 2] += s * f1
+    y[:, 3] += s * f2
+    y[:, 4] += s * (1.0 + hh)
+
+
+def flow_B(y, s):
+    """Drift of H2 = p_r^2/2: r += s p_r."""
+    y[:, 0] += s * y[:, 2]
+
+
+def flow_C(y, s):
+    """Exact flow of H3 = -p_r^2/r; returns the bracket (<= 0 means captured)."""
+    r, pr = y[:, 0].copy(), y[:, 2].copy()
+    b = r * np.sqrt(r) - 3.0 * s * pr / np.sqrt(r)
+    rn = cbrt_pos(b * b)
+    y[:, 2] = pr * np.sqrt(rn / r)
+    y[:, 0] = rn
+    return b
+
+
+def flow_n(y, c, m, s):
+    """Exact flow of c p_theta^2/(2 r^m): theta += s c p_th/r^m, p_r += s (m/2) c p_th^2/r^(m+1)."""
+    r, pt = y[:, 0], y[:, 3]
+    rm = r * r
+    for _ in range(2, m):
+        rm = rm * r
+    y[:, 1] += s * c * pt / rm
+    y[:, 2] += s * 0.5 * m * c * pt * pt / (rm * r)
+
+
+def flow_DG(y, p, s):
+    """D E F G as one exact flow of (1+h) p_theta^2/(2 r^2) (they commute)."""
+    k0, k1, k2, k3 = p[:, 3], p[:, 4], p[:, 5], p[:, 6]
+    r, pt = y[:, 0], y[:, 3]
+    ir = 1.0 / r
+    ir2 = ir * ir
+    y[:, 1] += s * pt * ir2 * ((1.0 + k0) + ir * (k1 + ir * (k2 + ir * k3)))
+    y[:, 2] += s * pt * pt * ir2 * ir * ((1.0 + k0) + ir * (1.5 * k1 + ir * (2.0 * k2 + ir * 2.5 * k3)))
+
+
+def _outer_literal(y, p, s):
+    """D E F G with step s, in the order G F E D (they commute exactly)."""
+    flow_n(y, p[:, 6], 5, s)
+    flow_n(y, p[:, 5], 4, s)
+    flow_n(y, p[:, 4], 3, s)
+    flow_n(y, 1.0 + p[:, 3], 2, s)
+
+
+def s2_literal(y, p, s):
+    """S2(s) = G F E D C B A(s) B C D E F G, each outer factor with s/2; returns min C bracket."""
+    hs = 0.5 * s
+    _outer_literal(y, p, hs)
+    b1 = flow_C(y, hs)
+    flow_B(y, hs)
+    flow_A(y, p, s)
+    flow_B(y, hs)
+    b2 = flow_C(y, hs)
+    # the closing factors in the order D E F G (palindrome of the opening ones)
+    flow_n(y, 1.0 + p[:, 3], 2, hs)
+    flow_n(y, p[:, 4], 3, hs)
+    flow_n(y, p[:, 5], 4, hs)
+    flow_n(y, p[:, 6], 5, hs)
+    return np.minimum(b1, b2)
+
+
+def step_literal(y, p, s, scheme: Scheme):
+    """One step of ``scheme`` built from literal seven-operator S2 stages."""
+    bmin = np.full(y.shape[0], np.inf)
+    for c in scheme.stages:
+        bmin = np.minimum(bmin, s2_literal(y, p, c * s))
+    return bmin
+
+
+def step_fused(y, p, s, scheme: Scheme):
+    """One step with D..G fused and the adjacent half-steps of neighbouring stages merged."""
+    bmin = np.full(y.shape[0], np.inf)
+    st = scheme.stages
+    merged = [0.5 * (st[i] + (st[i + 1] if i + 1 < len(st) else 0.0)) for i in range(len(st))]
+    flow_DG(y, p, 0.5 * st[0] * s)
+    for c, m in zip(st, merged):
+        cs = c * s
+        hs = 0.5 * cs
+        bmin = np.minimum(bmin, flow_C(y, hs))
+        flow_B(y, hs)
+        flow_A(y, p, cs)
+        flow_B(y, hs)
+        bmin = np.minimum(bmin, flow_C(y, hs))
+        flow_DG(y, p, m * s)
+    return bmin
+
+
+def classify(y, bmin, escape_radius):
+    """Status code of each state after a step (the same rules as the kernels)."""
+    code = np.zeros(y.shape[0], dtype=np.int32)
+    finite = np.all(np.isfinite(y), axis=1)
+    th = y[:, 1]
+    code[(th <= 0.0) | (th >= np.pi)] = Status.AXIS
+    code[y[:, 0] > escape_radius] = Status.ESCAPED
+    code[~finite] = Status.NONFINITE
+    code[(bmin <= 0.0) | (y[:, 0] <= 2.0)] = Status.CAPTURED
+    return code
+
+
+def propagate(state, params, sigma, n_steps, *, scheme="S4", fused=False, escape_radius=1e5):
+    """Advance copies of ``state`` by ``n_steps`` steps of ``sigma``; stop orbits that fail.
+
+    Returns (state (N, 5), status (N,), steps (N,), max_dJ (N,)), with max_dJ over every step.
+    """
+    scheme = get_scheme(scheme) if isinstance(scheme, str) else scheme
+    y = np.array(state, dtype=np.float64, copy=True)
+    p = np.asarray(params, dtype=np.float64)
+    n = y.shape[0]
+    s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n,)).copy()
+    status = np.zeros(n, dtype=np.int32)
+    steps = np.zeros(n, dtype=np.int64)
+    max_dj = constraint_error(y, p)
+    step = step_fused if fused else step_literal
+    with np.errstate(all="ignore"):
+        for _ in range(int(n_steps)):
+            live = status == Status.OK
+            if not live.any():
+                break
+            prev = y.copy()
+            bmin = step(y, p, s, scheme)
+            code = classify(y, bmin, escape_radius)
+            dj = constraint_error(y, p)
+            code[(code == 0) & ~np.isfinite(dj)] = Status.NONFINITE
+            code[~live] = 0
+            failed = code != 0
+            y[~live | failed] = prev[~live | failed]
+            status[failed] = code[failed]
+            advanced = live & ~failed
+            steps[advanced] += 1
+            max_dj = np.where(advanced, np.maximum(max_dj, dj), max_dj)
+    return y, status, steps, max_dj
