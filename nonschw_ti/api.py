@@ -39,7 +39,7 @@ class OrbitResult:
         status: (N,) ``Status`` codes.            steps: (N,) steps taken; w = steps * sigma.
         max_dJ, final_dJ: (N,) max over checked steps and final |H + 1/2| (NaN if never started).
         history: with ``samples``: dict of (N, S) arrays w, tau, dJ, r, theta, p_r, p_theta
-            (NaN past ``history_count``); row 0 is the initial state.
+            (NaN past ``history_count``); row 0 is the start and the last row the final step.
     """
 
     params: np.ndarray
@@ -146,7 +146,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         if samples < 1:
             raise NonschwError(f"samples = {samples} must be >= 1")
         hist_stride = max(1, -(-int(target.max(initial=0)) // samples))
-        cap = int(target.max(initial=0)) // hist_stride + 1
+        cap = int(target.max(initial=0)) // hist_stride + 2  # start, strided rows, last step
         hist = np.full((n, cap, 7), np.nan)
         hist[:, 0, 0] = 0.0
         hist[:, 0, 1] = y[:, 4]

@@ -6,7 +6,7 @@ its own target step count. After every step it classifies the state (captured, n
 escaped, axis); a failing step is undone and the orbit keeps the last good state and the
 status. |H + 1/2| is evaluated every ``dj_stride`` steps and at the end of each launch (max and
 final kept), and with ``history`` a row (w, tau, dJ, r, theta, p_r, p_theta) is written every
-``hist_stride`` steps into a per-orbit buffer of fixed capacity.
+``hist_stride`` steps (and at the orbit's last step) into a per-orbit buffer of fixed capacity.
 
 Kernels only compute and write codes; ``nonschw_ti.api`` turns codes into results and errors.
 
@@ -38,13 +38,14 @@ BLOCK = 512
 
 @ti.func
 def classify(y: ti.template(), bmin: ti.f64, escape_radius: ti.f64) -> ti.i32:
-    """Status after a step: 0 ok, 2 captured, 5 non-finite, 3 escaped, 4 axis (first match)."""
+    """Status after a step, first match: 2 captured (a finite C bracket <= 0, or r <= 2),
+    5 non-finite, 3 escaped (r > escape_radius), 4 axis (theta outside (0, pi)), else 0."""
     code = 0
     finite = True
     for c in ti.static(range(5)):
         if not (ti.abs(y[c]) < ti.math.inf):
             finite = False
-    if bmin <= 0.0 or y[0] <= 2.0:
+    if (bmin <= 0.0 and bmin > -ti.math.inf) or y[0] <= 2.0:
         code = 2
     elif not finite:
         code = 5
@@ -94,7 +95,7 @@ def propagate_kernel(scheme: Scheme, fused: bool, history: bool, spread: bool):
                         k_new = k + 1
                         record = False
                         if ti.static(history):
-                            record = k_new % hist_stride == 0
+                            record = k_new % hist_stride == 0 or k_new == target[i]
                         if code == 0 and (record or (t + 1) % dj_stride == 0 or t + 1 == todo):
                             dj = ti.abs(hamiltonian(y, p) + 0.5)
                             if not (dj < ti.math.inf):

@@ -139,7 +139,7 @@ def classify(y, bmin, escape_radius):
     code[(th <= 0.0) | (th >= np.pi)] = Status.AXIS
     code[y[:, 0] > escape_radius] = Status.ESCAPED
     code[~finite] = Status.NONFINITE
-    code[(bmin <= 0.0) | (y[:, 0] <= 2.0)] = Status.CAPTURED
+    code[((bmin <= 0.0) & (bmin > -np.inf)) | (y[:, 0] <= 2.0)] = Status.CAPTURED
     return code
 
 

@@ -3,13 +3,12 @@
 ``ensure(arch, threads)`` initialises Taichi once in the calling thread with float64,
 ``fast_math=False`` and a fixed CPU thread count; asking again for the same (arch, threads)
 is free, asking for different ones resets Taichi (compiled kernels are rebuilt lazily).
-Taichi prints banners on stdout: they are sent to stderr so that ``--json`` output stays clean.
+Taichi prints banners on stdout: they are discarded so that ``--json`` output stays clean.
 """
 from __future__ import annotations
 
 import contextlib
 import os
-import sys
 import threading
 
 from .errors import NonschwError
@@ -19,12 +18,18 @@ _current: dict = {"arch": None, "threads": None, "thread": None}
 _reset_hooks: list = []
 
 
+@contextlib.contextmanager
+def _quiet_stdout():
+    with open(os.devnull, "w") as sink, contextlib.redirect_stdout(sink):
+        yield
+
+
 def _quiet_import():
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # ti.init would otherwise go online
     os.environ.setdefault("TI_ENABLE_TORCH", "0")
     os.environ.setdefault("TI_ENABLE_PADDLE", "0")
     os.environ.setdefault("TI_ENABLE_PYBUF", "0")
-    with contextlib.redirect_stdout(sys.stderr):
+    with _quiet_stdout():
         import taichi as ti
     return ti
 
@@ -50,15 +55,16 @@ def ensure(arch: str = "cpu", threads: int | None = None) -> dict:
     if (_current["arch"], _current["threads"], _current["thread"]) == (arch, threads, threading.get_ident()):
         return describe()
     ti = _quiet_import()
+    ti.set_logging_level(ti.ERROR)  # e.g. "libcuda.so not found" is reported by us, in one line
     if _current["arch"] is not None:
-        with contextlib.redirect_stdout(sys.stderr):
+        with _quiet_stdout():
             ti.reset()
         for hook in _reset_hooks:
             hook()
     try:
-        with contextlib.redirect_stdout(sys.stderr):
+        with _quiet_stdout():
             ti.init(arch=getattr(ti, arch), default_fp=ti.f64, default_ip=ti.i32, fast_math=False,
-                    cpu_max_num_threads=threads, log_level=ti.WARN, enable_fallback=False)
+                    cpu_max_num_threads=threads, log_level=ti.ERROR, enable_fallback=False)
         got = ti.lang.impl.current_cfg().arch
     except Exception:  # Taichi raises various types when a backend is missing
         got = None
