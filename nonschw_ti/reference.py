@@ -155,9 +155,9 @@ def propagate(state, params, sigma, n_steps, *, scheme="S4", fused=False, escape
     s = np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n,)).copy()
     status = np.zeros(n, dtype=np.int32)
     steps = np.zeros(n, dtype=np.int64)
-    max_dj = constraint_error(y, p)
     step = step_fused if fused else step_literal
     with np.errstate(all="ignore"):
+        max_dj = constraint_error(y, p)
         for _ in range(int(n_steps)):
             live = status == Status.OK
             if not live.any():

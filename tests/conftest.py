@@ -19,10 +19,7 @@ FIG12 = Params(E=0.995, L=4.6, Q=8e-4, k0=5e-4, k1=5e-3, k2=0.5, k3=1.0)
 @pytest.fixture(scope="session", autouse=True)
 def taichi_cpu():
     """Initialise Taichi once: CPU, float64, fast_math=False, all cores."""
-    np.seterr(all="raise")
-    desc = runtime.ensure("cpu", runtime.default_threads())
-    np.seterr(all="warn")
-    return desc
+    return runtime.ensure("cpu", runtime.default_threads())
 
 
 def rel_err(a, b):

@@ -1,0 +1,92 @@
+"""The command line as a user runs it: JSON output, one-line errors with exit code 2."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from nonschw_ti import __version__
+
+
+def run(*args, timeout=300):
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    return subprocess.run([sys.executable, "-m", "nonschw_ti", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+def test_version():
+    out = run("--version")
+    assert out.returncode == 0 and out.stdout.strip() == f"nonschw-ti {__version__}"
+
+
+def test_orbit_json_reproduces_independent_values():
+    out = run("orbit", "--E", "0.9965", "--L", "4", "--Q", "6e-4", "--k0", "1e-3", "--k1", "1e-2",
+              "--k2", "0.1", "--k3", "1", "--r0", "15", "--scheme", "S4", "--step", "1", "--until", "1e4",
+              "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert set(data) == {"status", "steps", "w", "max_dJ", "final_dJ", "final", "wall_s"}
+    assert set(data["final"]) == {"r", "theta", "p_r", "p_theta", "tau"}
+    assert data["status"] == "ok" and data["steps"] == 10000 and data["w"] == 1e4
+    # REFERENCE_VALUES.md (independent C implementation): r = 165.9535004086, tau = 10011.1291376647
+    assert data["final"]["r"] == pytest.approx(165.9535004086, rel=1e-10)
+    assert data["final"]["tau"] == pytest.approx(10011.1291376647, rel=1e-12)
+    assert data["max_dJ"] == pytest.approx(7.93e-10, rel=0.01)
+
+
+def test_orbit_samples_and_human_summary():
+    out = run("orbit", "--until", "100", "--samples", "4", "--json")
+    data = json.loads(out.stdout)
+    assert data["samples"]["w"] == [0.0, 25.0, 50.0, 75.0, 100.0]
+    assert data["samples"]["r"][-1] == data["final"]["r"]
+    out = run("orbit", "--until", "100", "--scheme", "S2", "--fused")
+    assert out.returncode == 0 and "status   ok" in out.stdout and "S2 fused" in out.stdout
+
+
+def test_captured_orbit_is_a_result_not_an_error():
+    out = run("orbit", "--r0", "3", "--until", "100", "--json")
+    assert out.returncode == 0 and json.loads(out.stdout)["status"] == "captured"
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--r0", "1000"], "r0 = 1000.0: forbidden initial condition"),
+    (["--r0", "1.5"], "r0 = 1.5"),
+    (["--k3", "-30"], "vanishes at r = 3.09"),
+    (["--k0", "-2"], "1 + k0"),
+    (["--scheme", "S3"], "unknown scheme 'S3'"),
+    (["--step", "abc"], "--step: invalid float value: 'abc'"),
+    (["--step", "0"], "step = 0.0"),
+    (["--E", "nan"], "E = nan"),
+    (["--until", "-5"], "until = -5.0"),
+    (["--samples", "0"], "samples = 0"),
+    (["--threads", "0"], "threads = 0"),
+    (["--arch", "tpu"], "unknown arch 'tpu'"),
+    (["--bogus"], "unrecognized arguments: --bogus"),
+])
+def test_bad_input_exits_2_with_one_line(args, needle):
+    out = run("orbit", "--until", "10", *args)
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, out.stderr
+    assert needle in lines[0] and "Traceback" not in out.stderr
+    assert out.stdout == ""
+
+
+def test_missing_cuda_is_a_clear_error():
+    out = run("orbit", "--until", "10", "--arch", "cuda")
+    if out.returncode == 0:
+        pytest.skip("this machine has a CUDA device")
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == ["nonschw-ti orbit: error: arch 'cuda' is not available on this machine"]
+
+
+def test_bench_json_reports_every_variant():
+    out = run("bench", "--json", "--orbits", "2,8", "--steps", "300", "--numpy-steps", "5")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    combos = {(r["variant"], r["threads"], r["orbits"]) for r in data["kernels"]}
+    threads = {r["threads"] for r in data["kernels"]}
+    assert combos == {(v, t, n) for v in ("literal", "fused") for t in threads for n in (2, 8)}
+    assert all(r["orbit_steps_per_s"] > 0 for r in data["kernels"])
+    assert data["numpy_reference"]["orbit_steps_per_s"] > 0
