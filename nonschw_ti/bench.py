@@ -71,7 +71,7 @@ def run_bench(orbits=(2, 64, 4096), steps: int = 20000, threads: int | None = No
         r["scaling"] = r["orbit_steps_per_s"] / (r["threads"] * single[(r["variant"], r["orbits"])])
     import taichi
 
-    return {"version": __version__, "taichi": taichi.__version__, "numpy": np.__version__,
+    return {"version": __version__, "taichi": ".".join(map(str, taichi.__version__)), "numpy": np.__version__,
             "machine": _machine(), "scheme": "S4", "sigma": SIGMA, "kernels": rows,
             "numpy_reference": {"orbits": 64, "steps": numpy_steps, "orbit_steps_per_s": np_rate}}
 
