@@ -21,6 +21,7 @@ from . import physics, runtime
 from .errors import NonschwError
 from .physics import PARAM_NAMES, Params
 from .schemes import Scheme, get_scheme
+from .section import POINT_COLS, Section, SectionPoints
 from .status import Status
 
 #: Names that ``integrate(vary=...)`` accepts besides the parameters.
@@ -28,6 +29,10 @@ START_NAMES = ("r0", "theta0", "pr0")
 #: Orbit-steps per thread handed to one kernel launch (about a second of work).
 LAUNCH_WORK = 4_000_000
 MAX_STEPS = 2**62
+#: The two-particle neighbour is pulled back once its distance reaches this (Zhang et al. 2022).
+PULL_BACK_DISTANCE = 0.1
+#: Columns of ``OrbitResult.history``.
+HISTORY_COLS = ("w", "tau", "dJ", "r", "theta", "p_r", "p_theta", "fli", "megno")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -38,8 +43,11 @@ class OrbitResult:
         params: (N, 7) E, L, Q, k0, k1, k2, k3.   initial, state: (N, 5) r, theta, p_r, p_theta, tau.
         status: (N,) ``Status`` codes.            steps: (N,) steps taken; w = steps * sigma.
         max_dJ, final_dJ: (N,) max over checked steps and final |H + 1/2| (NaN if never started).
-        history: with ``samples``: dict of (N, S) arrays w, tau, dJ, r, theta, p_r, p_theta
-            (NaN past ``history_count``); row 0 is the start and the last row the final step.
+        history: with ``samples``: dict of (N, S) arrays w, tau, dJ, r, theta, p_r, p_theta,
+            fli, megno (NaN past ``history_count``); row 0 is the start, the last row the final step.
+        indicator: None, "two-particle" or "tangent"; fli, lyapunov (per unit w): (N,) with an
+            indicator; megno: (N,) mean MEGNO <Y> with the tangent method. NaN where status != ok.
+        section: ``SectionPoints`` when a ``Section`` was given.
     """
 
     params: np.ndarray
@@ -57,6 +65,12 @@ class OrbitResult:
     arch: str
     threads: int
     wall_s: float
+    indicator: str | None = None
+    d0: float | None = None
+    fli: np.ndarray | None = None
+    lyapunov: np.ndarray | None = None
+    megno: np.ndarray | None = None
+    section: SectionPoints | None = None
 
     @property
     def n(self) -> int:
@@ -98,6 +112,7 @@ def _n_blocks(n: int, threads: int) -> int:
 
 
 def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fused: bool = False,
+              indicator: str | None = None, d0: float = 1e-8, aux=None, section: Section | None = None,
               samples: int | None = None, escape_radius: float = 1e5, dj_stride: int = 1,
               status=None, arch: str = "cpu", threads: int | None = None,
               progress: Callable[[int, int], None] | None = None) -> OrbitResult:
@@ -109,6 +124,12 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         n_steps: steps per orbit, scalar or (N,).
         scheme: a registered composition (``nonschw_ti.schemes.SCHEMES``); fused: D..G as one
             flow with merged half-steps (same map to rounding, faster).
+        indicator: None, "two-particle" (FLI from a neighbour at distance d0, the paper's
+            method) or "tangent" (FLI, lambda and MEGNO from the exact tangent map).
+        d0: the two-particle initial separation and pull-back distance (default 1e-8).
+        aux: the neighbour states (N, 5) or deviation vectors (N, 4) to start from; default:
+            ``physics.neighbour_states`` (r + d0, p_theta re-solved) or ``physics.tangent_start``.
+        section: collect refined crossings of a Poincare ``Section``.
         samples: keep a strided history of about this many rows per orbit (plus the start).
         escape_radius: r beyond which an orbit is stopped as escaped.
         dj_stride: evaluate |H + 1/2| for max_dJ every this many steps (1 = every step).
@@ -131,13 +152,32 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         raise NonschwError(f"escape_radius = {escape_radius!r} must be > 2")
     if int(dj_stride) < 1:
         raise NonschwError(f"dj_stride = {dj_stride!r} must be >= 1")
+    if indicator not in (None, "two-particle", "tangent"):
+        near = difflib.get_close_matches(str(indicator), ["two-particle", "tangent"], n=1, cutoff=0.0)
+        raise NonschwError(f"unknown FLI method {indicator!r} (did you mean {near[0]!r}?); "
+                           "allowed: two-particle, tangent")
+    if indicator == "two-particle" and not (np.isfinite(d0) and 0.0 < d0 < PULL_BACK_DISTANCE):
+        raise NonschwError(f"d0 = {d0!r} must be in (0, {PULL_BACK_DISTANCE:g})")
     st = np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32)
     desc = runtime.ensure(arch, threads)
-    from .kernels import propagate_kernel  # imports taichi: only once Taichi is initialised
+    from .kernels import orbit_kernel  # imports taichi: only once Taichi is initialised
 
-    steps = np.zeros(n, np.int64)
     with np.errstate(all="ignore"):
         dj0 = physics.constraint_error(y, p)
+        if indicator == "two-particle":
+            if aux is None:
+                aux, nb_ok = physics.neighbour_states(y, p, d0)
+                st[(st == Status.OK) & ~nb_ok] = Status.FORBIDDEN
+            aux = np.array(aux, dtype=np.float64).reshape(n, 5)
+        elif indicator == "tangent":
+            vec = physics.tangent_start(y, p) if aux is None else np.asarray(aux, dtype=np.float64)[:, :4]
+            aux = np.zeros((n, 5))
+            aux[:, :4] = vec
+    if indicator is None:
+        aux_arr, acc = np.zeros((1, 5)), np.zeros((1, 4))
+    else:
+        aux_arr, acc = np.ascontiguousarray(aux), np.zeros((n, 4))
+    steps = np.zeros(n, np.int64)
     max_dj = np.where(st == Status.OK, dj0, np.nan)
     final_dj = max_dj.copy()
     total = int(target[st == Status.OK].sum())
@@ -147,37 +187,61 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
             raise NonschwError(f"samples = {samples} must be >= 1")
         hist_stride = max(1, -(-int(target.max(initial=0)) // samples))
         cap = int(target.max(initial=0)) // hist_stride + 2  # start, strided rows, last step
-        hist = np.full((n, cap, 7), np.nan)
+        hist = np.full((n, cap, len(HISTORY_COLS)), np.nan)
         hist[:, 0, 0] = 0.0
         hist[:, 0, 1] = y[:, 4]
         hist[:, 0, 2] = dj0
         hist[:, 0, 3:7] = y[:, :4]
+        if indicator is not None:
+            hist[:, 0, 7] = 0.0
         hist_count = np.where(st == Status.OK, 1, 0).astype(np.int32)
         hist[st != Status.OK] = np.nan
     else:
-        hist_stride, hist = 1, np.zeros((1, 1, 7))
+        hist_stride, hist = 1, np.zeros((1, 1, len(HISTORY_COLS)))
         hist_count = np.zeros(1, np.int32)
+    if section is not None:
+        sec = np.full((n, int(section.capacity), len(POINT_COLS)), np.nan)
+        sec_count = np.zeros(n, np.int32)
+        theta_s, direction, tol, max_iter = float(section.theta), float(section.direction), float(section.tol), int(section.max_iter)
+    else:
+        sec, sec_count = np.zeros((1, 1, len(POINT_COLS))), np.zeros(1, np.int32)
+        theta_s, direction, tol, max_iter = math.pi / 2, 1.0, 1e-12, 1
     spread = desc["arch"] == "cpu"
-    kernel = propagate_kernel(scheme, fused, samples is not None, spread)
+    kernel = orbit_kernel(scheme, fused, indicator, section is not None, samples is not None, spread)
+    work = {None: 1, "two-particle": 2, "tangent": 2}[indicator]
     t0 = time.perf_counter()
     while True:
         live = (st == Status.OK) & (steps < target)
         n_live = int(live.sum())
         if n_live == 0:
             break
-        n_launch = int(min(2**31 - 1, max(1000, LAUNCH_WORK * desc["threads"] // n_live)))
-        kernel(y, p, s, target, steps, st, max_dj, final_dj, hist, hist_count, hist_stride,
+        n_launch = int(min(2**31 - 1, max(1000, LAUNCH_WORK * desc["threads"] // (n_live * work))))
+        kernel(y, p, s, target, steps, st, max_dj, final_dj, aux_arr, acc, float(d0), sec, sec_count,
+               theta_s, direction, tol, max_iter, hist, hist_count, hist_stride,
                n_launch, int(dj_stride), float(escape_radius), _n_blocks(n, desc["threads"]))
         if progress is not None:
             progress(int(steps.sum()), total)
     wall = time.perf_counter() - t0
     history = None
     if samples is not None:
-        history = {name: hist[:, :, c] for c, name in enumerate(("w", "tau", "dJ", "r", "theta", "p_r", "p_theta"))}
+        history = {name: hist[:, :, c] for c, name in enumerate(HISTORY_COLS)}
+    ok = st == Status.OK
+    fli = lyap = megno = None
+    if indicator is not None:
+        w = steps * s
+        with np.errstate(all="ignore"):
+            fli = np.where(ok, acc[:, 3], np.nan)
+            growth = acc[:, 0] if indicator == "tangent" else acc[:, 3] * math.log(10.0)
+            lyap = np.where(ok & (w != 0), growth / np.abs(w), np.nan)
+            if indicator == "tangent":
+                megno = np.where(ok & (steps > 0), acc[:, 2] / steps, np.nan)
     return OrbitResult(params=p, initial=np.array(state, dtype=np.float64, ndmin=2), state=y, status=st,
                        steps=steps, sigma=s, max_dJ=max_dj, final_dJ=final_dj, history=history,
                        history_count=hist_count if samples is not None else None, scheme=scheme.name,
-                       fused=bool(fused), arch=desc["arch"], threads=desc["threads"], wall_s=wall)
+                       fused=bool(fused), arch=desc["arch"], threads=desc["threads"], wall_s=wall,
+                       indicator=indicator, d0=float(d0) if indicator == "two-particle" else None,
+                       fli=fli, lyapunov=lyap, megno=megno,
+                       section=SectionPoints(sec, sec_count.astype(np.int64)) if section is not None else None)
 
 
 def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
@@ -225,6 +289,7 @@ def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
 def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=None,
               theta0=math.pi / 2, pr0=0.0, scheme: str | Scheme = "S4", step: float = 1.0,
               until: float = 1e5, samples: int | None = None, fused: bool = False,
+              indicator: str | None = None, d0: float = 1e-8, section: Section | None = None,
               escape_radius: float = 1e5, dj_stride: int = 1, arch: str = "cpu",
               threads: int | None = None, progress=None) -> OrbitResult:
     """Integrate orbits started on H = -1/2 (theta0, p_r0 given, p_theta > 0 solved for).
@@ -236,7 +301,8 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
         step: sigma, the step in w.  until: integrate to w = ceil(until/step) * step.
         See ``propagate`` for the other arguments.
     Orbits with an invalid deformation (status ``INVALID``) or a forbidden start
-    (``FORBIDDEN``) are not advanced; their results are NaN.
+    (``FORBIDDEN``; also when the two-particle neighbour's start is forbidden) are not
+    advanced; their results are NaN.
     """
     try:
         step = float(step)
@@ -252,6 +318,6 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
         raise NonschwError(f"until/step = {until / abs(step):g} steps is too many")
     p, r0a, th0, pr0a = _batch(params, r0, vary, theta0, pr0)
     state, status = physics.initial_states(p, r0a, theta0=th0, pr0=pr0a)
-    return propagate(state, p, step, n_steps, scheme=scheme, fused=fused, samples=samples,
-                     escape_radius=escape_radius, dj_stride=dj_stride, status=status, arch=arch,
-                     threads=threads, progress=progress)
+    return propagate(state, p, step, n_steps, scheme=scheme, fused=fused, indicator=indicator, d0=d0,
+                     section=section, samples=samples, escape_radius=escape_radius, dj_stride=dj_stride,
+                     status=status, arch=arch, threads=threads, progress=progress)

@@ -218,3 +218,57 @@ def require_allowed(params: Params, r0: float, *, theta0: float = math.pi / 2, p
         raise ForbiddenOrbitError(
             f"r0 = {r0!r}: forbidden initial condition, p_theta^2 = {pt2:.6g} < 0 on H = -1/2 "
             f"(theta0 = {theta0:g}, p_r0 = {pr0:g})")
+
+
+def hamiltonian_gradient(state, params):
+    """grad H of (H1) in (r, theta, p_r, p_theta), vectorised; shape (..., 4).
+
+    With X = r sin(theta), u = L - Q X^2/2, W = Q + u/X^2 and Phi(X) = u^2/(2 X^2):
+    dPhi/dX = -u W / X, so
+        H_r   = E^2 (f' g + f g')/(2 (f g)^2) + Phi_X sin + p_r^2 (f' g - f g')/(2 g^2) - p_theta^2/r^3
+        H_th  = Phi_X r cos,   H_pr = f p_r / g,   H_pth = p_theta / r^2
+    with f' = 2/r^2, g = 1 + h, g' = h'.
+    """
+    state = np.asarray(state, dtype=np.float64)
+    E, L, Q, k0, k1, k2, k3 = _unpack(params)
+    r, theta, p_r, p_theta = (state[..., i] for i in range(4))
+    sn, cs = np.sin(theta), np.cos(theta)
+    f, fp = 1.0 - 2.0 / r, 2.0 / (r * r)
+    g = 1.0 + h(r, k0, k1, k2, k3)
+    gp = dh_dr(r, k1, k2, k3)
+    X = r * sn
+    u = L - 0.5 * Q * X * X
+    phi_x = -u * (Q + u / (X * X)) / X
+    h_r = (E * E * (fp * g + f * gp) / (2.0 * (f * g) ** 2) + phi_x * sn
+           + p_r * p_r * (fp * g - f * gp) / (2.0 * g * g) - p_theta * p_theta / r**3)
+    return np.stack([h_r, phi_x * r * cs, f * p_r / g, p_theta / (r * r)], axis=-1)
+
+
+def neighbour_states(state, params, d0):
+    """The two-particle FLI neighbours: r + d0, same theta and p_r, p_theta re-solved on
+    H = -1/2 with the sign of p_theta. Returns (neighbour (N, 5), ok (N,) bool)."""
+    state = np.atleast_2d(np.asarray(state, dtype=np.float64))
+    nb = state.copy()
+    nb[:, 0] += d0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pt2 = p_theta_squared(nb[:, 0], nb[:, 1], nb[:, 2], params)
+    ok = np.isfinite(pt2) & (pt2 >= 0.0)
+    sign = np.where(state[:, 3] < 0.0, -1.0, 1.0)
+    nb[:, 3] = np.where(ok, sign * np.sqrt(np.where(ok, pt2, 0.0)), np.nan)
+    return nb, ok
+
+
+def tangent_start(state, params):
+    """Unit deviation vectors tangent to the energy surface, along the two-particle
+    neighbour's direction: (1, 0, 0, -H_r/H_pth) normalised; where |H_pth| is negligible, the
+    projection of e_r onto the surface. Shape (N, 4)."""
+    grad = hamiltonian_gradient(np.atleast_2d(state), params)
+    v = np.zeros_like(grad)
+    v[:, 0] = 1.0
+    gnorm2 = np.sum(grad * grad, axis=-1)
+    along = np.abs(grad[:, 3]) > 1e-6 * np.sqrt(gnorm2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v[:, 3] = np.where(along, -grad[:, 0] / np.where(along, grad[:, 3], 1.0), 0.0)
+        proj = v - (grad[:, 0] / gnorm2)[:, None] * grad
+    v = np.where(along[:, None], v, proj)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
