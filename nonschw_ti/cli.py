@@ -86,6 +86,99 @@ def cmd_orbit(args) -> int:
     return 0
 
 
+def _json_float(x) -> float | None:
+    x = float(x)
+    return None if math.isnan(x) else x
+
+
+def _require_start(params: Params, args, r0: float) -> None:
+    require_allowed(params, r0, theta0=args.theta0, pr0=args.pr0)
+
+
+def cmd_fli(args) -> int:
+    from .indicators import classify, fast_lyapunov_indicator
+    from .status import Status
+
+    params = _params_from(args)
+    _require_start(params, args, args.r0)
+    bar, update = _progress_bar("fli")
+    try:
+        res = fast_lyapunov_indicator(params, args.r0, method=args.method, d0=args.d0, until=args.until,
+                                      step=args.step, scheme=args.scheme, theta0=args.theta0, pr0=args.pr0,
+                                      samples=args.samples, fused=args.fused, arch=args.arch,
+                                      threads=args.threads, progress=update)
+    finally:
+        bar.close()
+    if res.status[0] == Status.FORBIDDEN:
+        raise NonschwError(f"r0 = {args.r0!r}: the two-particle neighbour at r0 + d0 = {args.r0 + args.d0!r} "
+                           "is a forbidden start")
+    out = {"fli": _json_float(res.fli[0]), "lyapunov": _json_float(res.lyapunov[0]),
+           "megno": _json_float(res.megno[0]) if res.megno is not None else None,
+           "status": res.status_labels[0], "steps": int(res.steps[0]), "wall_s": res.wall_s}
+    if args.samples is not None:
+        m = int(res.history_count[0])
+        out["samples"] = {k: [_json_float(x) for x in res.history[k][0, :m]] for k in ("w", "fli", "megno")}
+    if args.plot:
+        from .plots import fli_curve_figure, save_figure
+
+        if args.samples is None:
+            raise NonschwError("--plot needs --samples N (the FLI curve is drawn from the samples)")
+        save_figure(fli_curve_figure(res, threshold=args.threshold), args.plot)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    verdict = classify(res.fli, args.threshold)[0]
+    print(f"FLI ({args.method}, {res.scheme}, step {args.step:g}) of r0 = {args.r0:g} at w = {res.w[0]:g}")
+    print(f"  FLI      {out['fli'] if out['fli'] is None else format(out['fli'], '.4f')}  -> {verdict} "
+          f"(threshold {args.threshold:g})")
+    print(f"  lambda   {res.lyapunov[0]:.4e} per unit w")
+    if res.megno is not None:
+        print(f"  MEGNO    {res.megno[0]:.4f}  (2 for quasi-periodic orbits)")
+    print(f"  status   {out['status']} after {out['steps']} steps; wall {res.wall_s:.3f} s")
+    return 0
+
+
+def cmd_section(args) -> int:
+    from .indicators import poincare_section
+    from .section import POINT_COLS, Section
+
+    params = _params_from(args)
+    if len(args.r0) == 1:
+        _require_start(params, args, args.r0[0])
+    sec = Section(capacity=args.capacity, direction=-1 if args.downward else 1)
+    bar, update = _progress_bar("section")
+    try:
+        res = poincare_section(params, args.r0, section=sec, until=args.until, step=args.step,
+                               scheme=args.scheme, theta0=args.theta0, pr0=args.pr0, fused=args.fused,
+                               arch=args.arch, threads=args.threads, progress=update)
+    finally:
+        bar.close()
+    pts = res.section
+    orbits = []
+    for i, r0 in enumerate(args.r0):
+        row = {"r0": r0, "status": res.status_labels[i], "n_points": int(pts.count[i]),
+               "overflow": int(pts.overflow[i])}
+        if args.points:
+            row["points"] = {k: v.tolist() for k, v in pts.points(i).items() if k in POINT_COLS[:5]}
+        orbits.append(row)
+    if args.plot:
+        from .plots import save_figure, section_figure
+
+        save_figure(section_figure(res, labels=[f"r0 = {r:g}" for r in args.r0]), args.plot)
+    if args.json:
+        print(json.dumps({"orbits": orbits, "steps": [int(s) for s in res.steps], "wall_s": res.wall_s}))
+        return 0
+    print(f"Poincare section theta = pi/2, {'downward' if args.downward else 'upward'} "
+          f"({res.scheme}, step {args.step:g}, to w = {args.until:g})")
+    print(f"  {'r0':>10} {'status':>10} {'points':>8} {'overflow':>9}")
+    for row in orbits:
+        print(f"  {row['r0']:10g} {row['status']:>10} {row['n_points']:8d} {row['overflow']:9d}")
+    if args.plot:
+        print(f"  plot written to {args.plot}")
+    print(f"  wall {res.wall_s:.3f} s")
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import format_table, run_bench
 
@@ -120,6 +213,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--escape-radius", type=float, default=1e5, help="stop as escaped beyond this r (default 1e5)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_orbit)
+
+    p = sub.add_parser("fli", help="fast Lyapunov indicator (and lambda, MEGNO) of one orbit")
+    _add_params(p)
+    g = p.add_argument_group("start (theta0, p_r0 given; p_theta > 0 from H = -1/2)")
+    g.add_argument("--r0", type=float, default=15.0, help="initial radius (default 15)")
+    g.add_argument("--theta0", type=float, default=math.pi / 2, help="initial polar angle (default pi/2)")
+    g.add_argument("--pr0", type=float, default=0.0, help="initial radial momentum (default 0)")
+    _add_integrator(p, step=4.0, until=2e6)
+    p.add_argument("--method", choices=("two-particle", "tangent"), default="two-particle",
+                   help="two-particle (the paper's, default) or tangent (exact tangent map; adds MEGNO)")
+    p.add_argument("--d0", type=float, default=1e-8, help="two-particle separation (default 1e-8)")
+    p.add_argument("--threshold", type=float, default=6.0, help="FLI >= threshold reads as chaotic (default 6)")
+    p.add_argument("--samples", type=int, default=None, help="keep about N samples of FLI(w)")
+    p.add_argument("--plot", metavar="FILE", default=None, help="draw FLI against log10 w (PNG/PDF; needs --samples)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_fli)
+
+    p = sub.add_parser("section", help="Poincare section theta = pi/2 (p_theta > 0) of one or more orbits")
+    _add_params(p)
+    g = p.add_argument_group("starts (theta0, p_r0 given; p_theta > 0 from H = -1/2)")
+    g.add_argument("--r0", type=float, nargs="+", default=[15.0, 50.0], help="initial radii (default 15 50)")
+    g.add_argument("--theta0", type=float, default=math.pi / 2, help="initial polar angle (default pi/2)")
+    g.add_argument("--pr0", type=float, default=0.0, help="initial radial momentum (default 0)")
+    _add_integrator(p, step=4.0, until=1e6)
+    p.add_argument("--capacity", type=int, default=4096, help="points kept per orbit (default 4096)")
+    p.add_argument("--downward", action="store_true", help="crossings with p_theta < 0 instead")
+    p.add_argument("--points", action="store_true", help="with --json: include the points")
+    p.add_argument("--plot", metavar="FILE", default=None, help="draw r against p_r (PNG/PDF)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_section)
 
     p = sub.add_parser("bench", help="orbit-steps per second of the kernels (literal, fused; 1 and all threads)")
     p.add_argument("--orbits", type=_positive_int_list, default=[2, 64, 4096], help="batch sizes (default 2,64,4096)")
