@@ -90,3 +90,50 @@ def test_bench_json_reports_every_variant():
     assert combos == {(v, t, n) for v in ("literal", "fused") for t in threads for n in (2, 8)}
     assert all(r["orbit_steps_per_s"] > 0 for r in data["kernels"])
     assert data["numpy_reference"]["orbit_steps_per_s"] > 0
+
+
+def test_fli_cli_classifies_fig1_orbits_with_both_methods():
+    for method in ("two-particle", "tangent"):
+        got = {}
+        for r0 in ("15", "50"):
+            out = run("fli", "--r0", r0, "--until", "2e6", "--method", method, "--json")
+            assert out.returncode == 0, out.stderr
+            data = json.loads(out.stdout)
+            assert set(data) == {"fli", "lyapunov", "megno", "status", "steps", "wall_s"}
+            assert data["status"] == "ok" and data["steps"] == 500_000
+            assert (data["megno"] is None) == (method == "two-particle")
+            got[r0] = data["fli"]
+        assert got["15"] < 6 < got["50"], (method, got)
+
+
+def test_fli_cli_samples_plot_and_errors(tmp_path):
+    png = tmp_path / "fli.png"
+    out = run("fli", "--r0", "50", "--until", "1e5", "--samples", "10", "--plot", str(png), "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["samples"]["w"][-1] == 1e5 and len(data["samples"]["fli"]) == 11
+    assert png.stat().st_size > 1000
+    for args, needle in ((["--method", "foo"], "invalid choice: 'foo'"), (["--d0", "0.5"], "d0 = 0.5"),
+                         (["--r0", "1000"], "forbidden"), (["--plot", str(png)], "--plot needs --samples")):
+        out = run("fli", "--until", "100", *args)
+        assert out.returncode == 2 and needle in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_section_cli(tmp_path):
+    png = tmp_path / "sec.png"
+    out = run("section", "--r0", "15", "50", "1000", "--until", "2e5", "--json", "--points", "--plot", str(png))
+    assert out.returncode == 0, out.stderr
+    orbits = json.loads(out.stdout)["orbits"]
+    assert [o["r0"] for o in orbits] == [15.0, 50.0, 1000.0]
+    assert [o["status"] for o in orbits] == ["ok", "ok", "forbidden"]
+    assert orbits[0]["n_points"] > 10 and orbits[0]["overflow"] == 0 and orbits[2]["n_points"] == 0
+    assert set(orbits[0]["points"]) == {"r", "p_r", "w", "tau", "dJ"}
+    assert len(orbits[0]["points"]["r"]) == orbits[0]["n_points"]
+    assert png.stat().st_size > 1000
+    out = run("section", "--r0", "50", "--until", "2e5", "--capacity", "5", "--json")
+    o = json.loads(out.stdout)["orbits"][0]
+    assert o["n_points"] == 5 and o["overflow"] > 0
+    out = run("section", "--r0", "1000", "--until", "10")
+    assert out.returncode == 2 and "forbidden" in out.stderr
+    out = run("section", "--until", "10", "--capacity", "0")
+    assert out.returncode == 2 and "capacity = 0" in out.stderr
