@@ -1,7 +1,8 @@
 """Benchmark: S4 orbit-steps per second of the batch kernels on the Fig. 6a orbits (sigma = 4).
 
-Variants: the literal seven-operator product and the fused one, on one thread and on all
-threads, for several batch sizes; and the NumPy reference. The kernels run with |H + 1/2|
+Variants: the literal seven-operator product, the fused one, and the two FLI methods (a
+neighbour orbit, or the exact tangent map), on one thread and on all threads, for several
+batch sizes; and the NumPy reference. The kernels run with |H + 1/2|
 checked only at the end of each launch (plain stepping, as a C loop would).
 """
 from __future__ import annotations
@@ -42,26 +43,33 @@ def fig6a_batch(n: int):
     return state, params, status
 
 
-def _time_kernel(n: int, steps: int, fused: bool, threads: int) -> dict:
+#: (name, fused, indicator) of the timed variants; the FLI variants use the literal product.
+VARIANTS = (("literal", False, None), ("fused", True, None),
+            ("fli-two-particle", False, "two-particle"), ("fli-tangent", False, "tangent"))
+
+
+def _time_kernel(n: int, steps: int, variant: tuple, threads: int) -> dict:
+    name, fused, indicator = variant
     state, params, status = fig6a_batch(n)
-    propagate(state, params, SIGMA, 10, fused=fused, threads=threads, dj_stride=10)  # compile
+    opts = dict(fused=fused, indicator=indicator, threads=threads)
+    propagate(state, params, SIGMA, 10, dj_stride=10, **opts)  # compile
     c0 = time.process_time()
-    res = propagate(state, params, SIGMA, steps, fused=fused, threads=threads, dj_stride=steps, status=status)
+    res = propagate(state, params, SIGMA, steps, dj_stride=steps, status=status, **opts)
     cpu = time.process_time() - c0
     done = int(res.steps.sum())
-    return {"variant": "fused" if fused else "literal", "threads": threads, "orbits": n, "steps": steps,
+    return {"variant": name, "threads": threads, "orbits": n, "steps": steps,
             "orbit_steps_per_s": done / res.wall_s, "cpu_per_wall": cpu / res.wall_s, "wall_s": res.wall_s}
 
 
-def run_bench(orbits=(2, 64, 4096), steps: int = 20000, threads: int | None = None, numpy_steps: int = 200) -> dict:
+def run_bench(orbits=(2, 64, 4096), steps: int = 40000, threads: int | None = None, numpy_steps: int = 200) -> dict:
     all_threads = runtime.default_threads() if threads is None else int(threads)
     rows = []
     for t in sorted({1, all_threads}):
         runtime.ensure("cpu", t)
         for n in orbits:
-            n_steps = max(100, steps * 64 // max(n, 1)) if n > 64 else steps
-            for fused in (False, True):
-                rows.append(_time_kernel(n, n_steps, fused, t))
+            n_steps = max(100, steps * 64 // max(n, 1))  # the same work for every batch size
+            for variant in VARIANTS:
+                rows.append(_time_kernel(n, n_steps, variant, t))
     state, params, _ = fig6a_batch(64)
     t0 = time.perf_counter()
     reference.propagate(state, params, SIGMA, numpy_steps)
@@ -69,6 +77,8 @@ def run_bench(orbits=(2, 64, 4096), steps: int = 20000, threads: int | None = No
     single = {(r["variant"], r["orbits"]): r["orbit_steps_per_s"] for r in rows if r["threads"] == 1}
     for r in rows:
         r["scaling"] = r["orbit_steps_per_s"] / (r["threads"] * single[(r["variant"], r["orbits"])])
+        plain = next(q for q in rows if (q["variant"], q["threads"], q["orbits"]) == ("literal", r["threads"], r["orbits"]))
+        r["cost_vs_literal"] = plain["orbit_steps_per_s"] / r["orbit_steps_per_s"]
     import taichi
 
     return {"version": __version__, "taichi": ".".join(map(str, taichi.__version__)), "numpy": np.__version__,
@@ -80,10 +90,12 @@ def format_table(result: dict) -> str:
     m = result["machine"]
     lines = [f"nonschw-ti {result['version']} bench: S4, sigma = {result['sigma']:g}, Fig. 6a orbits (r0 = 70)",
              f"machine: {m['cpu']}, {m['cores']} cores; taichi {result['taichi']}, numpy {result['numpy']}",
-             "", f"{'variant':8} {'threads':>7} {'orbits':>7} {'steps':>8} {'orbit-steps/s':>14} {'cpu/wall':>9} {'scaling':>8}"]
+             "", f"{'variant':16} {'threads':>7} {'orbits':>7} {'steps':>8} {'orbit-steps/s':>14} {'cpu/wall':>9} "
+             f"{'scaling':>8} {'cost':>6}"]
     for r in result["kernels"]:
-        lines.append(f"{r['variant']:8} {r['threads']:7d} {r['orbits']:7d} {r['steps']:8d} "
-                     f"{r['orbit_steps_per_s']:14.4e} {r['cpu_per_wall']:9.2f} {r['scaling']:8.2f}")
+        lines.append(f"{r['variant']:16} {r['threads']:7d} {r['orbits']:7d} {r['steps']:8d} "
+                     f"{r['orbit_steps_per_s']:14.4e} {r['cpu_per_wall']:9.2f} {r['scaling']:8.2f} {r['cost_vs_literal']:6.2f}")
     npr = result["numpy_reference"]
-    lines.append(f"{'numpy':8} {1:7d} {npr['orbits']:7d} {npr['steps']:8d} {npr['orbit_steps_per_s']:14.4e}")
+    lines.append(f"{'numpy reference':16} {1:7d} {npr['orbits']:7d} {npr['steps']:8d} {npr['orbit_steps_per_s']:14.4e}")
+    lines.append("scaling = rate / (threads x one-thread rate); cost = time per orbit-step / literal's")
     return "\n".join(lines)

@@ -179,6 +179,46 @@ def cmd_section(args) -> int:
     return 0
 
 
+def cmd_scan(args) -> int:
+    from .scan import run_scan
+    from .spec import find_spec, load_spec
+
+    spec = load_spec(find_spec(args.spec), args.preset)
+    log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
+    outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
+                       threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log)
+    if args.json:
+        print(json.dumps(outcome.as_json()))
+    else:
+        print(f"{spec.name}: {outcome.orbits} orbits -> {outcome.mcap}")
+        print(f"  status   {', '.join(f'{k} {v}' for k, v in outcome.status_counts.items())}")
+        for tr in outcome.transitions:
+            print(f"  {tr['axis']} in [{tr['between'][0]:.6g}, {tr['between'][1]:.6g}]: -> {tr['to']}")
+        if outcome.tiles_recovered:
+            print(f"  resumed: {outcome.tiles_recovered} tiles recovered from the journal, {outcome.tiles_run} run")
+        print(f"  wall     {outcome.wall_s:.2f} s")
+    if outcome.interrupted:
+        print(f"nonschw-ti scan: interrupted; {outcome.mcap} holds the finished tiles; "
+              f"continue with --resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .compare import compare_files, format_comparison
+
+    if not (args.rtol >= 0.0):
+        raise NonschwError(f"--rtol {args.rtol!r} must be >= 0")
+    a, b, comparison = compare_files(args.a, args.b, args.rtol)
+    if args.json:
+        import dataclasses as _dc
+
+        print(json.dumps(_dc.asdict(comparison)))
+    else:
+        print(format_comparison(a, b, comparison, args.rtol))
+    return 0 if comparison.within_tolerance else 1
+
+
 def cmd_bench(args) -> int:
     from .bench import format_table, run_bench
 
@@ -244,9 +284,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_section)
 
+    p = sub.add_parser("scan", help="run a TOML scan spec (tiles journalled to DIR/NAME.mcap, resumable)")
+    p.add_argument("spec", help="a spec file, or the name of a shipped spec (e.g. fig06a)")
+    p.add_argument("--preset", default=None, help="apply the spec's [presets.NAME] overrides (e.g. quick)")
+    p.add_argument("--out", default="runs", help="output folder (default ./runs)")
+    p.add_argument("--resume", action="store_true", help="continue the journal DIR/NAME.mcap (after a crash or Ctrl-C)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/NAME.mcap")
+    p.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--tile-size", type=int, default=None, help="orbits per tile (default: about 2e7 orbit-steps)")
+    p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
+    p.set_defaults(func=cmd_scan)
+
+    p = sub.add_parser("compare", help="compare two stored scans; exit 1 when they differ beyond --rtol")
+    p.add_argument("a", help="first .mcap")
+    p.add_argument("b", help="second .mcap")
+    p.add_argument("--rtol", type=float, default=0.0, help="relative tolerance (default 0: exact)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_compare)
+
     p = sub.add_parser("bench", help="orbit-steps per second of the kernels (literal, fused; 1 and all threads)")
     p.add_argument("--orbits", type=_positive_int_list, default=[2, 64, 4096], help="batch sizes (default 2,64,4096)")
-    p.add_argument("--steps", type=int, default=20000, help="S4 steps per orbit for the 64-orbit batch (scaled for others)")
+    p.add_argument("--steps", type=int, default=40000, help="S4 steps per orbit of the 64-orbit batch; other batches do the same orbit-steps")
     p.add_argument("--threads", type=int, default=None, help="the 'all threads' count (default: all cores)")
     p.add_argument("--numpy-steps", type=int, default=200, help="steps of the NumPy reference (default 200)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

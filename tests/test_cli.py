@@ -87,7 +87,8 @@ def test_bench_json_reports_every_variant():
     data = json.loads(out.stdout)
     combos = {(r["variant"], r["threads"], r["orbits"]) for r in data["kernels"]}
     threads = {r["threads"] for r in data["kernels"]}
-    assert combos == {(v, t, n) for v in ("literal", "fused") for t in threads for n in (2, 8)}
+    variants = ("literal", "fused", "fli-two-particle", "fli-tangent")
+    assert combos == {(v, t, n) for v in variants for t in threads for n in (2, 8)}
     assert all(r["orbit_steps_per_s"] > 0 for r in data["kernels"])
     assert data["numpy_reference"]["orbit_steps_per_s"] > 0
 
