@@ -210,6 +210,8 @@ def recover(path: pathlib.Path, spec: ScanSpec) -> tuple[list, dict]:
     the journal's first meta as a dict)."""
     contents = storage.read_journal(path, tolerate_truncation=True)
     metas = [m for t, m, _ in contents.messages if t == "/scan/meta"]
+    if not metas and contents.truncated and not contents.messages:
+        return [], None  # cut before its first commit: nothing to keep, start again
     if not metas:
         raise ScanError(f"{path}: holds no scan metadata; not a journal of this scan")
     meta = storage.message_arrays(metas[0])

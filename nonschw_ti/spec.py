@@ -380,10 +380,10 @@ def shipped_specs_dir() -> pathlib.Path:
     if checkout.is_dir():
         return checkout
     try:
-        import importlib.resources
+        import nonschw_ti.scans as installed  # a namespace package holding the .toml files
 
-        return pathlib.Path(str(importlib.resources.files("nonschw_ti.scans")))
-    except (ModuleNotFoundError, TypeError):  # pragma: no cover
+        return pathlib.Path(list(installed.__path__)[0])
+    except (ModuleNotFoundError, IndexError):  # pragma: no cover
         return checkout
 
 

@@ -77,6 +77,7 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
 TOPICS = {"/scan/meta": "ScanMeta", "/scan/tile": "ScanTile", "/section/points": "SectionPoints",
           "/orbit/samples": "OrbitSamples", "/scan/timing": "TileTiming"}
 DATA_TOPICS = ("/scan/tile", "/section/points", "/orbit/samples")
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 def _file_descriptor() -> descriptor_pb2.FileDescriptorProto:
@@ -188,7 +189,7 @@ def read_journal(path, *, tolerate_truncation: bool = True) -> JournalContents:
     ``truncated=True``; a file that is not MCAP or is corrupted inside raises ``JournalError``.
     """
     from google.protobuf.message import DecodeError
-    from mcap.exceptions import EndOfFile, McapError
+    from mcap.exceptions import EndOfFile
     from mcap.reader import NonSeekingReader
     from mcap_protobuf.decoder import DecoderFactory
 
@@ -200,7 +201,7 @@ def read_journal(path, *, tolerate_truncation: bool = True) -> JournalContents:
     messages, truncated = [], False
     with fh:
         head = fh.read(8)
-        if head[:5] != b"\x89MCAP":
+        if head[:5] != MCAP_MAGIC[:5]:
             raise JournalError(f"{path}: not an MCAP file")
         fh.seek(0)
         reader = NonSeekingReader(fh, validate_crcs=True, decoder_factories=[DecoderFactory()])
@@ -209,16 +210,50 @@ def read_journal(path, *, tolerate_truncation: bool = True) -> JournalContents:
                 if channel.topic not in TOPICS or not schema.name.startswith(PACKAGE + "."):
                     raise JournalError(f"{path}: not a nonschw-ti scan journal (topic {channel.topic!r})")
                 messages.append((channel.topic, decoded, message.log_time))
-        except EndOfFile:
-            if not tolerate_truncation:
-                raise JournalError(f"{path}: the file is truncated") from None
-            truncated = True
         except JournalError:
             raise
-        except (McapError, DecodeError, ValueError, KeyError, OSError, Exception) as exc:  # noqa: B014
-            kind = type(exc).__name__
-            raise JournalError(f"{path}: corrupted MCAP data after {len(messages)} messages ({kind})") from None
+        except Exception as exc:  # noqa: BLE001 - mcap raises EndOfFile, struct.error, CRC, zstd errors...
+            # A read that failed because the bytes ran out is a cut-short file (a crash); a failure
+            # before the end of the file (bad CRC, undecodable chunk, bad record) is corruption.
+            size = os.fstat(fh.fileno()).st_size
+            at_end = isinstance(exc, EndOfFile) or fh.tell() >= size
+            fh.seek(max(0, size - 8))
+            finalised = size > 16 and fh.read(8) == MCAP_MAGIC  # a finished file ends with the magic
+            if not at_end or finalised or isinstance(exc, DecodeError):
+                kind = type(exc).__name__
+                raise JournalError(f"{path}: corrupted MCAP data after {len(messages)} messages ({kind})") from None
+            if not tolerate_truncation:
+                raise JournalError(f"{path}: the file is truncated (a run that crashed? try --resume)") from None
+            truncated = True
+        if not truncated:
+            _check_summary_crc(fh, path)
     return JournalContents(messages, truncated)
+
+
+def _check_summary_crc(fh, path) -> None:
+    """A finished file's footer holds a CRC32 of the summary section (MCAP spec): check it, so
+    that damage after the data section is caught too."""
+    import struct
+    import zlib
+
+    size = os.fstat(fh.fileno()).st_size
+    footer_at = size - 8 - 29  # footer record: opcode, length, summary_start, summary_offset_start, crc
+    if footer_at < 8:
+        return
+    fh.seek(footer_at)
+    rec = fh.read(29)
+    if rec[0] != 0x02:
+        raise JournalError(f"{path}: corrupted MCAP footer")
+    summary_start, _offset_start, crc = struct.unpack("<QQI", rec[9:29])
+    if crc == 0:
+        return
+    start = summary_start if summary_start else footer_at
+    if not (8 <= start <= footer_at):
+        raise JournalError(f"{path}: corrupted MCAP footer")
+    fh.seek(start)
+    body = fh.read(footer_at - start) + rec[:25]
+    if zlib.crc32(body) != crc:
+        raise JournalError(f"{path}: corrupted MCAP data (summary CRC mismatch)")
 
 
 def data_digest(messages: Iterable) -> str:
