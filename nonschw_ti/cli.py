@@ -187,10 +187,16 @@ def cmd_scan(args) -> int:
     log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
     outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
                        threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log)
+    result = outcome.as_json()
+    if outcome.complete or outcome.interrupted:
+        from .reproduce import write_products
+
+        result.update(write_products(outcome.mcap, plots=not args.no_plots))
     if args.json:
-        print(json.dumps(outcome.as_json()))
+        print(json.dumps(result))
     else:
         print(f"{spec.name}: {outcome.orbits} orbits -> {outcome.mcap}")
+        print(f"  rerun    {result['rrd']}" + (f"   plots {', '.join(result['figures'])}" if "figures" in result else ""))
         print(f"  status   {', '.join(f'{k} {v}' for k, v in outcome.status_counts.items())}")
         for tr in outcome.transitions:
             print(f"  {tr['axis']} in [{tr['between'][0]:.6g}, {tr['between'][1]:.6g}]: -> {tr['to']}")
@@ -201,6 +207,57 @@ def cmd_scan(args) -> int:
         print(f"nonschw-ti scan: interrupted; {outcome.mcap} holds the finished tiles; "
               f"continue with --resume", file=sys.stderr)
         return 130
+    return 0
+
+
+def cmd_export_rrd(args) -> int:
+    from .recording import export_rrd
+
+    path = export_rrd(args.run, args.out)
+    print(path)
+    return 0
+
+
+def cmd_view(args) -> int:
+    import os
+    import pathlib
+    import shutil
+    import subprocess
+
+    run = pathlib.Path(args.run)
+    if run.is_dir():
+        found = sorted(run.glob("*.rrd"))
+        if not found:
+            raise NonschwError(f"{run} holds no .rrd recordings (run a scan or export-rrd first)")
+        targets = found
+    elif run.suffix == ".mcap":
+        from .recording import export_rrd
+
+        rrd = run.with_suffix(".rrd")
+        targets = [rrd if rrd.exists() else export_rrd(run)]
+    elif run.suffix == ".rrd" and run.exists():
+        targets = [run]
+    else:
+        raise NonschwError(f"{run}: not a run folder, .mcap or .rrd file")
+    viewer = shutil.which("rerun")
+    command = [viewer or "rerun", *map(str, targets)]
+    has_screen = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform == "darwin"
+    if viewer and has_screen and not args.print_only:
+        subprocess.Popen(command, start_new_session=True)
+        print(f"opened the rerun viewer on {', '.join(map(str, targets))}")
+    else:
+        print("no screen here to open the viewer on; open the recording with:")
+        print("  " + " ".join(command))
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from .reproduce import format_table, reproduce
+
+    log = (lambda msg: print(f"nonschw-ti reproduce: {msg}", file=sys.stderr))
+    rows = reproduce(args.figure, preset=args.preset, out_dir=args.out, arch=args.arch, threads=args.threads,
+                     plots=not args.no_plots, show_progress=not args.json, log=log)
+    print(json.dumps(rows) if args.json else format_table(rows))
     return 0
 
 
@@ -293,8 +350,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
     p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
     p.add_argument("--tile-size", type=int, default=None, help="orbits per tile (default: about 2e7 orbit-steps)")
+    p.add_argument("--no-plots", action="store_true", help="do not write DIR/NAME.png and .pdf")
     p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
     p.set_defaults(func=cmd_scan)
+
+    p = sub.add_parser("export-rrd", help="write the rerun recording (.rrd) of a stored run")
+    p.add_argument("run", help="a run's .mcap")
+    p.add_argument("--out", default=None, help="the .rrd to write (default: beside the .mcap)")
+    p.set_defaults(func=cmd_export_rrd)
+
+    p = sub.add_parser("view", help="open a run in the rerun viewer (or print the command to)")
+    p.add_argument("run", help="a run folder, .mcap or .rrd")
+    p.add_argument("--print-only", action="store_true", help="only print the viewer command")
+    p.set_defaults(func=cmd_view)
+
+    p = sub.add_parser("reproduce", help="run the shipped paper-figure specs and write every figure")
+    p.add_argument("figure", help="'all', a spec name (fig06a) or a prefix (fig06)")
+    p.add_argument("--preset", choices=("quick", "full"), default="quick", help="quick (default) or full")
+    p.add_argument("--out", default="figures", help="output folder (default ./figures)")
+    p.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--no-plots", action="store_true", help="write MCAP and .rrd only")
+    p.add_argument("--json", action="store_true", help="print the table as JSON")
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("compare", help="compare two stored scans; exit 1 when they differ beyond --rtol")
     p.add_argument("a", help="first .mcap")
