@@ -5,7 +5,7 @@
     [integrator]  scheme step until fused variants=[{scheme, step}, ...] (kind "orbit" only)
     [indicator]   kind = "fli" | "section" | "orbit", method, d0, threshold, samples
     [[axes]]      name (one of E L Q k0 k1 k2 k3 r0 pr0), start stop num | values
-    [section]     r0 = [...] (the orbits of each panel), capacity
+    [section]     r0 = [...] (the orbits of every panel) or [[...], ...] (one list per panel), capacity
     [presets.N]   overrides: until step scheme samples capacity r0 num = [per axis]
 
 Unknown keys are rejected with the nearest valid one; every error is one line that names the
@@ -98,7 +98,7 @@ class ScanSpec:
     @property
     def orbits_per_panel(self) -> int:
         if self.kind == "section":
-            return len(self.section_r0)
+            return len(self.section_r0[0])
         if self.kind == "orbit":
             return len(self.variants)
         return 1
@@ -119,7 +119,7 @@ class ScanSpec:
             "indicator": {"kind": self.kind, "method": self.method, "d0": self.d0,
                           "threshold": self.threshold, "samples": self.samples},
             "axes": [{"name": a.name, "values": list(a.values)} for a in self.axes],
-            "section": {"r0": list(self.section_r0), "capacity": self.capacity},
+            "section": {"r0": [list(r) for r in self.section_r0], "capacity": self.capacity},
             "preset": self.preset,
         }
 
@@ -145,7 +145,7 @@ class ScanSpec:
         params = np.stack([cols[k][panel] for k in PARAM_NAMES], axis=-1)
         r0 = cols["r0"][panel].copy()
         if self.kind == "section":
-            r0 = np.asarray(self.section_r0, dtype=np.float64)[member]
+            r0 = np.asarray(self.section_r0, dtype=np.float64)[panel, member]
         return params, r0, cols["pr0"][panel].copy(), panel, member
 
 
@@ -345,7 +345,17 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None) -> ScanSpec:
     if kind == "section":
         if not isinstance(r0_list, list) or not r0_list:
             _fail(path, "indicator.kind = \"section\" needs section.r0 = [ ... ] (the orbits to draw)")
-        section_r0 = tuple(_number(path, f"section.r0[{j}]", v, positive=True) for j, v in enumerate(r0_list))
+        n_panels = int(np.prod([a.num for a in axes])) if axes else 1
+        if all(isinstance(v, list) for v in r0_list):  # one list per panel
+            if len(r0_list) != n_panels:
+                _fail(path, f"section.r0 gives {len(r0_list)} lists of orbits for {n_panels} panels")
+            if len({len(v) for v in r0_list}) != 1 or not r0_list[0]:
+                _fail(path, "section.r0: every panel needs the same (non-zero) number of orbits")
+            section_r0 = tuple(tuple(_number(path, f"section.r0[{i}][{j}]", v, positive=True)
+                                     for j, v in enumerate(row)) for i, row in enumerate(r0_list))
+        else:
+            flat = tuple(_number(path, f"section.r0[{j}]", v, positive=True) for j, v in enumerate(r0_list))
+            section_r0 = tuple(flat for _ in range(n_panels))
         if "r0" in names:
             _fail(path, "a section scan cannot also scan r0 (section.r0 lists the orbits)")
     elif r0_list is not None:

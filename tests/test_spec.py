@@ -117,4 +117,9 @@ def test_section_spec_orbit_table():
     params, r0, _, panel, member = spec.orbit_table()
     assert spec.n_orbits == 6 and list(r0) == [20, 40] * 3 and list(panel) == [0, 0, 1, 1, 2, 2]
     assert list(params[:, 2]) == [5e-4, 5e-4, 8e-4, 8e-4, 1e-3, 1e-3]
-    assert parse_spec(text, preset="quick").section_r0 == (30.0,)
+    assert parse_spec(text, preset="quick").section_r0 == ((30.0,),) * 3
+    per_panel = text.replace("r0 = [20.0, 40.0]", "r0 = [[20.0, 40.0], [21.0, 41.0], [22.0, 42.0]]")
+    _, r0, _, _, _ = parse_spec(per_panel).orbit_table()
+    assert list(r0) == [20, 40, 21, 41, 22, 42]
+    with pytest.raises(SpecError, match="gives 2 lists of orbits for 3 panels"):
+        parse_spec(text.replace("r0 = [20.0, 40.0]", "r0 = [[20.0], [21.0]]"))
