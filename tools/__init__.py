@@ -1,0 +1,1 @@
+"""Developer and user tools run from a source checkout (``python -m tools.NAME``); not installed."""
