@@ -123,10 +123,20 @@ def flow_DG(y: ti.template(), p: ti.template(), s: ti.f64):
 
 
 @ti.func
+def guard(bmin: ti.f64, r: ti.f64) -> ti.f64:
+    """min(bmin, r - 2), ignoring NaN: a drift that carries r inside the horizon inside a step
+    marks the step as a plunge (status captured) even if later sub-flows blow up."""
+    out = bmin
+    if r - 2.0 < bmin:
+        out = r - 2.0
+    return out
+
+
+@ti.func
 def s2_literal(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
     """S2(s) = G F E D C B . A(s) . B C D E F G, each outer factor with s/2.
 
-    Returns the smaller of the two C brackets (<= 0: captured)."""
+    Returns the smaller of the two C brackets and of r - 2 after each drift (<= 0: captured)."""
     hs = 0.5 * s
     flow_n(y, p[6], 5, hs)
     flow_n(y, p[5], 4, hs)
@@ -134,8 +144,10 @@ def s2_literal(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
     flow_n(y, 1.0 + p[3], 2, hs)
     b1 = flow_C(y, hs)
     flow_B(y, hs)
+    b1 = guard(b1, y[0])
     flow_A(y, p, s)
     flow_B(y, hs)
+    b1 = guard(b1, y[0])
     b2 = flow_C(y, hs)
     flow_n(y, 1.0 + p[3], 2, hs)
     flow_n(y, p[4], 3, hs)
@@ -150,8 +162,10 @@ def s2_core(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
     hs = 0.5 * s
     b1 = flow_C(y, hs)
     flow_B(y, hs)
+    b1 = guard(b1, y[0])
     flow_A(y, p, s)
     flow_B(y, hs)
+    b1 = guard(b1, y[0])
     b2 = flow_C(y, hs)
     return ti.min(b1, b2)
 

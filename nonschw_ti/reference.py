@@ -94,22 +94,24 @@ def s2_literal(y, p, s):
     _outer_literal(y, p, hs)
     b1 = flow_C(y, hs)
     flow_B(y, hs)
+    b1 = np.fmin(b1, y[:, 0] - 2.0)  # a drift inside the horizon: a plunge
     flow_A(y, p, s)
     flow_B(y, hs)
+    b1 = np.fmin(b1, y[:, 0] - 2.0)
     b2 = flow_C(y, hs)
     # the closing factors in the order D E F G (palindrome of the opening ones)
     flow_n(y, 1.0 + p[:, 3], 2, hs)
     flow_n(y, p[:, 4], 3, hs)
     flow_n(y, p[:, 5], 4, hs)
     flow_n(y, p[:, 6], 5, hs)
-    return np.minimum(b1, b2)
+    return np.fmin(b1, b2)  # NaN-ignoring, as ti.min
 
 
 def step_literal(y, p, s, scheme: Scheme):
     """One step of ``scheme`` built from literal seven-operator S2 stages."""
     bmin = np.full(y.shape[0], np.inf)
     for c in scheme.stages:
-        bmin = np.minimum(bmin, s2_literal(y, p, c * s))
+        bmin = np.fmin(bmin, s2_literal(y, p, c * s))
     return bmin
 
 
@@ -122,11 +124,13 @@ def step_fused(y, p, s, scheme: Scheme):
     for c, m in zip(st, merged):
         cs = c * s
         hs = 0.5 * cs
-        bmin = np.minimum(bmin, flow_C(y, hs))
+        bmin = np.fmin(bmin, flow_C(y, hs))
         flow_B(y, hs)
+        bmin = np.fmin(bmin, y[:, 0] - 2.0)
         flow_A(y, p, cs)
         flow_B(y, hs)
-        bmin = np.minimum(bmin, flow_C(y, hs))
+        bmin = np.fmin(bmin, y[:, 0] - 2.0)
+        bmin = np.fmin(bmin, flow_C(y, hs))
         flow_DG(y, p, m * s)
     return bmin
 

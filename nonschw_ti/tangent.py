@@ -31,7 +31,7 @@ D..G fused, with G1 = (1+h)/r^2 and G2 = [(1+k0) + 3k1/(2r) + 2k2/r^2 + 5k3/(2r^
 """
 import taichi as ti
 
-from .flows import cbrt_pos, flow_A, flow_B, flow_DG, flow_n
+from .flows import cbrt_pos, flow_A, flow_B, flow_DG, flow_n, guard
 
 vec4 = ti.types.vector(4, ti.f64)
 
@@ -135,8 +135,10 @@ def s2_literal_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f
     flow_n_tan(y, v, 1.0 + p[3], 2, hs)
     b1 = flow_C_tan(y, v, hs)
     flow_B_tan(y, v, hs)
+    b1 = guard(b1, y[0])
     flow_A_tan(y, v, p, s)
     flow_B_tan(y, v, hs)
+    b1 = guard(b1, y[0])
     b2 = flow_C_tan(y, v, hs)
     flow_n_tan(y, v, 1.0 + p[3], 2, hs)
     flow_n_tan(y, v, p[4], 3, hs)
@@ -151,8 +153,10 @@ def s2_core_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64)
     hs = 0.5 * s
     b1 = flow_C_tan(y, v, hs)
     flow_B_tan(y, v, hs)
+    b1 = guard(b1, y[0])
     flow_A_tan(y, v, p, s)
     flow_B_tan(y, v, hs)
+    b1 = guard(b1, y[0])
     b2 = flow_C_tan(y, v, hs)
     return ti.min(b1, b2)
 

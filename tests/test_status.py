@@ -72,3 +72,16 @@ def test_bad_arguments_raise_one_line_errors(bad):
     with pytest.raises(NonschwError) as info:
         integrate(FIG1, r0=15.0, **{"step": 1.0, "until": 10.0, **bad})
     assert "\n" not in str(info.value)
+
+
+def test_plunge_with_a_large_step_is_captured_not_non_finite():
+    # 1 + h(2) small (k1 = -0.5): with sigma = 4 a plunging orbit's drift jumps inside r = 2 within
+    # a step, after which the kicks overflow; the step is still reported as a capture
+    from nonschw_ti import Params
+
+    base = Params(E=0.9915, L=4.0, Q=8e-4, k0=1e-4, k1=-0.5, k2=-2.0, k3=1.0)
+    res = integrate(base, r0=70.0, vary={"k2": [-2.0, -0.545, 0.182]}, step=4.0, until=2e6)
+    assert [Status(s) for s in res.status] == [Status.CAPTURED] * 3
+    assert np.all(res.state[:, 0] > 2.0) and np.isfinite(res.state).all()
+    ref = reference.propagate(res.state, res.params, 4.0, 3)
+    assert list(ref[1]) == [Status.CAPTURED] * 3
