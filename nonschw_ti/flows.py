@@ -28,13 +28,16 @@ CBRT_MAGIC = 0x2A9F7893782DA1CE
 def cbrt_pos(x: ti.f64) -> ti.f64:
     """Cube root of x > 0 from IEEE operations only (Taichi has no cbrt).
 
-    A bit-level initial guess (within 4%) and four Newton steps c <- (2c + x/c^2)/3; within
-    1 ulp of libm's cbrt, and bit-identical to ``reference.cbrt_pos`` (same operations).
+    A bit-level initial guess (within 3.2%), two Halley steps c <- c (c^3 + 2x)/(2c^3 + x)
+    (cubic convergence) and a Newton polish c <- c - (c^3 - x)/(3c^2): within 1 ulp of libm's
+    cbrt, three divisions, and bit-identical to ``reference.cbrt_pos`` (same operations).
     """
     c = ti.bit_cast(ti.bit_cast(x, ti.i64) // ti.i64(3) + ti.i64(CBRT_MAGIC), ti.f64)
-    for _ in ti.static(range(4)):
-        c = (2.0 * c + x / (c * c)) / 3.0
-    return c
+    for _ in ti.static(range(2)):
+        c3 = c * c * c
+        c = c * (c3 + 2.0 * x) / (2.0 * c3 + x)
+    c2 = c * c
+    return c - (c2 * c - x) / (3.0 * c2)
 
 
 @ti.func
@@ -46,20 +49,22 @@ def flow_A(y: ti.template(), p: ti.template(), s: ti.f64):
         p_theta += s (1+h) u W cot(theta)
         tau     += s (1+h)
 
-    (the p0 term appears once; the paper prints it twice).
+    (the p0 term appears once; the paper prints it twice). Evaluated with three divisions:
+    1/r, 1/(r^2 sin^2) and 1/(r - 2) = 1/(r f).
     """
     E, L, Q, k0, k1, k2, k3 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     r = y[0]
     sn = ti.sin(y[1])
     cs = ti.cos(y[1])
-    f = 1.0 - 2.0 / r
     ir = 1.0 / r
     hh = k0 + ir * (k1 + ir * (k2 + ir * k3))
     dh = -ir * ir * (k1 + ir * (2.0 * k2 + ir * 3.0 * k3))
     s2 = sn * sn
     u = L - 0.5 * Q * r * r * s2
-    W = Q + u / (r * r * s2)
-    f1 = -E * E / (r * r * f * f) - dh * u * u / (2.0 * r * r * s2) + (1.0 + hh) * u * W / r - 0.5 * dh
+    ir2s2 = ir * ir / s2  # 1/(r^2 sin^2)
+    W = Q + u * ir2s2
+    irf = 1.0 / (r - 2.0)  # 1/(r f)
+    f1 = -E * E * irf * irf - 0.5 * dh * u * u * ir2s2 + (1.0 + hh) * u * W * ir - 0.5 * dh
     f2 = (1.0 + hh) * u * W * cs / sn
     y[2] += s * f1
     y[3] += s * f2
@@ -78,14 +83,17 @@ def flow_C(y: ti.template(), s: ti.f64) -> ti.f64:
 
         r_new = (r^(3/2) - 3 s p_r / sqrt(r))^(2/3),   p_r,new = p_r sqrt(r_new / r)
 
-    Returns the bracket; a bracket <= 0 means the orbit plunged (status captured).
+    computed as b = (r^2 - 3 s p_r)/sqrt(r), c = b^(1/3) = sqrt(r_new), r_new = c^2,
+    p_r,new = p_r c / sqrt(r) (one square root, one division and one cube root).
+    Returns the bracket b; b <= 0 means the orbit plunged (status captured).
     """
     r = y[0]
     pr = y[2]
-    b = r * ti.sqrt(r) - 3.0 * s * pr / ti.sqrt(r)
-    rn = cbrt_pos(b * b)
-    y[2] = pr * ti.sqrt(rn / r)
-    y[0] = rn
+    isr = 1.0 / ti.sqrt(r)
+    b = (r * r - 3.0 * s * pr) * isr
+    c = cbrt_pos(b)  # b^(1/3) = sqrt(r_new)
+    y[2] = pr * c * isr
+    y[0] = c * c
     return b
 
 
@@ -97,13 +105,13 @@ def flow_n(y: ti.template(), c: ti.f64, m: ti.template(), s: ti.f64):
 
     (D, E, F, G for (c, m) = (1+k0, 2), (k1, 3), (k2, 4), (k3, 5); the p_r sign is plus.)
     """
-    r = y[0]
+    ir = 1.0 / y[0]
     pt = y[3]
-    rm = r * r
+    irm = ir * ir
     for _ in ti.static(range(2, m)):
-        rm = rm * r
-    y[1] += s * c * pt / rm
-    y[2] += s * 0.5 * m * c * pt * pt / (rm * r)
+        irm = irm * ir
+    y[1] += s * c * pt * irm
+    y[2] += s * 0.5 * m * c * pt * pt * irm * ir
 
 
 @ti.func

@@ -21,9 +21,11 @@ def cbrt_pos(x):
     """Cube root of x > 0, the same IEEE operations as ``flows.cbrt_pos`` (bit-identical)."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     c = ((x.view(np.int64) // 3) + CBRT_MAGIC).view(np.float64)
-    for _ in range(4):
-        c = (2.0 * c + x / (c * c)) / 3.0
-    return c
+    for _ in range(2):
+        c3 = c * c * c
+        c = c * (c3 + 2.0 * x) / (2.0 * c3 + x)
+    c2 = c * c
+    return c - (c2 * c - x) / (3.0 * c2)
 
 
 def flow_A(y, p, s):
@@ -31,14 +33,15 @@ def flow_A(y, p, s):
     E, L, Q, k0, k1, k2, k3 = p.T
     r, th = y[:, 0], y[:, 1]
     sn, cs = np.sin(th), np.cos(th)
-    f = 1.0 - 2.0 / r
     ir = 1.0 / r
     hh = k0 + ir * (k1 + ir * (k2 + ir * k3))
     dh = -ir * ir * (k1 + ir * (2.0 * k2 + ir * 3.0 * k3))
     s2 = sn * sn
     u = L - 0.5 * Q * r * r * s2
-    W = Q + u / (r * r * s2)
-    f1 = -E * E / (r * r * f * f) - dh * u * u / (2.0 * r * r * s2) + (1.0 + hh) * u * W / r - 0.5 * dh
+    ir2s2 = ir * ir / s2
+    W = Q + u * ir2s2
+    irf = 1.0 / (r - 2.0)
+    f1 = -E * E * irf * irf - 0.5 * dh * u * u * ir2s2 + (1.0 + hh) * u * W * ir - 0.5 * dh
     f2 = (1.0 + hh) * u * W * cs / sn
     y[:, 2] += s * f1
     y[:, 3] += s * f2
@@ -53,21 +56,23 @@ def flow_B(y, s):
 def flow_C(y, s):
     """Exact flow of H3 = -p_r^2/r; returns the bracket (<= 0 means captured)."""
     r, pr = y[:, 0].copy(), y[:, 2].copy()
-    b = r * np.sqrt(r) - 3.0 * s * pr / np.sqrt(r)
-    rn = cbrt_pos(b * b)
-    y[:, 2] = pr * np.sqrt(rn / r)
-    y[:, 0] = rn
+    isr = 1.0 / np.sqrt(r)
+    b = (r * r - 3.0 * s * pr) * isr
+    c = cbrt_pos(b)  # b^(1/3) = sqrt(r_new)
+    y[:, 2] = pr * c * isr
+    y[:, 0] = c * c
     return b
 
 
 def flow_n(y, c, m, s):
     """Exact flow of c p_theta^2/(2 r^m): theta += s c p_th/r^m, p_r += s (m/2) c p_th^2/r^(m+1)."""
-    r, pt = y[:, 0], y[:, 3]
-    rm = r * r
+    ir = 1.0 / y[:, 0]
+    pt = y[:, 3]
+    irm = ir * ir
     for _ in range(2, m):
-        rm = rm * r
-    y[:, 1] += s * c * pt / rm
-    y[:, 2] += s * 0.5 * m * c * pt * pt / (rm * r)
+        irm = irm * ir
+    y[:, 1] += s * c * pt * irm
+    y[:, 2] += s * 0.5 * m * c * pt * pt * irm * ir
 
 
 def flow_DG(y, p, s):

@@ -78,13 +78,15 @@ def flow_C_tan(y: ti.template(), v: ti.template(), s: ti.f64) -> ti.f64:
     """Flow C (p_r^2/r conserved) and its Jacobian; returns the bracket b."""
     r = y[0]
     pr = y[2]
-    sr = ti.sqrt(r)
-    b = r * ti.sqrt(r) - 3.0 * s * pr / ti.sqrt(r)
-    rn = cbrt_pos(b * b)
-    prn = pr * ti.sqrt(rn / r)
-    db = 1.5 * (sr + s * pr / (r * sr)) * v[0] - 3.0 * s / sr * v[2]
+    isr = 1.0 / ti.sqrt(r)
+    b = (r * r - 3.0 * s * pr) * isr
+    c = cbrt_pos(b)
+    prn = pr * c * isr
+    rn = c * c
+    ir = isr * isr
+    db = 1.5 * (1.0 / isr + s * pr * ir * isr) * v[0] - 3.0 * s * isr * v[2]
     drn = (2.0 / 3.0) * (rn / b) * db
-    dprn = ti.sqrt(rn / r) * v[2] + 0.5 * prn * (drn / rn - v[0] / r)
+    dprn = c * isr * v[2] + 0.5 * prn * (drn / rn - v[0] * ir)
     v[0] = drn
     v[2] = dprn
     y[2] = prn

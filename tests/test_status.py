@@ -76,12 +76,17 @@ def test_bad_arguments_raise_one_line_errors(bad):
 
 def test_plunge_with_a_large_step_is_captured_not_non_finite():
     # 1 + h(2) small (k1 = -0.5): with sigma = 4 a plunging orbit's drift jumps inside r = 2 within
-    # a step, after which the kicks overflow; the step is still reported as a capture
+    # a step, after which the kicks overflow; the step is still reported as a capture. (These are
+    # chaotic orbits: which of them plunge before w = 2e6 depends on rounding, that some do does not.)
     from nonschw_ti import Params
 
     base = Params(E=0.9915, L=4.0, Q=8e-4, k0=1e-4, k1=-0.5, k2=-2.0, k3=1.0)
-    res = integrate(base, r0=70.0, vary={"k2": [-2.0, -0.545, 0.182]}, step=4.0, until=2e6)
-    assert [Status(s) for s in res.status] == [Status.CAPTURED] * 3
-    assert np.all(res.state[:, 0] > 2.0) and np.isfinite(res.state).all()
-    ref = reference.propagate(res.state, res.params, 4.0, 3)
-    assert list(ref[1]) == [Status.CAPTURED] * 3
+    res = integrate(base, r0=70.0, vary={"k2": np.linspace(-2.0, 2.0, 12)}, step=4.0, until=2e6)
+    codes = [Status(s) for s in res.status]
+    assert Status.NONFINITE not in codes
+    assert set(codes) == {Status.OK, Status.CAPTURED} and codes.count(Status.CAPTURED) >= 3
+    plunged = res.status == Status.CAPTURED
+    assert np.all(res.state[plunged, 0] > 2.0) and np.isfinite(res.state).all()
+    assert np.all(res.state[plunged, 0] < 6.0)  # the last good states are close to the hole
+    ref = reference.propagate(res.state[plunged], res.params[plunged], 4.0, 3)
+    assert set(ref[1]) == {Status.CAPTURED}
