@@ -6,7 +6,9 @@ from nonschw_ti import SCHEMES, Scheme, physics, propagate
 
 from conftest import FIG1
 
-LADDER = np.array([2.0, 1.0, 0.5, 0.25, 0.125])
+#: step ladders (sigma) in the asymptotic range of each order, well above the rounding floor
+LADDERS = {2: [2.0, 1.0, 0.5, 0.25], 4: [4.0, 2.0, 1.0, 0.5], 6: [8.0, 6.0, 4.0, 3.0], 8: [12.0, 10.0, 8.0, 6.0]}
+SPAN = 240.0
 
 
 def _errors(scheme, ladder, w=1000.0):
@@ -19,13 +21,26 @@ def _errors(scheme, ladder, w=1000.0):
     return np.abs(res.state[:, 0] - ref.state[0, 0])
 
 
+@pytest.fixture(scope="module")
+def reference_state():
+    """Fig. 1's orbit r0 = 15 at w = SPAN with the eighth-order scheme at sigma = 0.01 (its own
+    error is below 1e-13 relative; the S6-KahanLi run at sigma = 0.02 agrees to 4e-13)."""
+    p = FIG1.as_row()
+    y0, _ = physics.initial_states(p[None], 15.0)
+    return y0, propagate(y0, p, 0.01, int(SPAN / 0.01), scheme="S8-KahanLi").state[0]
+
+
 @pytest.mark.parametrize("name", list(SCHEMES))
-def test_every_registered_scheme_has_its_declared_order(name):
+def test_every_registered_scheme_has_its_declared_order(name, reference_state):
     scheme = SCHEMES[name]
-    err = _errors(scheme, LADDER)
-    keep = err > 1e-9  # above the rounding floor of the reference
-    assert keep.sum() >= 3, err
-    slope = np.polyfit(np.log(LADDER[keep]), np.log(err[keep]), 1)[0]
+    y0, ref = reference_state
+    ladder = np.array(LADDERS[scheme.order])
+    res = propagate(np.repeat(y0, ladder.size, axis=0), FIG1.as_row(), ladder,
+                    np.round(SPAN / ladder).astype(np.int64), scheme=scheme)
+    assert (res.status == 0).all()
+    err = np.max(np.abs(res.state[:, :4] - ref[:4]) / np.maximum(np.abs(ref[:4]), 1.0), axis=1)
+    assert err.min() > 1e-11, err  # above the rounding floor of the reference
+    slope = np.polyfit(np.log(ladder), np.log(err), 1)[0]
     assert abs(slope - scheme.order) <= 0.3, (slope, err)
 
 
