@@ -26,9 +26,12 @@ def test_eight_heavy_orbits_use_more_than_one_core():
     assert runtime.describe()["threads"] == threads
     q = np.linspace(5e-4, 1.2e-3, 8)
     integrate(FIG6A, r0=70.0, vary={"Q": q}, step=4.0, until=400.0)  # compile outside the timing
-    c0, t0 = time.process_time(), time.perf_counter()
-    res = integrate(FIG6A, r0=70.0, vary={"Q": q}, step=4.0, until=1.6e6)
-    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
-    assert (res.steps == 400_000).all()
+    ratios = []
+    for _ in range(3):  # best of three: other processes on a shared machine can steal a core
+        c0, t0 = time.process_time(), time.perf_counter()
+        res = integrate(FIG6A, r0=70.0, vary={"Q": q}, step=4.0, until=1.6e6)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+        assert (res.steps == 400_000).all()
+        ratios.append(cpu / wall)
     # CPU time counts every thread of the process: one busy thread gives cpu/wall ~ 1
-    assert cpu / wall > 1.0 + 0.5 * (min(threads, 8) - 1) / (min(threads, 8)), (cpu, wall)
+    assert max(ratios) > 1.0 + 0.5 * (min(threads, 8) - 1) / (min(threads, 8)), ratios
