@@ -61,7 +61,8 @@ def _time_kernel(n: int, steps: int, variant: tuple, threads: int) -> dict:
             "orbit_steps_per_s": done / res.wall_s, "cpu_per_wall": cpu / res.wall_s, "wall_s": res.wall_s}
 
 
-def run_bench(orbits=(2, 64, 4096), steps: int = 40000, threads: int | None = None, numpy_steps: int = 200) -> dict:
+def run_bench(orbits=(2, 64, 4096), steps: int = 40000, threads: int | None = None, numpy_steps: int = 200,
+              extended: bool = True, baseline: str | None = None) -> dict:
     all_threads = runtime.default_threads() if threads is None else int(threads)
     rows = []
     for t in sorted({1, all_threads}):
@@ -81,9 +82,38 @@ def run_bench(orbits=(2, 64, 4096), steps: int = 40000, threads: int | None = No
         r["cost_vs_literal"] = plain["orbit_steps_per_s"] / r["orbit_steps_per_s"]
     import taichi
 
+    extra = {}
+    if extended:
+        runtime.ensure("cpu", all_threads)
+        extra["accuracy"] = accuracy_table(threads=all_threads)
+        extra["fli_cost"] = fli_cost_table(threads=all_threads)
+        extra["scan_efficiency"] = scan_efficiency(threads=all_threads)
+    if baseline:
+        extra["c_baseline"] = c_baseline(baseline)
+        lit1 = single[("literal", 64)]
+        fus1 = single[("fused", 64)]
+        c_lit = extra["c_baseline"]["literal_s4_orbit_steps_per_s"]
+        extra["c_ratio"] = {"literal": lit1 / c_lit, "fused": fus1 / c_lit}
+    try:
+        import numba  # noqa: F401
+
+        extra["numba"] = "installed but no numba variant is implemented"
+    except ImportError:
+        extra["numba"] = "not installed"
     return {"version": __version__, "taichi": ".".join(map(str, taichi.__version__)), "numpy": np.__version__,
             "machine": _machine(), "scheme": "S4", "sigma": SIGMA, "kernels": rows,
-            "numpy_reference": {"orbits": 64, "steps": numpy_steps, "orbit_steps_per_s": np_rate}}
+            "numpy_reference": {"orbits": 64, "steps": numpy_steps, "orbit_steps_per_s": np_rate}, **extra}
+
+
+def c_baseline(script: str) -> dict:
+    """Run the single-thread C baseline script (e.g. ../shared/bench/run.sh) and parse its JSON line."""
+    import json
+    import subprocess
+
+    out = subprocess.run(["sh", script], capture_output=True, text=True, timeout=600)
+    if out.returncode != 0:
+        raise RuntimeError(f"{script} failed: {out.stderr.strip()[:200]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def format_table(result: dict) -> str:
@@ -98,4 +128,96 @@ def format_table(result: dict) -> str:
     npr = result["numpy_reference"]
     lines.append(f"{'numpy reference':16} {1:7d} {npr['orbits']:7d} {npr['steps']:8d} {npr['orbit_steps_per_s']:14.4e}")
     lines.append("scaling = rate / (threads x one-thread rate); cost = time per orbit-step / literal's")
+    if "c_baseline" in result:
+        c = result["c_baseline"]
+        lines += ["", f"C baseline (one thread): literal {c['literal_s4_orbit_steps_per_s']:.4e}, fused "
+                      f"{c['fused_s4_orbit_steps_per_s']:.4e} orbit-steps/s; kernel per thread / C literal: "
+                      f"literal {result['c_ratio']['literal']:.2f}x, fused {result['c_ratio']['fused']:.2f}x"]
+    if "accuracy" in result:
+        lines += ["", "accuracy vs cost: Fig. 1's orbits r0 = 15 and 50 to w = 1e6",
+                  f"{'scheme':12} {'step':>5} {'steps':>8} {'max dJ r0=15':>13} {'max dJ r0=50':>13} {'wall s':>7}"]
+        for r in result["accuracy"]:
+            lines.append(f"{r['scheme']:12} {r['step']:5g} {r['steps']:8d} {r['max_dJ_r15']:13.3e} "
+                         f"{r['max_dJ_r50']:13.3e} {r['wall_s']:7.3f}")
+    if "fli_cost" in result:
+        f = result["fli_cost"]
+        lines += ["", f"FLI classification of {f['spec']} ({f['orbits']} orbits) against S4, step 4",
+                  f"{'scheme':12} {'step':>5} {'wall s':>7} {'chaotic':>8} {'differ':>7}"]
+        for r in f["rows"]:
+            lines.append(f"{r['scheme']:12} {r['step']:5g} {r['wall_s']:7.2f} {r['chaotic']:8d} {r['differ']:7d}")
+        b = f["cheapest"]
+        lines.append(f"cheapest agreeing with S4, step 4: {b['scheme']}, step {b['step']:g} ({b['wall_s']:.2f} s)")
+    if "scan_efficiency" in result:
+        e = result["scan_efficiency"]
+        lines += ["", f"end-to-end scan {e['spec']}: {e['orbits']} orbits, {e['wall_s']:.1f} s wall, "
+                      f"{100 * e['kernel_share']:.1f}% in kernels"]
+    lines.append(f"numba: {result.get('numba', 'not installed')}")
     return "\n".join(lines)
+
+
+#: steps tried per scheme in the accuracy-vs-cost table
+ACCURACY_STEPS = {"S2": (1.0, 2.0, 4.0), "S4": (1.0, 2.0, 4.0, 8.0), "S4-Suzuki": (2.0, 4.0, 8.0),
+                  "S6-Yoshida": (4.0, 8.0, 16.0), "S6-KahanLi": (4.0, 8.0, 16.0), "S8-KahanLi": (8.0, 16.0)}
+#: (scheme, step) candidates for the FLI classification of the fig06a quick scan
+FLI_CANDIDATES = (("S4", 4.0), ("S4", 8.0), ("S2", 2.0), ("S2", 4.0), ("S4-Suzuki", 8.0), ("S6-Yoshida", 8.0),
+                  ("S6-KahanLi", 8.0), ("S6-KahanLi", 16.0), ("S8-KahanLi", 16.0))
+
+
+def accuracy_table(until: float = 1e6, threads: int | None = None) -> list[dict]:
+    """max |H + 1/2| to w = until and wall time, per scheme and step, on Fig. 1's two orbits."""
+    from .schemes import SCHEMES
+
+    fig1 = Params()
+    state, status = physics.initial_states(np.tile(fig1.as_row(), (2, 1)), [15.0, 50.0])
+    rows = []
+    for name in SCHEMES:
+        for step in ACCURACY_STEPS.get(name, (4.0,)):
+            n = int(round(until / step))
+            propagate(state, fig1.as_row(), step, 10, scheme=name, threads=threads)  # compile
+            res = propagate(state, fig1.as_row(), step, n, scheme=name, threads=threads, status=status)
+            rows.append({"scheme": name, "step": step, "steps": n, "max_dJ_r15": float(res.max_dJ[0]),
+                         "max_dJ_r50": float(res.max_dJ[1]), "status": res.status_labels, "wall_s": res.wall_s})
+    return rows
+
+
+def fli_cost_table(threads: int | None = None) -> dict:
+    """The fig06a quick scan's classification with each candidate (scheme, step), against
+    S4 at sigma = 4: agreement, wall time, and the cheapest candidate that agrees everywhere."""
+    import dataclasses
+
+    from .indicators import classify
+    from .scan import compute_tile
+    from .spec import find_spec, load_spec
+
+    spec = load_spec(find_spec("fig06a"), "quick")
+    orbits = np.arange(spec.n_orbits)
+    rows, base = [], None
+    for scheme, step in FLI_CANDIDATES:
+        s = dataclasses.replace(spec, scheme=scheme, step=step)
+        compute_tile(dataclasses.replace(s, until=10 * step), orbits[:2], threads=threads)  # compile
+        t0 = time.perf_counter()
+        out = compute_tile(s, orbits, threads=threads)
+        wall = time.perf_counter() - t0
+        cls = classify(out["fli"], spec.threshold)
+        if base is None:
+            base = cls
+        rows.append({"scheme": scheme, "step": step, "wall_s": wall, "differ": int(np.sum(cls != base)),
+                     "chaotic": int(np.sum(cls == "chaotic"))})
+    agreeing = [r for r in rows if r["differ"] == 0]
+    best = min(agreeing, key=lambda r: r["wall_s"])
+    return {"spec": "fig06a --preset quick", "orbits": int(spec.n_orbits), "rows": rows, "cheapest": best}
+
+
+def scan_efficiency(spec_name: str = "fig06a", preset: str = "full", threads: int | None = None) -> dict:
+    """An end-to-end scan (spec, preset) into a temporary folder: the share of its wall time
+    spent in the kernels."""
+    import tempfile
+
+    from .scan import run_scan
+    from .spec import find_spec, load_spec
+
+    spec = load_spec(find_spec(spec_name), preset)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = run_scan(spec, tmp, threads=threads, show_progress=False)
+    return {"spec": f"{spec_name} --preset {preset}", "orbits": out.orbits, "wall_s": out.wall_s,
+            "kernel_s": out.kernel_s, "kernel_share": out.kernel_s / out.wall_s}

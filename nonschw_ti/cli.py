@@ -279,7 +279,8 @@ def cmd_compare(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import format_table, run_bench
 
-    result = run_bench(orbits=args.orbits, steps=args.steps, threads=args.threads, numpy_steps=args.numpy_steps)
+    result = run_bench(orbits=args.orbits, steps=args.steps, threads=args.threads, numpy_steps=args.numpy_steps,
+                       extended=not args.quick, baseline=args.baseline)
     print(json.dumps(result) if args.json else format_table(result))
     return 0
 
@@ -386,6 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=40000, help="S4 steps per orbit of the 64-orbit batch; other batches do the same orbit-steps")
     p.add_argument("--threads", type=int, default=None, help="the 'all threads' count (default: all cores)")
     p.add_argument("--numpy-steps", type=int, default=200, help="steps of the NumPy reference (default 200)")
+    p.add_argument("--quick", action="store_true", help="kernel rates only (skip the accuracy, FLI-cost and scan tables)")
+    p.add_argument("--baseline", metavar="SCRIPT", default=None,
+                   help="also run a C baseline script printing one JSON line (e.g. ../shared/bench/run.sh)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_bench)
     return parser

@@ -47,12 +47,13 @@ class ScanOutcome:
     tiles_recovered: int
     interrupted: bool
     complete: bool
+    kernel_s: float = 0.0
 
     def as_json(self) -> dict:
         return {"mcap": str(self.mcap), "orbits": self.orbits, "status_counts": self.status_counts,
                 "transitions": self.transitions, "wall_s": round(self.wall_s, 3),
                 "tiles_run": self.tiles_run, "tiles_recovered": self.tiles_recovered,
-                "interrupted": self.interrupted, "complete": self.complete}
+                "interrupted": self.interrupted, "complete": self.complete, "kernel_s": round(self.kernel_s, 3)}
 
 
 def steps_for(spec: ScanSpec, step: float) -> int:
@@ -86,7 +87,7 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
            "fli": np.full(n, np.nan), "lyapunov": np.full(n, np.nan), "megno": np.full(n, np.nan),
            "status": status.astype(np.int32), "steps": np.zeros(n, np.int64), "w": np.zeros(n),
            "tau": np.full(n, np.nan), "max_dj": np.full(n, np.nan), "final_dj": np.full(n, np.nan),
-           "crossings": np.zeros(n, np.int64), "sections": None, "samples": None}
+           "crossings": np.zeros(n, np.int64), "sections": None, "samples": None, "kernel_s": 0.0}
     groups = [(np.arange(n), spec.scheme, spec.step)]
     if spec.kind == "orbit":
         groups = [(np.flatnonzero(member == j), v.scheme, v.step) for j, v in enumerate(spec.variants)]
@@ -99,6 +100,7 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
                         indicator=spec.method if spec.kind == "fli" else None, d0=spec.d0,
                         section=Section(capacity=spec.capacity) if spec.kind == "section" else None,
                         samples=spec.samples, status=status[idx], arch=arch, threads=threads, progress=progress)
+        out["kernel_s"] += res.wall_s
         out["status"][idx] = res.status
         out["steps"][idx] = res.steps
         out["w"][idx] = res.w
@@ -304,6 +306,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
         bar = tqdm(total=n, initial=done_orbits, unit="orbit", desc=spec.name, disable=not show_progress or None,
                    dynamic_ncols=True, smoothing=0.1)
         tiles_run = 0
+        kernel_s = 0.0
         try:
             for t in todo:
                 if interrupted["flag"]:
@@ -321,7 +324,8 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                     journal.write(topic, msg, t + 1)
                 journal.write("/scan/timing", storage.new_message(
                     "TileTiming", tile=t, orbits=orbits.size, wall_s=time.perf_counter() - t0,
-                    finished=metadata.utc_now()), t + 1)
+                    finished=metadata.utc_now(), kernel_s=result["kernel_s"], worker="local"), t + 1)
+                kernel_s += result["kernel_s"]
                 journal.commit()
                 tiles_run += 1
                 bar.n = base_n + orbits.size
@@ -344,7 +348,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
     return ScanOutcome(mcap=path, orbits=n, status_counts=status_counts(ds.status[ds.present]),
                        transitions=transitions(spec, ds.fli, ds.status), wall_s=time.perf_counter() - t_start,
                        tiles_run=tiles_run, tiles_recovered=len(done_tiles), interrupted=interrupted["flag"],
-                       complete=complete)
+                       complete=complete, kernel_s=kernel_s)
 
 
 def spec_from_meta(meta: dict) -> ScanSpec:

@@ -72,7 +72,7 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
         ("fli", "double", True), ("megno", "double", True),
     ],
     "TileTiming": [("tile", "int64", False), ("orbits", "int64", False), ("wall_s", "double", False),
-                   ("finished", "string", False)],
+                   ("finished", "string", False), ("kernel_s", "double", False), ("worker", "string", False)],
 }
 TOPICS = {"/scan/meta": "ScanMeta", "/scan/tile": "ScanTile", "/section/points": "SectionPoints",
           "/orbit/samples": "OrbitSamples", "/scan/timing": "TileTiming"}

@@ -82,7 +82,7 @@ def test_missing_cuda_is_a_clear_error():
 
 
 def test_bench_json_reports_every_variant():
-    out = run("bench", "--json", "--orbits", "2,8", "--steps", "300", "--numpy-steps", "5")
+    out = run("bench", "--json", "--quick", "--orbits", "2,8", "--steps", "300", "--numpy-steps", "5")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     combos = {(r["variant"], r["threads"], r["orbits"]) for r in data["kernels"]}
