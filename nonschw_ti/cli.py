@@ -185,8 +185,11 @@ def cmd_scan(args) -> int:
 
     spec = load_spec(find_spec(args.spec), args.preset)
     log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
+    if args.scheduler and args.workers:
+        raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
     outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
-                       threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log)
+                       threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
+                       scheduler=args.scheduler, workers=args.workers)
     result = outcome.as_json()
     if outcome.complete or outcome.interrupted:
         from .reproduce import write_products
@@ -349,8 +352,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the journal DIR/NAME.mcap (after a crash or Ctrl-C)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/NAME.mcap")
     p.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="CPU threads (default: all cores; with Dask: Taichi threads per worker, default 1)")
     p.add_argument("--tile-size", type=int, default=None, help="orbits per tile (default: about 2e7 orbit-steps)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="run the tiles on this Dask cluster (workers with one thread each)")
+    p.add_argument("--workers", type=int, default=None, help="start a local Dask cluster of N worker processes")
     p.add_argument("--no-plots", action="store_true", help="do not write DIR/NAME.png and .pdf")
     p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
     p.set_defaults(func=cmd_scan)

@@ -32,9 +32,9 @@ def versions() -> dict:
     from . import __version__
 
     try:
-        import taichi
+        from .runtime import _quiet_import
 
-        ti_version = ".".join(map(str, taichi.__version__))
+        ti_version = ".".join(map(str, _quiet_import().__version__))
     except Exception:  # pragma: no cover
         ti_version = "unknown"
     return {"package_version": __version__, "taichi_version": ti_version, "numpy_version": numpy.__version__,

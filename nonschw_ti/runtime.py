@@ -26,6 +26,7 @@ def _quiet_stdout():
 
 def _quiet_import():
     os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")  # ti.init would otherwise go online
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")
     os.environ.setdefault("TI_ENABLE_TORCH", "0")
     os.environ.setdefault("TI_ENABLE_PADDLE", "0")
     os.environ.setdefault("TI_ENABLE_PYBUF", "0")

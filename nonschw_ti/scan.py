@@ -12,6 +12,7 @@ distributed worker both call; only the process that owns the journal writes it.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -246,8 +247,15 @@ def transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray) -> list:
 
 def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool = False, arch: str = "cpu",
              threads: int | None = None, tile_size: int | None = None, show_progress: bool = True,
-             log=None) -> ScanOutcome:
-    """Run (or resume) ``spec`` into ``out_dir/NAME.mcap``; see the module docstring."""
+             log=None, scheduler: str | None = None, workers: int | None = None) -> ScanOutcome:
+    """Run (or resume) ``spec`` into ``out_dir/NAME.mcap``; see the module docstring.
+
+    With ``scheduler`` (a Dask scheduler address) or ``workers`` (start a local Dask cluster
+    of that many single-threaded workers), tiles run as Dask tasks; ``threads`` is then the
+    Taichi thread count inside each task (default 1). The journal is written here only."""
+    distributed = bool(scheduler or workers)
+    if distributed and threads is None:
+        threads = 1
     from tqdm import tqdm
 
     out_dir = pathlib.Path(out_dir)
@@ -274,7 +282,8 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
             started = metadata.utc_now()
         if tile_size < 1:
             raise ScanError(f"tile size = {tile_size} must be >= 1")
-        runtime.ensure(arch, threads)
+        if not distributed:
+            runtime.ensure(arch, threads)
         n = spec.n_orbits
         n_tiles = -(-n // tile_size)
         done_tiles = {t for t, _ in recovered}
@@ -307,29 +316,48 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                    dynamic_ncols=True, smoothing=0.1)
         tiles_run = 0
         kernel_s = 0.0
-        try:
+        finished_orbits = done_orbits
+
+        def local_tiles():
             for t in todo:
                 if interrupted["flag"]:
-                    break
+                    return
                 orbits = np.arange(t * tile_size, min(n, (t + 1) * tile_size))
-                t0 = time.perf_counter()
-                base_n = bar.n
 
-                def tile_progress(done, total, base_n=base_n, m=orbits.size):
+                def tile_progress(done, total, m=orbits.size):
                     if total:
-                        bar.n = base_n + m * min(1.0, done / total)
+                        bar.n = finished_orbits + m * min(1.0, done / total)
                         bar.refresh()
-                result = compute_tile(spec, orbits, arch=arch, threads=threads, progress=tile_progress)
-                for topic, msg in tile_messages(spec, t, result):
-                    journal.write(topic, msg, t + 1)
-                journal.write("/scan/timing", storage.new_message(
-                    "TileTiming", tile=t, orbits=orbits.size, wall_s=time.perf_counter() - t0,
-                    finished=metadata.utc_now(), kernel_s=result["kernel_s"], worker="local"), t + 1)
-                kernel_s += result["kernel_s"]
-                journal.commit()
-                tiles_run += 1
-                bar.n = base_n + orbits.size
-                bar.refresh()
+                yield t, compute_tile(spec, orbits, arch=arch, threads=threads, progress=tile_progress)
+
+        try:
+            with contextlib.ExitStack() as stack:
+                if distributed:
+                    from .distributed import dask_client, run_tiles
+
+                    client = stack.enter_context(dask_client(scheduler, workers))
+                    source = run_tiles(client, spec, todo, tile_size, arch=arch, threads=threads,
+                                       stop=lambda: interrupted["flag"])
+                else:
+                    source = local_tiles()
+                t0 = time.perf_counter()
+                for t, result in source:
+                    size = result["orbit"].size
+                    for topic, msg in tile_messages(spec, t, result):
+                        journal.write(topic, msg, t + 1)
+                    journal.write("/scan/timing", storage.new_message(
+                        "TileTiming", tile=t, orbits=size, wall_s=time.perf_counter() - t0,
+                        finished=metadata.utc_now(), kernel_s=result["kernel_s"],
+                        worker=result.get("worker", "local")), t + 1)
+                    journal.commit()
+                    t0 = time.perf_counter()
+                    kernel_s += result["kernel_s"]
+                    tiles_run += 1
+                    finished_orbits += size
+                    bar.n = finished_orbits
+                    bar.refresh()
+                    if interrupted["flag"]:
+                        break
         finally:
             bar.close()
             signal.signal(signal.SIGINT, previous)
