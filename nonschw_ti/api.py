@@ -115,7 +115,8 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
               indicator: str | None = None, d0: float = 1e-8, aux=None, section: Section | None = None,
               samples: int | None = None, escape_radius: float = 1e5, dj_stride: int = 1,
               status=None, arch: str = "cpu", threads: int | None = None,
-              progress: Callable[[int, int], None] | None = None) -> OrbitResult:
+              progress: Callable[[int, int], None] | None = None, alpha: float = 0.0,
+              until_tau=None, alpha_path: bool = False) -> OrbitResult:
     """Advance explicit states with the Taichi kernels.
 
     Args:
@@ -134,7 +135,11 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         escape_radius: r beyond which an orbit is stopped as escaped.
         dj_stride: evaluate |H + 1/2| for max_dJ every this many steps (1 = every step).
         status: (N,) initial status codes; orbits not OK are not advanced.
-        progress: called as progress(steps_done, steps_total) after every launch.
+        progress: called as progress(done, total) after every launch.
+        alpha: the Sundman-type transformation d tau = (1 + h) r^alpha dw (0: the paper's).
+        until_tau: stop each orbit once its proper time reaches this (scalar or (N,)); n_steps
+            is then a cap. The two-particle FLI stops both orbits on the reference orbit's clock.
+        alpha_path: use the alpha-flows even at alpha = 0 (for testing them against the paper's).
     """
     scheme = get_scheme(scheme) if isinstance(scheme, str) else scheme
     y = np.ascontiguousarray(np.array(state, dtype=np.float64, ndmin=2))
@@ -145,7 +150,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     s = np.ascontiguousarray(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n,)))
     if not np.all(np.isfinite(s) & (s != 0.0)):
         raise NonschwError(f"step = {s[~(np.isfinite(s) & (s != 0.0))][0]!r} must be finite and non-zero")
-    target = np.ascontiguousarray(np.broadcast_to(np.asarray(n_steps, dtype=np.int64), (n,)))
+    target = np.array(np.broadcast_to(np.asarray(n_steps, dtype=np.int64), (n,)), dtype=np.int64)  # written
     if np.any(target < 0) or np.any(target > MAX_STEPS):
         raise NonschwError(f"n_steps = {int(target.max())} out of range [0, 2^62]")
     if not (escape_radius > 2.0):
@@ -158,6 +163,18 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
                            "allowed: two-particle, tangent")
     if indicator == "two-particle" and not (np.isfinite(d0) and 0.0 < d0 < PULL_BACK_DISTANCE):
         raise NonschwError(f"d0 = {d0!r} must be in (0, {PULL_BACK_DISTANCE:g})")
+    try:
+        alpha = float(alpha)
+    except (TypeError, ValueError):
+        raise NonschwError(f"alpha = {alpha!r} is not a number") from None
+    if not (math.isfinite(alpha) and -4.0 <= alpha <= 4.0):
+        raise NonschwError(f"alpha = {alpha!r} must lie in [-4, 4]")
+    if until_tau is None:
+        tau_end = np.full(n, np.inf)
+    else:
+        tau_end = np.array(np.broadcast_to(np.asarray(until_tau, dtype=np.float64), (n,)), dtype=np.float64)
+        if not np.all(np.isfinite(tau_end) & (tau_end > 0)):
+            raise NonschwError(f"until_tau = {until_tau!r} must be finite and > 0")
     st = np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32)
     desc = runtime.ensure(arch, threads)
     from .kernels import orbit_kernel  # imports taichi: only once Taichi is initialised
@@ -185,8 +202,12 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         samples = int(samples)
         if samples < 1:
             raise NonschwError(f"samples = {samples} must be >= 1")
-        hist_stride = max(1, -(-int(target.max(initial=0)) // samples))
-        cap = int(target.max(initial=0)) // hist_stride + 2  # start, strided rows, last step
+        if until_tau is None:
+            hist_stride, hist_dtau = max(1, -(-int(target.max(initial=0)) // samples)), 0.0
+            cap = int(target.max(initial=0)) // hist_stride + 2  # start, strided rows, last step
+        else:  # a row each time tau passes a multiple of until_tau / samples
+            hist_stride, hist_dtau = 1, float(tau_end.max()) / samples
+            cap = samples + 3
         hist = np.full((n, cap, len(HISTORY_COLS)), np.nan)
         hist[:, 0, 0] = 0.0
         hist[:, 0, 1] = y[:, 4]
@@ -197,7 +218,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         hist_count = np.where(st == Status.OK, 1, 0).astype(np.int32)
         hist[st != Status.OK] = np.nan
     else:
-        hist_stride, hist = 1, np.zeros((1, 1, len(HISTORY_COLS)))
+        hist_stride, hist_dtau, hist = 1, 0.0, np.zeros((1, 1, len(HISTORY_COLS)))
         hist_count = np.zeros(1, np.int32)
     if section is not None:
         sec = np.full((n, int(section.capacity), len(POINT_COLS)), np.nan)
@@ -207,7 +228,8 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         sec, sec_count = np.zeros((1, 1, len(POINT_COLS))), np.zeros(1, np.int32)
         theta_s, direction, tol, max_iter = math.pi / 2, 1.0, 1e-12, 1
     spread = desc["arch"] == "cpu"
-    kernel = orbit_kernel(scheme, fused, indicator, section is not None, samples is not None, spread)
+    kernel = orbit_kernel(scheme, fused, indicator, section is not None, samples is not None, spread,
+                          alpha=alpha, alpha_path=alpha_path)
     work = {None: 1, "two-particle": 2, "tangent": 2}[indicator]
     t0 = time.perf_counter()
     while True:
@@ -217,10 +239,14 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
             break
         n_launch = int(min(2**31 - 1, max(1000, LAUNCH_WORK * desc["threads"] // (n_live * work))))
         kernel(y, p, s, target, steps, st, max_dj, final_dj, aux_arr, acc, float(d0), sec, sec_count,
-               theta_s, direction, tol, max_iter, hist, hist_count, hist_stride,
+               theta_s, direction, tol, max_iter, hist, hist_count, hist_stride, hist_dtau, tau_end,
                n_launch, int(dj_stride), float(escape_radius), _n_blocks(n, desc["threads"]))
         if progress is not None:
-            progress(int(steps.sum()), total)
+            if until_tau is None:
+                progress(int(steps.sum()), total)
+            else:
+                done = np.where(st == Status.OK, np.minimum(y[:, 4] / tau_end, 1.0), 1.0)
+                progress(int(1000 * done.sum()), 1000 * n)
     wall = time.perf_counter() - t0
     history = None
     if samples is not None:
@@ -288,36 +314,52 @@ def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
 
 def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=None,
               theta0=math.pi / 2, pr0=0.0, scheme: str | Scheme = "S4", step: float = 1.0,
-              until: float = 1e5, samples: int | None = None, fused: bool = False,
+              until: float | None = None, samples: int | None = None, fused: bool = False,
               indicator: str | None = None, d0: float = 1e-8, section: Section | None = None,
               escape_radius: float = 1e5, dj_stride: int = 1, arch: str = "cpu",
-              threads: int | None = None, progress=None) -> OrbitResult:
+              threads: int | None = None, progress=None, alpha: float = 0.0,
+              until_tau: float | None = None) -> OrbitResult:
     """Integrate orbits started on H = -1/2 (theta0, p_r0 given, p_theta > 0 solved for).
 
     Args:
         params: a base ``Params`` (with ``vary`` overriding any of E L Q k0..k3 r0 theta0 pr0
             per orbit, all broadcast together), or one ``Params`` per orbit.
         r0, theta0, pr0: start radius, polar angle and radial momentum (scalars or arrays).
-        step: sigma, the step in w.  until: integrate to w = ceil(until/step) * step.
+        step: sigma, the step in w.  until: integrate to w = ceil(until/step) * step (default
+            1e5), or until_tau: until each orbit's proper time reaches until_tau (exactly one).
+        alpha: d tau = (1 + h) r^alpha dw (0, the default, is the paper's transformation).
         See ``propagate`` for the other arguments.
     Orbits with an invalid deformation (status ``INVALID``) or a forbidden start
     (``FORBIDDEN``; also when the two-particle neighbour's start is forbidden) are not
     advanced; their results are NaN.
     """
+    if until is not None and until_tau is not None:
+        raise NonschwError("give either until (in w) or until_tau (in proper time), not both")
+    if until is None and until_tau is None:
+        until = 1e5
     try:
         step = float(step)
-        until = float(until)
+        until = None if until is None else float(until)
+        until_tau = None if until_tau is None else float(until_tau)
     except (TypeError, ValueError):
-        raise NonschwError(f"step = {step!r} and until = {until!r} must be numbers") from None
+        raise NonschwError(f"step = {step!r}, until = {until!r} and until_tau = {until_tau!r} must be numbers") from None
     if not (math.isfinite(step) and step != 0.0):
         raise NonschwError(f"step = {step!r} must be finite and non-zero")
-    if not (math.isfinite(until) and until >= 0.0):
+    if until is not None and not (math.isfinite(until) and until >= 0.0):
         raise NonschwError(f"until = {until!r} must be finite and >= 0")
-    n_steps = math.ceil(until / abs(step) - 1e-9)
-    if n_steps > MAX_STEPS:
-        raise NonschwError(f"until/step = {until / abs(step):g} steps is too many")
+    if until_tau is not None and not (math.isfinite(until_tau) and until_tau > 0.0):
+        raise NonschwError(f"until_tau = {until_tau!r} must be finite and > 0")
     p, r0a, th0, pr0a = _batch(params, r0, vary, theta0, pr0)
     state, status = physics.initial_states(p, r0a, theta0=th0, pr0=pr0a)
+    if until is not None:
+        n_steps = math.ceil(until / abs(step) - 1e-9)
+    else:  # a cap: d tau/dw >= min over r in [2, escape_radius] of (1 + h) r^alpha
+        g_min = physics.min_time_factor(p, float(alpha), escape_radius)
+        n_steps = np.ceil(until_tau / (abs(step) * np.maximum(g_min, 1e-300))).astype(np.float64) + 2
+        n_steps = np.minimum(n_steps, MAX_STEPS).astype(np.int64)
+    if np.any(np.asarray(n_steps) > MAX_STEPS):
+        raise NonschwError(f"until/step = {until / abs(step):g} steps is too many")
     return propagate(state, p, step, n_steps, scheme=scheme, fused=fused, indicator=indicator, d0=d0,
                      section=section, samples=samples, escape_radius=escape_radius, dj_stride=dj_stride,
-                     status=status, arch=arch, threads=threads, progress=progress)
+                     status=status, arch=arch, threads=threads, progress=progress, alpha=alpha,
+                     until_tau=until_tau)

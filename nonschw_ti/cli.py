@@ -32,7 +32,12 @@ def _add_integrator(p: argparse.ArgumentParser, *, step: float, until: float) ->
     g = p.add_argument_group("integrator")
     g.add_argument("--scheme", default="S4", help=f"composition scheme: {', '.join(SCHEMES)} (default S4)")
     g.add_argument("--step", type=float, default=step, help=f"step sigma in w (default {step:g})")
-    g.add_argument("--until", type=float, default=until, help=f"integrate to this w (default {until:g})")
+    g.add_argument("--until", type=float, default=None, help=f"integrate to this w (default {until:g})")
+    g.add_argument("--until-tau", type=float, default=None,
+                   help="instead: integrate until the proper time reaches this (natural for --alpha != 0)")
+    g.add_argument("--alpha", type=float, default=0.0,
+                   help="Sundman-type transformation d tau = (1+h) r^alpha dw (default 0: the paper's)")
+    g.set_defaults(default_until=until)
     g.add_argument("--fused", action="store_true", help="fuse D..G into one flow (faster, same map to rounding)")
     g.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
     g.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
@@ -40,6 +45,15 @@ def _add_integrator(p: argparse.ArgumentParser, *, step: float, until: float) ->
 
 def _params_from(args) -> Params:
     return Params(**{name: getattr(args, name) for name in PARAM_NAMES})
+
+
+def _span(args) -> dict:
+    """until / until_tau for the API: exactly one (the command's default until if neither)."""
+    if args.until is not None and args.until_tau is not None:
+        raise NonschwError("give either --until (in w) or --until-tau (in proper time), not both")
+    if args.until_tau is not None:
+        return {"until_tau": args.until_tau, "alpha": args.alpha}
+    return {"until": args.default_until if args.until is None else args.until, "alpha": args.alpha}
 
 
 def _progress_bar(total_hint: str):
@@ -63,9 +77,9 @@ def cmd_orbit(args) -> int:
     bar, update = _progress_bar("orbit")
     try:
         res = integrate(params, r0=args.r0, theta0=args.theta0, pr0=args.pr0, scheme=args.scheme,
-                        step=args.step, until=args.until, samples=args.samples, fused=args.fused,
+                        step=args.step, samples=args.samples, fused=args.fused,
                         escape_radius=args.escape_radius, arch=args.arch, threads=args.threads,
-                        progress=update)
+                        progress=update, **_span(args))
     finally:
         bar.close()
     out = res.summary(0)
@@ -103,10 +117,11 @@ def cmd_fli(args) -> int:
     _require_start(params, args, args.r0)
     bar, update = _progress_bar("fli")
     try:
-        res = fast_lyapunov_indicator(params, args.r0, method=args.method, d0=args.d0, until=args.until,
+        span = _span(args)
+        res = fast_lyapunov_indicator(params, args.r0, method=args.method, d0=args.d0, until=span.pop("until", None),
                                       step=args.step, scheme=args.scheme, theta0=args.theta0, pr0=args.pr0,
                                       samples=args.samples, fused=args.fused, arch=args.arch,
-                                      threads=args.threads, progress=update)
+                                      threads=args.threads, progress=update, **span)
     finally:
         bar.close()
     if res.status[0] == Status.FORBIDDEN:
@@ -128,7 +143,8 @@ def cmd_fli(args) -> int:
         print(json.dumps(out))
         return 0
     verdict = classify(res.fli, args.threshold)[0]
-    print(f"FLI ({args.method}, {res.scheme}, step {args.step:g}) of r0 = {args.r0:g} at w = {res.w[0]:g}")
+    print(f"FLI ({args.method}, {res.scheme}, step {args.step:g}, alpha {args.alpha:g}) of r0 = {args.r0:g} "
+          f"at w = {res.w[0]:g}, tau = {res.state[0, 4]:.6g}")
     print(f"  FLI      {out['fli'] if out['fli'] is None else format(out['fli'], '.4f')}  -> {verdict} "
           f"(threshold {args.threshold:g})")
     print(f"  lambda   {res.lyapunov[0]:.4e} per unit w")
@@ -148,9 +164,10 @@ def cmd_section(args) -> int:
     sec = Section(capacity=args.capacity, direction=-1 if args.downward else 1)
     bar, update = _progress_bar("section")
     try:
-        res = poincare_section(params, args.r0, section=sec, until=args.until, step=args.step,
+        span = _span(args)
+        res = poincare_section(params, args.r0, section=sec, until=span.pop("until", None), step=args.step,
                                scheme=args.scheme, theta0=args.theta0, pr0=args.pr0, fused=args.fused,
-                               arch=args.arch, threads=args.threads, progress=update)
+                               arch=args.arch, threads=args.threads, progress=update, **span)
     finally:
         bar.close()
     pts = res.section
@@ -169,7 +186,7 @@ def cmd_section(args) -> int:
         print(json.dumps({"orbits": orbits, "steps": [int(s) for s in res.steps], "wall_s": res.wall_s}))
         return 0
     print(f"Poincare section theta = pi/2, {'downward' if args.downward else 'upward'} "
-          f"({res.scheme}, step {args.step:g}, to w = {args.until:g})")
+          f"({res.scheme}, step {args.step:g}, alpha {args.alpha:g})")
     print(f"  {'r0':>10} {'status':>10} {'points':>8} {'overflow':>9}")
     for row in orbits:
         print(f"  {row['r0']:10g} {row['status']:>10} {row['n_points']:8d} {row['overflow']:9d}")
@@ -184,6 +201,12 @@ def cmd_scan(args) -> int:
     from .spec import find_spec, load_spec
 
     spec = load_spec(find_spec(args.spec), args.preset)
+    if args.alpha is not None:
+        import dataclasses as _dc
+
+        if not -4.0 <= args.alpha <= 4.0:
+            raise NonschwError(f"--alpha {args.alpha!r} must lie in [-4, 4]")
+        spec = _dc.replace(spec, alpha=float(args.alpha))
     log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
     if args.scheduler and args.workers:
         raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
@@ -358,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run the tiles on this Dask cluster (workers with one thread each)")
     p.add_argument("--workers", type=int, default=None, help="start a local Dask cluster of N worker processes")
+    p.add_argument("--alpha", type=float, default=None,
+                   help="override the spec's integrator.alpha (d tau = (1+h) r^alpha dw)")
     p.add_argument("--no-plots", action="store_true", help="do not write DIR/NAME.png and .pdf")
     p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
     p.set_defaults(func=cmd_scan)

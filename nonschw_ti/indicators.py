@@ -33,17 +33,18 @@ METHODS = ("two-particle", "tangent")
 
 
 def fast_lyapunov_indicator(params: Params, r0, *, method: str = "two-particle", d0: float = 1e-8,
-                            until: float = 2e6, step: float = 4.0, scheme: str = "S4", **kwargs) -> OrbitResult:
+                            until: float | None = 2e6, step: float = 4.0, scheme: str = "S4", **kwargs) -> OrbitResult:
     """FLI, lambda (and MEGNO for ``method="tangent"``) of the orbits started at ``r0``.
 
     Defaults are the paper's: S4, sigma = 4, w = 2e6, d0 = 1e-8. Other keyword arguments go to
-    ``integrate`` (vary, theta0, pr0, samples, fused, section, arch, threads, progress, ...).
+    ``integrate`` (vary, theta0, pr0, samples, fused, section, alpha, until_tau, arch, threads, ...);
+    with ``until_tau`` pass ``until=None``.
     Indicators of orbits whose status is not ok are NaN.
     """
     return integrate(params, r0, indicator=method, d0=d0, until=until, step=step, scheme=scheme, **kwargs)
 
 
-def poincare_section(params: Params, r0, *, section: Section = Section(), until: float = 1e6,
+def poincare_section(params: Params, r0, *, section: Section = Section(), until: float | None = 1e6,
                      step: float = 4.0, scheme: str = "S4", **kwargs) -> OrbitResult:
     """Refined crossings of ``section`` (default theta = pi/2 upwards) for orbits started at r0.
 

@@ -87,15 +87,27 @@ def distance4(a: ti.template(), b: ti.template()) -> ti.f64:
 
 
 def orbit_kernel(scheme: Scheme, fused: bool, indicator=None, section: bool = False,
-                 history: bool = False, spread: bool = True):
-    """The batch kernel for this combination of options (compiled on first use, cached)."""
+                 history: bool = False, spread: bool = True, alpha: float = 0.0, alpha_path: bool = False):
+    """The batch kernel for this combination of options (compiled on first use, cached).
+
+    ``alpha`` != 0 (or ``alpha_path``) uses the Sundman-type flows of ``nonschw_ti.sundman``
+    with d tau = (1 + h) r^alpha dw; alpha = 0 without ``alpha_path`` is the paper's scheme."""
     if indicator not in INDICATORS:
         raise ValueError(f"indicator {indicator!r} not in {INDICATORS}")
-    key = (scheme.name, scheme.stages, bool(fused), indicator, bool(section), bool(history), bool(spread))
+    alpha = float(alpha)
+    generic = bool(alpha_path) or alpha != 0.0
+    key = (scheme.name, scheme.stages, bool(fused), indicator, bool(section), bool(history), bool(spread),
+           alpha, generic)
     if key in _cache:
         return _cache[key]
-    step = make_step(scheme.stages, fused)
-    step_tan = make_step_tan(scheme.stages, fused)
+    if generic:
+        from .sundman import make_step_alpha
+
+        step = make_step_alpha(scheme.stages, fused, alpha, tangent=False)
+        step_tan = make_step_alpha(scheme.stages, fused, alpha, tangent=True)
+    else:
+        step = make_step(scheme.stages, fused)
+        step_tan = make_step_tan(scheme.stages, fused)
     two_particle = indicator == "two-particle"
     tangent = indicator == "tangent"
     has_indicator = indicator is not None
@@ -137,8 +149,8 @@ def orbit_kernel(scheme: Scheme, fused: bool, indicator=None, section: bool = Fa
     def advance(state: f64nd2, params: f64nd2, sigma: f64nd1, target: i64nd1, steps: i64nd1,
                 status: i32nd1, max_dj: f64nd1, final_dj: f64nd1, aux: f64nd2, acc: f64nd2, d0: ti.f64,
                 sec: f64nd3, sec_count: i32nd1, theta_s: ti.f64, direction: ti.f64, sec_tol: ti.f64,
-                sec_iter: ti.i32, hist: f64nd3, hist_count: i32nd1, hist_stride: ti.i64,
-                n_launch: ti.i32, dj_stride: ti.i32, escape_radius: ti.f64, n_blocks: ti.i32):
+                sec_iter: ti.i32, hist: f64nd3, hist_count: i32nd1, hist_stride: ti.i64, hist_dtau: ti.f64,
+                tau_end: f64nd1, n_launch: ti.i32, dj_stride: ti.i32, escape_radius: ti.f64, n_blocks: ti.i32):
         n = state.shape[0]
         n_iter = n
         if ti.static(spread):
@@ -190,11 +202,15 @@ def orbit_kernel(scheme: Scheme, fused: bool, indicator=None, section: bool = Fa
                             if code == 0:
                                 code = classify(yn, bn, escape_radius)
                         k_new = k + 1
+                        reached = y[4] >= tau_end[i]  # the reference orbit's proper time ends the run
                         record = False
                         if ti.static(history):
-                            record = k_new % hist_stride == 0 or k_new == target[i]
+                            if hist_dtau > 0.0:
+                                record = y[4] >= ti.cast(hist_count[i], ti.f64) * hist_dtau or reached
+                            else:
+                                record = k_new % hist_stride == 0 or k_new == target[i]
                         dj = -1.0
-                        if code == 0 and (record or (t + 1) % dj_stride == 0 or t + 1 == todo):
+                        if code == 0 and (record or reached or (t + 1) % dj_stride == 0 or t + 1 == todo):
                             dj = ti.abs(hamiltonian(y, p) + 0.5)
                             if not (dj < ti.math.inf):
                                 code = 5
@@ -260,6 +276,9 @@ def orbit_kernel(scheme: Scheme, fused: bool, indicator=None, section: bool = Fa
                                         hist[i, m, 8] = sum_y / ti.cast(k_new, ti.f64)
                                     hist_count[i] = m + 1
                         k = k_new
+                        if reached:
+                            target[i] = k
+                            break
                     for c in ti.static(range(5)):
                         state[i, c] = y[c]
                     if ti.static(has_indicator):
@@ -341,6 +360,59 @@ def probe_kernel(name: str, scheme: Scheme | None = None, fused: bool = False):
                     flow_DG(y, p, s)
                 else:
                     step(y, p, s)
+            for c in ti.static(range(5)):
+                state[i, c] = y[c]
+            for c in ti.static(range(4)):
+                vec[i, c] = v[c]
+
+    _cache[key] = probe
+    return probe
+
+
+def alpha_probe_kernel(name: str, alpha: float):
+    """Like ``probe_kernel`` for the alpha-flows of ``nonschw_ti.sundman`` (A, B, C, D..G, DG)."""
+    key = ("alpha-probe", name, float(alpha))
+    if key in _cache:
+        return _cache[key]
+    from .sundman import make_flows
+
+    kick, flow_B, flow_C, single, fused_dg = make_flows(alpha)
+    index = {"D": 0, "E": 1, "F": 2, "G": 3}
+
+    @ti.kernel
+    def probe(state: f64nd2, vec: f64nd2, params: f64nd2, s: ti.f64, with_tangent: ti.i32):
+        for i in range(state.shape[0]):
+            y = vec5(0.0)
+            for c in ti.static(range(5)):
+                y[c] = state[i, c]
+            v = vec4(0.0)
+            for c in ti.static(range(4)):
+                v[c] = vec[i, c]
+            p = vec7(0.0)
+            for c in ti.static(range(7)):
+                p[c] = params[i, c]
+            if with_tangent:
+                if ti.static(name == "A"):
+                    kick(y, v, p, s, True)
+                elif ti.static(name == "B"):
+                    flow_B(y, v, s, True)
+                elif ti.static(name == "C"):
+                    flow_C(y, v, s, True)
+                elif ti.static(name == "DG"):
+                    fused_dg(y, v, p, s, True)
+                else:
+                    single[index[name]](y, v, p, s, True)
+            else:
+                if ti.static(name == "A"):
+                    kick(y, v, p, s, False)
+                elif ti.static(name == "B"):
+                    flow_B(y, v, s, False)
+                elif ti.static(name == "C"):
+                    flow_C(y, v, s, False)
+                elif ti.static(name == "DG"):
+                    fused_dg(y, v, p, s, False)
+                else:
+                    single[index[name]](y, v, p, s, False)
             for c in ti.static(range(5)):
                 state[i, c] = y[c]
             for c in ti.static(range(4)):

@@ -272,3 +272,18 @@ def tangent_start(state, params):
         proj = v - (grad[:, 0] / gnorm2)[:, None] * grad
     v = np.where(along[:, None], v, proj)
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def min_time_factor(params, alpha: float, r_max: float, n_grid: int = 512) -> np.ndarray:
+    """A lower bound of d tau/dw = (1 + h(r)) r^alpha over r in [2, r_max], per orbit (N,):
+    min(1 + h) on a log grid (less 1 %) times min(r^alpha) at an end of the interval."""
+    params = np.atleast_2d(np.asarray(params, dtype=np.float64))
+    r = np.geomspace(HORIZON, r_max, n_grid)
+    keys, inverse = np.unique(params[:, 3:7], axis=0, return_inverse=True)
+    g_min = np.empty(keys.shape[0])
+    for start in range(0, keys.shape[0], 2048):
+        k = keys[start:start + 2048]
+        g = 1.0 + h(r[None, :], k[:, 0:1], k[:, 1:2], k[:, 2:3], k[:, 3:4])
+        g_min[start:start + 2048] = 0.99 * g.min(axis=1)
+    ra = min(HORIZON**alpha, r_max**alpha)
+    return g_min[np.asarray(inverse).ravel()] * ra

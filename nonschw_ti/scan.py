@@ -57,8 +57,15 @@ class ScanOutcome:
                 "interrupted": self.interrupted, "complete": self.complete, "kernel_s": round(self.kernel_s, 3)}
 
 
-def steps_for(spec: ScanSpec, step: float) -> int:
-    return math.ceil(spec.until / abs(step) - 1e-9)
+def steps_for(spec: ScanSpec, step: float, params=None) -> int | np.ndarray:
+    """Steps per orbit: until/step, or with until_tau the cap until_tau / (step min g_alpha)
+    (an upper bound; each orbit stops when its proper time reaches until_tau)."""
+    if spec.until is not None:
+        return math.ceil(spec.until / abs(step) - 1e-9)
+    if params is None:
+        return math.ceil(spec.until_tau / abs(step))  # a size estimate for tiling
+    g_min = physics.min_time_factor(params, spec.alpha, 1e5)
+    return (np.ceil(spec.until_tau / (abs(step) * np.maximum(g_min, 1e-300))) + 2).astype(np.int64)
 
 
 def default_tile_size(spec: ScanSpec, threads: int) -> int:
@@ -97,10 +104,11 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
     for idx, scheme, step in groups:
         if idx.size == 0:
             continue
-        res = propagate(state[idx], params[idx], step, steps_for(spec, step), scheme=scheme, fused=spec.fused,
-                        indicator=spec.method if spec.kind == "fli" else None, d0=spec.d0,
+        res = propagate(state[idx], params[idx], step, steps_for(spec, step, params[idx]), scheme=scheme,
+                        fused=spec.fused, indicator=spec.method if spec.kind == "fli" else None, d0=spec.d0,
                         section=Section(capacity=spec.capacity) if spec.kind == "section" else None,
-                        samples=spec.samples, status=status[idx], arch=arch, threads=threads, progress=progress)
+                        samples=spec.samples, status=status[idx], arch=arch, threads=threads, progress=progress,
+                        alpha=spec.alpha, until_tau=spec.until_tau)
         out["kernel_s"] += res.wall_s
         out["status"][idx] = res.status
         out["steps"][idx] = res.steps

@@ -2,7 +2,7 @@
 
     name = "fig06a"                  description = "..."
     [params]      E L Q k0 k1 k2 k3 r0 pr0     (the base point; every key may be scanned)
-    [integrator]  scheme step until fused variants=[{scheme, step}, ...] (kind "orbit" only)
+    [integrator]  scheme step until | until_tau, alpha, fused, variants=[{scheme, step}, ...] (kind "orbit")
     [indicator]   kind = "fli" | "section" | "orbit", method, d0, threshold, samples
     [[axes]]      name (one of E L Q k0 k1 k2 k3 r0 pr0), start stop num | values
     [section]     r0 = [...] (the orbits of every panel) or [[...], ...] (one list per panel), capacity
@@ -35,11 +35,11 @@ AXIS_NAMES = PARAM_NAMES + ("r0", "pr0")
 KINDS = ("fli", "section", "orbit")
 METHODS = ("two-particle", "tangent")
 TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "presets")
-INTEGRATOR_KEYS = ("scheme", "step", "until", "fused", "variants")
+INTEGRATOR_KEYS = ("scheme", "step", "until", "until_tau", "alpha", "fused", "variants")
 INDICATOR_KEYS = ("kind", "method", "d0", "threshold", "samples")
 AXIS_KEYS = ("name", "start", "stop", "num", "values")
 SECTION_KEYS = ("r0", "capacity")
-PRESET_KEYS = ("until", "step", "scheme", "samples", "capacity", "r0", "num")
+PRESET_KEYS = ("until", "until_tau", "step", "scheme", "samples", "capacity", "r0", "num")
 VARIANT_KEYS = ("scheme", "step")
 
 
@@ -86,6 +86,8 @@ class ScanSpec:
     preset: str | None
     presets: tuple[str, ...]
     source: str
+    alpha: float = 0.0
+    until_tau: float | None = None
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -112,10 +114,13 @@ class ScanSpec:
 
     def resolved(self) -> dict:
         """Everything that determines the results, as plain JSON-able data."""
+        integrator = {"scheme": self.scheme, "step": self.step, "until": self.until, "fused": self.fused,
+                      "variants": [dataclasses.asdict(v) for v in self.variants]}
+        if self.alpha != 0.0 or self.until_tau is not None:  # (absent keys keep older digests valid)
+            integrator.update(alpha=self.alpha, until_tau=self.until_tau)
         return {
             "name": self.name, "description": self.description, "params": self.params,
-            "integrator": {"scheme": self.scheme, "step": self.step, "until": self.until, "fused": self.fused,
-                           "variants": [dataclasses.asdict(v) for v in self.variants]},
+            "integrator": integrator,
             "indicator": {"kind": self.kind, "method": self.method, "d0": self.d0,
                           "threshold": self.threshold, "samples": self.samples},
             "axes": [{"name": a.name, "values": list(a.values)} for a in self.axes],
@@ -288,8 +293,16 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None) -> ScanSpec:
     _check_keys(path, "integrator", integ, INTEGRATOR_KEYS)
     scheme = _scheme(path, "integrator.scheme", over.get("scheme", integ.get("scheme", "S4")))
     step = _number(path, "integrator.step", over.get("step", integ.get("step", 4.0)), nonzero=True)
-    until = _number(path, "integrator.until", over.get("until", integ.get("until")), positive=True) \
-        if ("until" in integ or "until" in over) else _fail(path, "integrator.until is missing")
+    has_w = "until" in integ or "until" in over
+    has_tau = "until_tau" in integ or "until_tau" in over
+    if has_w == has_tau:
+        _fail(path, "integrator needs exactly one of until (in w) and until_tau (in proper time)")
+    until = _number(path, "integrator.until", over.get("until", integ.get("until")), positive=True) if has_w else None
+    until_tau = (_number(path, "integrator.until_tau", over.get("until_tau", integ.get("until_tau")), positive=True)
+                 if has_tau else None)
+    alpha = _number(path, "integrator.alpha", integ.get("alpha", 0.0))
+    if not -4.0 <= alpha <= 4.0:
+        _fail(path, f"integrator.alpha = {alpha!r} must lie in [-4, 4]")
     fused = integ.get("fused", False)
     if not isinstance(fused, bool):
         _fail(path, f"integrator.fused = {fused!r} must be true or false")
@@ -368,7 +381,8 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None) -> ScanSpec:
     return ScanSpec(name=name, description=description, params=resolved_params, scheme=scheme, step=step,
                     until=until, fused=fused, variants=variants, kind=kind, method=method, d0=d0,
                     threshold=threshold, samples=samples, axes=axes, section_r0=section_r0,
-                    capacity=capacity, preset=preset, presets=tuple(presets), source=text)
+                    capacity=capacity, preset=preset, presets=tuple(presets), source=text, alpha=alpha,
+                    until_tau=until_tau)
 
 
 def load_spec(path, preset: str | None = None) -> ScanSpec:

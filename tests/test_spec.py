@@ -123,3 +123,27 @@ def test_section_spec_orbit_table():
     assert list(r0) == [20, 40, 21, 41, 22, 42]
     with pytest.raises(SpecError, match="gives 2 lists of orbits for 3 panels"):
         parse_spec(text.replace("r0 = [20.0, 40.0]", "r0 = [[20.0], [21.0]]"))
+
+
+def test_alpha_and_until_tau():
+    text = GOOD.replace("until = 2e6", "until_tau = 2e6\nalpha = 1.5")
+    spec = parse_spec(text)
+    assert spec.until is None and spec.until_tau == 2e6 and spec.alpha == 1.5
+    assert spec.digest() != parse_spec(GOOD).digest()
+    assert parse_spec(GOOD).resolved()["integrator"].keys() == {"scheme", "step", "until", "fused", "variants"}
+    with pytest.raises(SpecError, match="exactly one of until"):
+        parse_spec(GOOD.replace("until = 2e6", "until = 2e6\nuntil_tau = 1e6"))
+    with pytest.raises(SpecError, match="exactly one of until"):
+        parse_spec(GOOD.replace("until = 2e6", "").replace("until = 2e5", ""))
+    with pytest.raises(SpecError, match="alpha = 9.0 must lie in"):
+        parse_spec(GOOD.replace("until = 2e6", "until = 2e6\nalpha = 9"))
+
+
+def test_dense_maps_use_alpha_three_halves_and_proper_time():
+    for name in ("map_Q_k0", "map_k1_k2", "map_r0_pr0"):
+        spec = load_spec(shipped_specs_dir() / f"{name}.toml", "full")
+        assert spec.alpha == 1.5 and spec.until_tau == 2e6 and spec.until is None
+        assert "alpha = 3/2" in spec.description
+    for path in SPECS:
+        if path.stem.startswith("fig"):
+            assert load_spec(path).alpha == 0.0 and load_spec(path).until_tau is None
