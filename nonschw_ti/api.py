@@ -273,14 +273,13 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
 def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
     """Broadcast a base point and per-orbit overrides into (N, 7) params and start arrays."""
     if isinstance(params, Params):
-        base = {name: getattr(params, name) for name in PARAM_NAMES}
         rows = None
+        columns = {name: getattr(params, name) for name in PARAM_NAMES}
     else:
         rows = [q.as_row() if isinstance(q, Params) else None for q in params]
-        if any(r is None for r in rows):
-            raise NonschwError("params must be a Params or a sequence of Params")
-        base = {}
-    columns = dict(base)
+        if not rows or any(r is None for r in rows):
+            raise NonschwError("params must be a Params or a non-empty sequence of Params")
+        columns = {"_orbit": np.arange(len(rows))}  # one Params per orbit: broadcast the starts against them
     columns.update(r0=r0, theta0=theta0, pr0=pr0)
     for name, values in (vary or {}).items():
         if name not in PARAM_NAMES + START_NAMES:
@@ -290,17 +289,16 @@ def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
             raise NonschwError(f"vary[{name!r}] needs a single Params base point")
         columns[name] = values
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in columns.items()}
-    if rows is not None:
-        arrays["_rows"] = np.stack(rows)[:, 0]  # placeholder of the right length for broadcasting
-    shaped = np.broadcast_arrays(*arrays.values())
+    try:
+        shaped = np.broadcast_arrays(*arrays.values())
+    except ValueError:
+        shapes = {k: a.shape for k, a in arrays.items() if a.ndim}
+        raise NonschwError(f"per-orbit values do not broadcast together: {shapes}") from None
     flat = {k: a.ravel() for k, a in zip(arrays, shaped)}
-    n = flat["r0"].shape[0]
     if rows is not None:
-        if np.asarray(r0).ndim == 0 and len(rows) != n:
-            pass
-        p = np.stack(rows)
-        if p.shape[0] != n:
-            raise NonschwError(f"{p.shape[0]} Params but {n} starts")
+        if flat["_orbit"].size != len(rows):
+            raise NonschwError(f"{len(rows)} Params but {flat['_orbit'].size} starts")
+        p = np.stack(rows)[flat["_orbit"].astype(np.int64)]
     else:
         p = np.stack([flat[k] for k in PARAM_NAMES], axis=-1)
     bad = ~np.isfinite(p)

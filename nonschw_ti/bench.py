@@ -88,6 +88,8 @@ def run_bench(orbits=(2, 64, 4096), steps: int = 40000, threads: int | None = No
         extra["accuracy"] = accuracy_table(threads=all_threads)
         extra["fli_cost"] = fli_cost_table(threads=all_threads)
         extra["scan_efficiency"] = scan_efficiency(threads=all_threads)
+        extra["alpha_accuracy"] = alpha_accuracy_table(threads=all_threads)
+        extra["alpha_scan"] = [alpha_scan_comparison(step=s, threads=all_threads) for s in (0.04, 0.08)]
     if baseline:
         extra["c_baseline"] = c_baseline(baseline)
         lit1 = single[("literal", 64)]
@@ -151,6 +153,23 @@ def format_table(result: dict) -> str:
         e = result["scan_efficiency"]
         lines += ["", f"end-to-end scan {e['spec']}: {e['orbits']} orbits, {e['wall_s']:.1f} s wall, "
                       f"{100 * e['kernel_share']:.1f}% in kernels"]
+    if "alpha_accuracy" in result:
+        lines += ["", "beyond the paper: d tau = (1+h) r^alpha dw, Fig. 1's orbits to proper time 1e6",
+                  f"{'alpha':>5} {'scheme':12} {'step':>6} {'steps r15':>9} {'steps r50':>9} {'max dJ r15':>11} "
+                  f"{'max dJ r50':>11} {'wall s':>7}"]
+        for r in result["alpha_accuracy"]:
+            lines.append(f"{r['alpha']:5g} {r['scheme']:12} {r['step']:6g} {r['steps_r15']:9d} {r['steps_r50']:9d} "
+                         f"{r['max_dJ_r15']:11.3e} {r['max_dJ_r50']:11.3e} {r['wall_s']:7.3f}")
+    for a in result.get("alpha_scan", []):
+        lines += ["", f"fig06a quick ({a['orbits']} orbits), two-particle FLI to tau = 2e6: alpha = 0, step 4: "
+                      f"{a['wall_alpha0_s']:.2f} s, {a['steps_alpha0']} steps, max dJ {a['max_dJ_alpha0']:.2e}; "
+                      f"alpha = {a['alpha']:g}, step {a['step']:g}: {a['wall_alpha_s']:.2f} s, {a['steps_alpha']} steps, "
+                      f"max dJ {a['max_dJ_alpha']:.2e}; cost ratio {a['cost_ratio']:.2f}x",
+                  f"classification differs at {len(a['differ'])} points ({a['differ_outside_borderline']} outside the "
+                  f"{a['n_borderline']} borderline ones, |FLI - threshold| < {BORDERLINE:g} at alpha = 0)"]
+        for d in a["differ"]:
+            lines.append(f"  Q = {d['Q']:.6g}: FLI {d['fli_alpha0']:.2f} (alpha 0) vs {d['fli_alpha']:.2f}"
+                         f"{' (borderline)' if d['borderline'] else ''}")
     lines.append(f"numba: {result.get('numba', 'not installed')}")
     return "\n".join(lines)
 
@@ -221,3 +240,64 @@ def scan_efficiency(spec_name: str = "fig06a", preset: str = "full", threads: in
         out = run_scan(spec, tmp, threads=threads, show_progress=False)
     return {"spec": f"{spec_name} --preset {preset}", "orbits": out.orbits, "wall_s": out.wall_s,
             "kernel_s": out.kernel_s, "kernel_share": out.kernel_s / out.wall_s}
+
+
+#: step factor per alpha relative to the alpha = 0 steps of ACCURACY_STEPS (d tau ~ sigma r^alpha)
+ALPHA_STEP_FACTOR = {0.0: 1.0, 1.0: 0.1, 1.5: 0.01}
+#: |FLI - threshold| below this (in the alpha = 0 run) declares an orbit borderline
+BORDERLINE = 1.0
+
+
+def alpha_accuracy_table(until_tau: float = 1e6, threads: int | None = None) -> list[dict]:
+    """max |H + 1/2| and wall time to proper time until_tau on Fig. 1's orbits r0 = 15 and 50,
+    for alpha in {0, 1, 3/2} x every scheme x steps."""
+    from .api import integrate
+    from .schemes import SCHEMES
+
+    rows = []
+    for alpha, factor in ALPHA_STEP_FACTOR.items():
+        for name in SCHEMES:
+            for base in ACCURACY_STEPS.get(name, (4.0,)):
+                step = base * factor
+                integrate(Params(), r0=[15.0, 50.0], scheme=name, step=step, until_tau=10 * step, alpha=alpha,
+                          threads=threads)  # compile
+                res = integrate(Params(), r0=[15.0, 50.0], scheme=name, step=step, until_tau=until_tau,
+                                alpha=alpha, threads=threads)
+                rows.append({"alpha": alpha, "scheme": name, "step": step, "steps_r15": int(res.steps[0]),
+                             "steps_r50": int(res.steps[1]), "max_dJ_r15": float(res.max_dJ[0]),
+                             "max_dJ_r50": float(res.max_dJ[1]), "status": res.status_labels, "wall_s": res.wall_s})
+    return rows
+
+
+def alpha_scan_comparison(step: float = 0.04, alpha: float = 1.5, threads: int | None = None) -> dict:
+    """The fig06a quick scan at the paper's alpha = 0 (sigma = 4, w = 2e6) against alpha = 3/2
+    (sigma = 0.04, until proper time 2e6): classifications, borderline orbits, cost ratio."""
+    import dataclasses
+
+    from .indicators import classify
+    from .scan import compute_tile
+    from .spec import find_spec, load_spec
+
+    paper = load_spec(find_spec("fig06a"), "quick")
+    sund = dataclasses.replace(paper, alpha=alpha, step=step, until=None, until_tau=2e6)
+    orbits = np.arange(paper.n_orbits)
+    out = {}
+    for label, spec in (("alpha0", paper), ("alpha", sund)):
+        compute_tile(dataclasses.replace(spec, until=None, until_tau=40 * abs(spec.step) * 70**spec.alpha),
+                     orbits[:2], threads=threads)  # compile
+        t0 = time.perf_counter()
+        res = compute_tile(spec, orbits, threads=threads)
+        out[label] = (res, time.perf_counter() - t0)
+    (a, wa), (b, wb) = out["alpha0"], out["alpha"]
+    ca, cb = classify(a["fli"], paper.threshold), classify(b["fli"], paper.threshold)
+    borderline = np.abs(a["fli"] - paper.threshold) < BORDERLINE
+    differ = np.flatnonzero(ca != cb)
+    q = np.asarray(paper.axes[0].values)
+    return {"orbits": int(paper.n_orbits), "alpha": alpha, "step": step,
+            "wall_alpha0_s": wa, "wall_alpha_s": wb, "cost_ratio": wa / wb,
+            "steps_alpha0": int(a["steps"].sum()), "steps_alpha": int(b["steps"].sum()),
+            "max_dJ_alpha0": float(np.nanmax(a["max_dj"])), "max_dJ_alpha": float(np.nanmax(b["max_dj"])),
+            "differ": [{"Q": float(q[i]), "fli_alpha0": float(a["fli"][i]), "fli_alpha": float(b["fli"][i]),
+                        "borderline": bool(borderline[i])} for i in differ],
+            "n_borderline": int(borderline.sum()),
+            "differ_outside_borderline": int(np.sum(~borderline[differ]))}

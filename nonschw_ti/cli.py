@@ -208,6 +208,8 @@ def cmd_scan(args) -> int:
             raise NonschwError(f"--alpha {args.alpha!r} must lie in [-4, 4]")
         spec = _dc.replace(spec, alpha=float(args.alpha))
     log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
+    if args.workers is not None and args.workers < 1:
+        raise NonschwError(f"--workers {args.workers} must be >= 1")
     if args.scheduler and args.workers:
         raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
     outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,

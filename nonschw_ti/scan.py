@@ -113,7 +113,6 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
         out["status"][idx] = res.status
         out["steps"][idx] = res.steps
         out["w"][idx] = res.w
-        ok = res.status == Status.OK
         out["tau"][idx] = np.where(np.isfinite(res.max_dJ), res.state[:, 4], np.nan)
         out["max_dj"][idx] = res.max_dJ
         out["final_dj"][idx] = res.final_dJ
@@ -131,7 +130,6 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
                 m = int(res.history_count[k])
                 samples_out[i] = {name: res.history[name][k, :m].copy() for name in res.history}
                 samples_out[i]["scheme"], samples_out[i]["step"] = scheme, float(step)
-        del ok
     out["sections"], out["samples"] = sections_out, samples_out
     return out
 
