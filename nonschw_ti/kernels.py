@@ -301,15 +301,9 @@ def orbit_kernel(scheme: Scheme, fused: bool, indicator=None, section: bool = Fa
 PROBE_FLOWS = ("A", "B", "C", "D", "E", "F", "G", "DG")
 
 
-def probe_kernel(name: str, scheme: Scheme | None = None, fused: bool = False):
-    """A kernel applying one sub-flow (or one step of ``scheme``) with its tangent map to
-    states (N, 5) and deviation vectors (N, 4): for testing the Jacobians."""
-    key = ("probe", name, scheme.stages if scheme else None, fused)
-    if key in _cache:
-        return _cache[key]
-    step_tan = make_step_tan(scheme.stages, fused) if scheme else None
-    step = make_step(scheme.stages, fused) if scheme else None
-
+def _probe_from(plain, tangent):
+    """A kernel applying ``plain(y, v, p, s)`` or ``tangent(y, v, p, s)`` (the flow with its tangent
+    map) to states (N, 5) and deviation vectors (N, 4)."""
     @ti.kernel
     def probe(state: f64nd2, vec: f64nd2, params: f64nd2, s: ti.f64, with_tangent: ti.i32):
         for i in range(state.shape[0]):
@@ -323,50 +317,63 @@ def probe_kernel(name: str, scheme: Scheme | None = None, fused: bool = False):
             for c in ti.static(range(7)):
                 p[c] = params[i, c]
             if with_tangent:
-                if ti.static(name == "A"):
-                    flow_A_tan(y, v, p, s)
-                elif ti.static(name == "B"):
-                    flow_B_tan(y, v, s)
-                elif ti.static(name == "C"):
-                    flow_C_tan(y, v, s)
-                elif ti.static(name == "D"):
-                    flow_n_tan(y, v, 1.0 + p[3], 2, s)
-                elif ti.static(name == "E"):
-                    flow_n_tan(y, v, p[4], 3, s)
-                elif ti.static(name == "F"):
-                    flow_n_tan(y, v, p[5], 4, s)
-                elif ti.static(name == "G"):
-                    flow_n_tan(y, v, p[6], 5, s)
-                elif ti.static(name == "DG"):
-                    flow_DG_tan(y, v, p, s)
-                else:
-                    step_tan(y, v, p, s)
+                tangent(y, v, p, s)
             else:
-                if ti.static(name == "A"):
-                    flow_A(y, p, s)
-                elif ti.static(name == "B"):
-                    flow_B(y, s)
-                elif ti.static(name == "C"):
-                    flow_C(y, s)
-                elif ti.static(name == "D"):
-                    flow_n(y, 1.0 + p[3], 2, s)
-                elif ti.static(name == "E"):
-                    flow_n(y, p[4], 3, s)
-                elif ti.static(name == "F"):
-                    flow_n(y, p[5], 4, s)
-                elif ti.static(name == "G"):
-                    flow_n(y, p[6], 5, s)
-                elif ti.static(name == "DG"):
-                    flow_DG(y, p, s)
-                else:
-                    step(y, p, s)
+                plain(y, v, p, s)
             for c in ti.static(range(5)):
                 state[i, c] = y[c]
             for c in ti.static(range(4)):
                 vec[i, c] = v[c]
-
-    _cache[key] = probe
     return probe
+
+
+def probe_kernel(name: str, scheme: Scheme | None = None, fused: bool = False):
+    """A kernel applying one sub-flow (``PROBE_FLOWS``) or one step of ``scheme`` with its
+    tangent map: for testing the Jacobians."""
+    key = ("probe", name, scheme.stages if scheme else None, fused)
+    if key in _cache:
+        return _cache[key]
+    if name == "step":
+        step, step_t = make_step(scheme.stages, fused), make_step_tan(scheme.stages, fused)
+
+        @ti.func
+        def plain(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
+            step(y, p, s)
+
+        @ti.func
+        def tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
+            step_t(y, v, p, s)
+    else:
+        m = {"D": 2, "E": 3, "F": 4, "G": 5}.get(name, 0)
+        j = m - 2
+
+        @ti.func
+        def plain(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
+            if ti.static(name == "A"):
+                flow_A(y, p, s)
+            elif ti.static(name == "B"):
+                flow_B(y, s)
+            elif ti.static(name == "C"):
+                flow_C(y, s)
+            elif ti.static(name == "DG"):
+                flow_DG(y, p, s)
+            else:
+                flow_n(y, p[3 + j] + ti.static(1.0 if j == 0 else 0.0), m, s)
+
+        @ti.func
+        def tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
+            if ti.static(name == "A"):
+                flow_A_tan(y, v, p, s)
+            elif ti.static(name == "B"):
+                flow_B_tan(y, v, s)
+            elif ti.static(name == "C"):
+                flow_C_tan(y, v, s)
+            elif ti.static(name == "DG"):
+                flow_DG_tan(y, v, p, s)
+            else:
+                flow_n_tan(y, v, p[3 + j] + ti.static(1.0 if j == 0 else 0.0), m, s)
+    _cache[key] = _probe_from(plain, tan)
+    return _cache[key]
 
 
 def alpha_probe_kernel(name: str, alpha: float):
@@ -376,47 +383,23 @@ def alpha_probe_kernel(name: str, alpha: float):
         return _cache[key]
     from .sundman import make_flows
 
-    kick, flow_B, flow_C, single, fused_dg = make_flows(alpha)
+    kick, flow_B_a, flow_C_a, single, fused_dg = make_flows(alpha)
     index = {"D": 0, "E": 1, "F": 2, "G": 3}
 
-    @ti.kernel
-    def probe(state: f64nd2, vec: f64nd2, params: f64nd2, s: ti.f64, with_tangent: ti.i32):
-        for i in range(state.shape[0]):
-            y = vec5(0.0)
-            for c in ti.static(range(5)):
-                y[c] = state[i, c]
-            v = vec4(0.0)
-            for c in ti.static(range(4)):
-                v[c] = vec[i, c]
-            p = vec7(0.0)
-            for c in ti.static(range(7)):
-                p[c] = params[i, c]
-            if with_tangent:
-                if ti.static(name == "A"):
-                    kick(y, v, p, s, True)
-                elif ti.static(name == "B"):
-                    flow_B(y, v, s, True)
-                elif ti.static(name == "C"):
-                    flow_C(y, v, s, True)
-                elif ti.static(name == "DG"):
-                    fused_dg(y, v, p, s, True)
-                else:
-                    single[index[name]](y, v, p, s, True)
+    def make(tangent: bool):
+        @ti.func
+        def apply(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
+            if ti.static(name == "A"):
+                kick(y, v, p, s, tangent)
+            elif ti.static(name == "B"):
+                flow_B_a(y, v, s, tangent)
+            elif ti.static(name == "C"):
+                flow_C_a(y, v, s, tangent)
+            elif ti.static(name == "DG"):
+                fused_dg(y, v, p, s, tangent)
             else:
-                if ti.static(name == "A"):
-                    kick(y, v, p, s, False)
-                elif ti.static(name == "B"):
-                    flow_B(y, v, s, False)
-                elif ti.static(name == "C"):
-                    flow_C(y, v, s, False)
-                elif ti.static(name == "DG"):
-                    fused_dg(y, v, p, s, False)
-                else:
-                    single[index[name]](y, v, p, s, False)
-            for c in ti.static(range(5)):
-                state[i, c] = y[c]
-            for c in ti.static(range(4)):
-                vec[i, c] = v[c]
+                single[index[name]](y, v, p, s, tangent)
+        return apply
 
-    _cache[key] = probe
-    return probe
+    _cache[key] = _probe_from(make(False), make(True))
+    return _cache[key]

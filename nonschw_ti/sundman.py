@@ -26,7 +26,8 @@ from fractions import Fraction
 
 import taichi as ti
 
-from .flows import cbrt_pos, vec5  # noqa: F401
+from .flows import cbrt_pos
+from .tangent import h1_derivatives
 
 _ROOTS = (1, 2, 3, 4, 6, 12)
 
@@ -76,38 +77,9 @@ def make_flows(alpha: float):
     r_a, r_am1, r_am2 = spow(a), spow(a - 1.0), spow(a - 2.0)
 
     @ti.func
-    def potential(y: ti.template(), p: ti.template()):
-        """H1 and its derivatives in (r, theta) up to second order (for the kick and its tangent)."""
-        E, L, Q, k0, k1, k2, k3 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
-        r = y[0]
-        sn = ti.sin(y[1])
-        cs = ti.cos(y[1])
-        ir = 1.0 / r
-        hh = k0 + ir * (k1 + ir * (k2 + ir * k3))
-        g = 1.0 + hh
-        dh = -ir * ir * (k1 + ir * (2.0 * k2 + ir * 3.0 * k3))
-        d2h = ir * ir * ir * (2.0 * k1 + ir * (6.0 * k2 + ir * 12.0 * k3))
-        X = r * sn
-        X2 = X * X
-        u = L - 0.5 * Q * X2
-        W = Q + u / X2
-        phi = u * u / (2.0 * X2)
-        phi_x = -u * W / X
-        phi_xx = Q * W + u * Q / X2 + 2.0 * u * u / (X2 * X2) + u * W / X2
-        rm2 = r - 2.0
-        V = -E * E * r / (2.0 * rm2) + g * phi + 0.5 * g
-        V_r = E * E / (rm2 * rm2) + dh * phi + g * phi_x * sn + 0.5 * dh
-        V_t = g * phi_x * r * cs
-        V_rr = (-2.0 * E * E / (rm2 * rm2 * rm2) + d2h * phi + 2.0 * dh * phi_x * sn
-                + g * phi_xx * sn * sn + 0.5 * d2h)
-        V_rt = dh * phi_x * r * cs + g * (phi_xx * r * sn * cs + phi_x * cs)
-        V_tt = g * (phi_xx * r * r * cs * cs - phi_x * r * sn)
-        return g, V, V_r, V_t, V_rr, V_rt, V_tt
-
-    @ti.func
     def kick(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64, tangent: ti.template()):
         """A_alpha: p -= s grad(r^alpha V), tau += s (1+h) r^alpha (and the tangent: -s Hess)."""
-        g, V, V_r, V_t, V_rr, V_rt, V_tt = potential(y, p)
+        g, V, V_r, V_t, V_rr, V_rt, V_tt = h1_derivatives(y, p)
         r = y[0]
         ra = r_a(r)
         ra1 = r_am1(r)

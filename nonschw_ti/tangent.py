@@ -37,8 +37,10 @@ vec4 = ti.types.vector(4, ti.f64)
 
 
 @ti.func
-def flow_A_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
-    """Kick A and its Jacobian (minus the Hessian of H1 in (r, theta)); see the module doc."""
+def h1_derivatives(y: ti.template(), p: ti.template()):
+    """(1 + h, H1, dH1/dr, dH1/dtheta, and the second derivatives rr, r-theta, theta-theta) of the
+    kick potential H1(r, theta) = -E^2/(2f) + (1+h) Phi(X) + p0 (1+h), X = r sin(theta); see
+    the module doc. Shared by the tangent of A and by the alpha-kick of ``sundman``."""
     E, L, Q, k0, k1, k2, k3 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
     r = y[0]
     sn = ti.sin(y[1])
@@ -55,10 +57,20 @@ def flow_A_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
     phi_x = -u * W / X
     phi_xx = Q * W + u * Q / X2 + 2.0 * u * u / (X2 * X2) + u * W / X2
     rm2 = r - 2.0
-    v_rr = (-2.0 * E * E / (rm2 * rm2 * rm2) + d2h * phi + 2.0 * dh * phi_x * sn
+    V = -E * E * r / (2.0 * rm2) + g * phi + 0.5 * g
+    V_r = E * E / (rm2 * rm2) + dh * phi + g * phi_x * sn + 0.5 * dh
+    V_t = g * phi_x * r * cs
+    V_rr = (-2.0 * E * E / (rm2 * rm2 * rm2) + d2h * phi + 2.0 * dh * phi_x * sn
             + g * phi_xx * sn * sn + 0.5 * d2h)
-    v_rt = dh * phi_x * r * cs + g * (phi_xx * r * sn * cs + phi_x * cs)
-    v_tt = g * (phi_xx * r * r * cs * cs - phi_x * r * sn)
+    V_rt = dh * phi_x * r * cs + g * (phi_xx * r * sn * cs + phi_x * cs)
+    V_tt = g * (phi_xx * r * r * cs * cs - phi_x * r * sn)
+    return g, V, V_r, V_t, V_rr, V_rt, V_tt
+
+
+@ti.func
+def flow_A_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64):
+    """Kick A and its Jacobian (minus the Hessian of H1 in (r, theta)); see the module doc."""
+    _g, _V, _V_r, _V_t, v_rr, v_rt, v_tt = h1_derivatives(y, p)
     dr = v[0]
     dth = v[1]
     v[2] -= s * (v_rr * dr + v_rt * dth)
