@@ -85,13 +85,14 @@ def cmd_orbit(args) -> int:
     out = res.summary(0)
     if args.samples is not None:
         m = int(res.history_count[0])
-        out["samples"] = {k: v[0, :m].tolist() for k, v in res.history.items()}
+        out["samples"] = {k: [_json_float(x) for x in v[0, :m]] for k, v in res.history.items()
+                          if k not in ("fli", "megno")}  # (no indicator runs here)
     if args.json:
         print(json.dumps(out))
         return 0
     f = out["final"]
     print(f"orbit r0 = {args.r0:g}  ({res.scheme}{' fused' if res.fused else ''}, step {args.step:g}, "
-          f"{res.arch} x {res.threads} threads)")
+          f"alpha {args.alpha:g}, {res.arch} x {res.threads} threads)")
     print(f"  status   {out['status']} after {out['steps']} steps, w = {out['w']:g}, tau = {f['tau']:.10g}")
     print(f"  |H+1/2|  max {out['max_dJ']:.3e}, final {out['final_dJ']:.3e}")
     print(f"  final    r = {f['r']:.10g}, theta = {f['theta']:.10g}, p_r = {f['p_r']:.10g}, "

@@ -135,7 +135,10 @@ def make_flows(alpha: float):
                 v[2] = dp
             y[0] = r
             y[2] = p
-            return base
+            out = base
+            if ti.static(e < 0.0):  # r^e -> 0 is r -> infinity, not a plunge (r is then non-finite)
+                out = 1.0
+            return out
         return flow
 
     flow_B = radial(1.0, a)
@@ -187,10 +190,10 @@ def make_step_alpha(stages: tuple, fused: bool, alpha: float, tangent: bool):
             for j in ti.static((3, 2, 1, 0)):
                 single[j](y, v, p, hs, tangent)
         b1 = flow_C(y, v, hs, tangent)
-        flow_B(y, v, hs, tangent)
+        b1 = ti.min(b1, flow_B(y, v, hs, tangent))  # a base <= 0 of B_alpha is a plunge too
         b1 = guard(b1, y[0])
         kick(y, v, p, s, tangent)
-        flow_B(y, v, hs, tangent)
+        b1 = ti.min(b1, flow_B(y, v, hs, tangent))
         b1 = guard(b1, y[0])
         b2 = flow_C(y, v, hs, tangent)
         if ti.static(not fused):

@@ -37,7 +37,10 @@ def test_orbit_json_reproduces_independent_values():
 
 def test_orbit_samples_and_human_summary():
     out = run("orbit", "--until", "100", "--samples", "4", "--json")
-    data = json.loads(out.stdout)
+
+    def no_nan(token):
+        raise AssertionError(f"{token} is not JSON")
+    data = json.loads(out.stdout, parse_constant=no_nan)  # strict JSON: no NaN / Infinity
     assert data["samples"]["w"] == [0.0, 25.0, 50.0, 75.0, 100.0]
     assert data["samples"]["r"][-1] == data["final"]["r"]
     out = run("orbit", "--until", "100", "--scheme", "S2", "--fused")
