@@ -73,6 +73,14 @@ AXIS_LABELS = {"E": "E", "L": "L", "Q": "Q = qB", "k0": "k0", "k1": "k1", "k2": 
                "r0": "r0  [M]", "pr0": "p_r0"}
 
 
+def _span_label(ds) -> str:
+    """'w = 2e+06' or 'tau = 2e+06' (runs given in proper time), with alpha when not the paper's."""
+    integ = ds.spec["integrator"]
+    span = f"tau = {integ['until_tau']:g}" if integ.get("until_tau") is not None else f"w = {integ['until']:g}"
+    alpha = integ.get("alpha", 0.0) or 0.0
+    return span + (f", alpha = {alpha:g}" if alpha else "")
+
+
 def _transitions(ds):
     from .scan import transitions
     from .spec import parse_spec
@@ -105,7 +113,7 @@ def threshold_plot(ds, ax=None):
         ax.annotate(f"{axis['name']} = {mid:.4g}\n-> {tr['to']}", xy=(mid, thr), xytext=(4, 8),
                     textcoords="offset points", fontsize=7, color="tab:green", rotation=90, va="bottom")
     ax.set_xlabel(AXIS_LABELS.get(axis["name"], axis["name"]))
-    ax.set_ylabel(f"FLI at w = {ds.spec['integrator']['until']:g}")
+    ax.set_ylabel(f"FLI at {_span_label(ds)}")
     ax.set_title(ds.name, fontsize=9)
     ax.legend(fontsize="x-small", loc="upper left")
     return fig if fig is not None else ax.figure
@@ -122,7 +130,7 @@ def map_plot(ds, ax=None):
     grid = ds.grid("fli").T  # rows: axis 1
     mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(grid), shading="nearest", cmap="viridis")
     cbar = ax.figure.colorbar(mesh, ax=ax)
-    cbar.set_label(f"FLI at w = {ds.spec['integrator']['until']:g}")
+    cbar.set_label(f"FLI at {_span_label(ds)}")
     if np.isfinite(grid).sum() > 3 and np.nanmin(grid) < ds.threshold < np.nanmax(grid):
         ax.contour(x, y, np.nan_to_num(grid, nan=-1e9), levels=[ds.threshold], colors="w", linewidths=0.9)
     cbar.ax.axhline(ds.threshold, color="w", lw=1.5)

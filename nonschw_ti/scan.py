@@ -235,6 +235,16 @@ def recover(path: pathlib.Path, spec: ScanSpec) -> tuple[list, dict]:
     return sorted(complete.items()), meta
 
 
+def _complete_journal_of(path: pathlib.Path, spec: ScanSpec) -> bool:
+    """True if ``path`` is a finished journal of exactly this spec (so a rerun can reuse it)."""
+    try:
+        contents = storage.read_journal(path, tolerate_truncation=False)
+    except storage.JournalError:
+        return False
+    metas = [storage.message_arrays(m) for t, m, _ in contents.messages if t == "/scan/meta"]
+    return bool(metas) and metas[-1]["spec_digest"] == spec.digest() and bool(metas[-1]["complete"])
+
+
 def transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray) -> list:
     """For a 1-D FLI scan: where the classification (FLI >= threshold) changes between
     neighbouring classified grid points."""
@@ -279,7 +289,11 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
             if resume:
                 recovered, old_meta = recover(path, spec)
             elif not overwrite:
-                raise ScanError(f"{path} exists; use --resume to continue it or --overwrite to replace it")
+                if not _complete_journal_of(path, spec):
+                    raise ScanError(f"{path} exists; use --resume to continue it or --overwrite to replace it")
+                if log:
+                    log(f"{path} already holds this complete scan; reusing it (--overwrite recomputes)")
+                recovered, old_meta = recover(path, spec)
         if old_meta is not None:
             tile_size = int(old_meta["tile_size"])
             started = old_meta["started"]

@@ -37,6 +37,8 @@ SPECS = {
     "scan1d": dict(kind="fli", until=2e5, extra='samples = 20\n[[axes]]\nname = "r0"\nvalues = [15.0, 50.0, 30.0]'),
     "map2d": dict(kind="fli", until=1e5, extra='[[axes]]\nname = "r0"\nstart = 14.0\nstop = 60.0\nnum = 5\n'
                                                 '[[axes]]\nname = "pr0"\nstart = 0.0\nstop = 0.05\nnum = 3'),
+    "map_tau": dict(kind="fli", until=0, extra='[[axes]]\nname = "Q"\nvalues = [6e-4, 1e-3]\n'
+                                              '[[axes]]\nname = "k0"\nvalues = [1e-3, 2e-3]'),
     "sections": dict(kind="section", until=2e5, extra='[[axes]]\nname = "Q"\nvalues = [6e-4, 8e-4]\n'
                                                       '[section]\nr0 = [15.0, 50.0]'),
     "orbits": dict(kind="orbit", until=2e4, extra='samples = 50\n[integrator.variants]\n'),
@@ -46,6 +48,8 @@ SPECS = {
 def _spec(name):
     cfg = dict(SPECS[name])
     text = BASE.format(name=name, **cfg)
+    if name == "map_tau":  # a run given in proper time with the Sundman-type transformation
+        text = text.replace("step = 4.0\nuntil = 0\n", "step = 0.04\nalpha = 1.5\nuntil_tau = 1e5\n")
     if name == "orbits":
         text = text.replace("[integrator.variants]\n", "").replace(
             'until = 20000.0\n', 'until = 20000.0\nvariants = [{scheme = "S2", step = 1.0}, {scheme = "S4", step = 1.0}, '
@@ -129,6 +133,9 @@ def test_threshold_plot_has_threshold_marks_and_annotations(runs):
 
 def test_map_plot_has_colorbar_labels_and_contour(runs):
     from nonschw_ti.plots import map_plot
+
+    fig = map_plot(runs["map_tau"][0])
+    assert fig.axes[1].get_ylabel() == "FLI at tau = 100000, alpha = 1.5"
 
     ds, _ = runs["map2d"]
     fig = map_plot(ds)

@@ -244,6 +244,14 @@ def test_bad_files_exit_2_and_are_never_overwritten(tmp_path, reference):
     # an existing output is not replaced without --resume/--overwrite
     msg = _unchanged_after(["scan", str(spec), "--out", str(out)], target)
     assert "exists; use --resume" in msg
+    # ... but a finished journal of the very same scan is reused, not recomputed
+    shutil.copy(reference.path, target)
+    same = _cli("scan", str(spec), "--out", str(out), "--json", "--no-plots")
+    stdout, stderr = same.communicate(timeout=120)
+    assert same.returncode == 0 and "reusing it" in stderr, stderr
+    result = json.loads(stdout)
+    assert result["tiles_run"] == 0 and result["tiles_recovered"] == 8
+    assert read_dataset(target).digest == reference.digest
 
 
 def test_lock_keeps_a_second_run_out(tmp_path):
