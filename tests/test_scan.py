@@ -241,7 +241,8 @@ def test_bad_files_exit_2_and_are_never_overwritten(tmp_path, reference):
     shutil.copy(reference.path, target)
     msg = _unchanged_after(["scan", str(spec), "--preset", "quick", "--out", str(out), "--resume"], target)
     assert "written by another spec" in msg
-    # an existing output is not replaced without --resume/--overwrite
+    # an existing unfinished output is not replaced without --resume/--overwrite
+    target.write_bytes(reference.path.read_bytes()[:3000])
     msg = _unchanged_after(["scan", str(spec), "--out", str(out)], target)
     assert "exists; use --resume" in msg
     # ... but a finished journal of the very same scan is reused, not recomputed
