@@ -141,30 +141,6 @@ def guard(bmin: ti.f64, r: ti.f64) -> ti.f64:
 
 
 @ti.func
-def s2_literal(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
-    """S2(s) = G F E D C B . A(s) . B C D E F G, each outer factor with s/2.
-
-    Returns the smaller of the two C brackets and of r - 2 after each drift (<= 0: captured)."""
-    hs = 0.5 * s
-    flow_n(y, p[6], 5, hs)
-    flow_n(y, p[5], 4, hs)
-    flow_n(y, p[4], 3, hs)
-    flow_n(y, 1.0 + p[3], 2, hs)
-    b1 = flow_C(y, hs)
-    flow_B(y, hs)
-    b1 = guard(b1, y[0])
-    flow_A(y, p, s)
-    flow_B(y, hs)
-    b1 = guard(b1, y[0])
-    b2 = flow_C(y, hs)
-    flow_n(y, 1.0 + p[3], 2, hs)
-    flow_n(y, p[4], 3, hs)
-    flow_n(y, p[5], 4, hs)
-    flow_n(y, p[6], 5, hs)
-    return ti.min(b1, b2)
-
-
-@ti.func
 def s2_core(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
     """C B A(s) B C with s/2 on the outer factors: S2 without its D..G half-steps."""
     hs = 0.5 * s
@@ -176,6 +152,24 @@ def s2_core(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
     b1 = guard(b1, y[0])
     b2 = flow_C(y, hs)
     return ti.min(b1, b2)
+
+
+@ti.func
+def s2_literal(y: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
+    """S2(s) = G F E D C B . A(s) . B C D E F G, each outer factor with s/2.
+
+    Returns the smaller of the two C brackets and of r - 2 after each drift (<= 0: captured)."""
+    hs = 0.5 * s
+    flow_n(y, p[6], 5, hs)
+    flow_n(y, p[5], 4, hs)
+    flow_n(y, p[4], 3, hs)
+    flow_n(y, 1.0 + p[3], 2, hs)
+    bmin = s2_core(y, p, s)
+    flow_n(y, 1.0 + p[3], 2, hs)
+    flow_n(y, p[4], 3, hs)
+    flow_n(y, p[5], 4, hs)
+    flow_n(y, p[6], 5, hs)
+    return bmin
 
 
 @ti.func

@@ -140,28 +140,6 @@ def flow_DG_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64)
 
 
 @ti.func
-def s2_literal_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
-    """S2(s) of ``flows.s2_literal`` with its tangent map."""
-    hs = 0.5 * s
-    flow_n_tan(y, v, p[6], 5, hs)
-    flow_n_tan(y, v, p[5], 4, hs)
-    flow_n_tan(y, v, p[4], 3, hs)
-    flow_n_tan(y, v, 1.0 + p[3], 2, hs)
-    b1 = flow_C_tan(y, v, hs)
-    flow_B_tan(y, v, hs)
-    b1 = guard(b1, y[0])
-    flow_A_tan(y, v, p, s)
-    flow_B_tan(y, v, hs)
-    b1 = guard(b1, y[0])
-    b2 = flow_C_tan(y, v, hs)
-    flow_n_tan(y, v, 1.0 + p[3], 2, hs)
-    flow_n_tan(y, v, p[4], 3, hs)
-    flow_n_tan(y, v, p[5], 4, hs)
-    flow_n_tan(y, v, p[6], 5, hs)
-    return ti.min(b1, b2)
-
-
-@ti.func
 def s2_core_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
     """C B A(s) B C (S2 less its D..G half-steps) with its tangent map."""
     hs = 0.5 * s
@@ -173,6 +151,22 @@ def s2_core_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64)
     b1 = guard(b1, y[0])
     b2 = flow_C_tan(y, v, hs)
     return ti.min(b1, b2)
+
+
+@ti.func
+def s2_literal_tan(y: ti.template(), v: ti.template(), p: ti.template(), s: ti.f64) -> ti.f64:
+    """S2(s) of ``flows.s2_literal`` with its tangent map."""
+    hs = 0.5 * s
+    flow_n_tan(y, v, p[6], 5, hs)
+    flow_n_tan(y, v, p[5], 4, hs)
+    flow_n_tan(y, v, p[4], 3, hs)
+    flow_n_tan(y, v, 1.0 + p[3], 2, hs)
+    bmin = s2_core_tan(y, v, p, s)
+    flow_n_tan(y, v, 1.0 + p[3], 2, hs)
+    flow_n_tan(y, v, p[4], 3, hs)
+    flow_n_tan(y, v, p[5], 4, hs)
+    flow_n_tan(y, v, p[6], 5, hs)
+    return bmin
 
 
 def make_step_tan(stages: tuple, fused: bool):
