@@ -5,34 +5,36 @@
     >>> res.max_dJ, res.status_labels
 
 ``integrate`` solves the initial states on H = -1/2 and calls ``propagate``, which advances
-explicit states (any point of phase space) with the Taichi kernels.
+explicit states (any point of phase space) with the Taichi kernels of ``nonschw_ti.engine``;
+``fast_lyapunov_indicator`` and ``poincare_section`` are ``integrate`` with the paper's defaults.
 """
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import time
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from . import physics, runtime
-from .errors import NonschwError
-from .physics import PARAM_NAMES, Params
-from .schemes import Scheme, get_scheme
-from .section import POINT_COLS, Section, SectionPoints
-from .status import Status
+from . import indicators
+from .engine import batch, history, runtime
+from .engine.kernel import KernelConfig, accumulator_layout, orbit_kernel
+from .errors import NonschwError, did_you_mean
+from .indicators import section as section_event
+from .indicators.reading import FLI_THRESHOLD
+from .indicators.section import Section, SectionPoints
+from .indicators.two_particle import PULL_BACK
+from .integrators.schemes import Scheme, get_scheme
+from .integrators.sundman import alpha_problem
+from .system import (PARAM_NAMES, STATE_NAMES, Params, Status, constraint_error, initial_states,
+                     min_time_factor)
 
 #: Names that ``integrate(vary=...)`` accepts besides the parameters.
 START_NAMES = ("r0", "theta0", "pr0")
-#: Orbit-steps per thread handed to one kernel launch (about a second of work).
-LAUNCH_WORK = 4_000_000
 MAX_STEPS = 2**62
-#: The two-particle neighbour is pulled back once its distance reaches this (Zhang et al. 2022).
-PULL_BACK_DISTANCE = 0.1
 #: Columns of ``OrbitResult.history``.
-HISTORY_COLS = ("w", "tau", "dJ", "r", "theta", "p_r", "p_theta", "fli", "megno")
+HISTORY_COLS = history.HISTORY_COLS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,7 +48,10 @@ class OrbitResult:
         history: with ``samples``: dict of (N, S) arrays w, tau, dJ, r, theta, p_r, p_theta,
             fli, megno (NaN past ``history_count``); row 0 is the start, the last row the final step.
         indicator: None, "two-particle" or "tangent"; fli, lyapunov (per unit w): (N,) with an
-            indicator; megno: (N,) mean MEGNO <Y> with the tangent method. NaN where status != ok.
+            indicator; megno: (N,) mean MEGNO <Y> with the tangent method; sup_fli: (N,) the
+            largest FLI over the run (``indicators.sup_fli``). NaN where status != ok.
+        outputs: every indicator output by name (the four above and those of any other
+            registered indicator).
         section: ``SectionPoints`` when a ``Section`` was given.
     """
 
@@ -67,10 +72,24 @@ class OrbitResult:
     wall_s: float
     indicator: str | None = None
     d0: float | None = None
-    fli: np.ndarray | None = None
-    lyapunov: np.ndarray | None = None
-    megno: np.ndarray | None = None
+    outputs: dict = dataclasses.field(default_factory=dict)
     section: SectionPoints | None = None
+
+    @property
+    def fli(self) -> np.ndarray | None:
+        return self.outputs.get("fli")
+
+    @property
+    def lyapunov(self) -> np.ndarray | None:
+        return self.outputs.get("lyapunov")
+
+    @property
+    def megno(self) -> np.ndarray | None:
+        return self.outputs.get("megno")
+
+    @property
+    def sup_fli(self) -> np.ndarray | None:
+        return self.outputs.get("sup_fli")
 
     @property
     def n(self) -> int:
@@ -89,7 +108,7 @@ class OrbitResult:
         return [Status(int(c)).label for c in self.status]
 
     def final(self, name: str) -> np.ndarray:
-        return self.state[:, physics.STATE_NAMES.index(name)]
+        return self.state[:, STATE_NAMES.index(name)]
 
     def summary(self, i: int = 0) -> dict:
         """The JSON summary of orbit ``i`` (keys as printed by ``nonschw-ti orbit --json``)."""
@@ -100,15 +119,100 @@ class OrbitResult:
             "w": float(self.w[i]),
             "max_dJ": float(self.max_dJ[i]),
             "final_dJ": float(self.final_dJ[i]),
-            "final": {name: float(v) for name, v in zip(physics.STATE_NAMES, y)},
+            "final": {name: float(v) for name, v in zip(STATE_NAMES, y)},
             "wall_s": float(self.wall_s),
         }
 
 
-def _n_blocks(n: int, threads: int) -> int:
-    """Blocks of 512 iterations to spread n orbits over: enough for every orbit, and at
-    least 4 per thread (for balance) when there are that many orbits."""
-    return max(-(-n // 512), min(n, 4 * threads))
+def _check_alpha(alpha) -> float:
+    """alpha as a float in ``sundman.ALPHA_RANGE`` (the range the alpha-flows are tested over)."""
+    try:
+        alpha = float(alpha)
+    except (TypeError, ValueError):
+        raise NonschwError(f"alpha = {alpha!r} is not a number") from None
+    problem = alpha_problem(alpha)
+    if problem:
+        raise NonschwError(f"alpha = {problem}")
+    return alpha
+
+
+def _run_arrays(state, params, sigma, n_steps, until_tau) -> tuple:
+    """Contiguous float64 copies: state (N, 5), params (N, 7), sigma (N,), target steps (N,), tau_end (N,)."""
+    y = np.ascontiguousarray(np.array(state, dtype=np.float64, ndmin=2))
+    n = y.shape[0]
+    if y.shape != (n, 5):
+        raise NonschwError(f"state has shape {y.shape}; expected (N, 5)")
+    p = np.ascontiguousarray(np.broadcast_to(np.asarray(params, dtype=np.float64), (n, 7)))
+    s = np.ascontiguousarray(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n,)))
+    if not np.all(np.isfinite(s) & (s != 0.0)):
+        raise NonschwError(f"step = {s[~(np.isfinite(s) & (s != 0.0))][0]!r} must be finite and non-zero")
+    target = np.array(np.broadcast_to(np.asarray(n_steps, dtype=np.int64), (n,)), dtype=np.int64)  # written
+    if np.any(target < 0) or np.any(target > MAX_STEPS):
+        raise NonschwError(f"n_steps = {int(target.max())} out of range [0, 2^62]")
+    if until_tau is None:
+        tau_end = np.full(n, np.inf)
+    else:
+        tau_end = np.array(np.broadcast_to(np.asarray(until_tau, dtype=np.float64), (n,)), dtype=np.float64)
+        if not np.all(np.isfinite(tau_end) & (tau_end > 0)):
+            raise NonschwError(f"until_tau = {until_tau!r} must be finite and > 0")
+    return y, p, s, target, tau_end
+
+
+def _check_options(indicator, d0, escape_radius, dj_stride, samples) -> None:
+    if not (escape_radius > 2.0):
+        raise NonschwError(f"escape_radius = {escape_radius!r} must be > 2")
+    if int(dj_stride) < 1:
+        raise NonschwError(f"dj_stride = {dj_stride!r} must be >= 1")
+    indicators.carrier(indicator)  # unknown names: one line with the nearest method
+    if indicator == "two-particle" and not (np.isfinite(d0) and 0.0 < d0 < PULL_BACK):
+        raise NonschwError(f"d0 = {d0!r} must be in (0, {PULL_BACK:g})")
+    if samples is not None and int(samples) < 1:
+        raise NonschwError(f"samples = {int(samples)} must be >= 1")
+
+
+def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarray]:
+    """The carrier's companion states (N, 5) and the zeroed accumulators (N, width); orbits whose
+    companion cannot start (a forbidden neighbour) get status FORBIDDEN. Dummies without one."""
+    layout, width = accumulator_layout(indicator)
+    carrier = layout[0][0]
+    if carrier.start is None:
+        return np.zeros((1, 5)), np.zeros((1, max(1, width)))
+    n = y.shape[0]
+    with np.errstate(all="ignore"):
+        if aux is None:
+            aux, ok = carrier.start(y, p, d0)
+            status[(status == Status.OK) & ~ok] = Status.FORBIDDEN
+        elif indicator == "tangent":  # given deviation vectors (N, 4) or (N, 5)
+            vec = np.asarray(aux, dtype=np.float64)[:, :4]
+            aux = np.zeros((n, 5))
+            aux[:, :4] = vec
+    return np.ascontiguousarray(np.array(aux, dtype=np.float64).reshape(n, 5)), np.zeros((n, width))
+
+
+def _indicator_outputs(indicator, acc, steps, sigma, ok) -> dict:
+    """The finished outputs (fli, lyapunov, megno, sup_fli) of the carrier and its observers."""
+    layout, _ = accumulator_layout(indicator)
+    out: dict = {}
+    for row, offset in layout:
+        cols = {name: acc[:, offset + j] for j, name in enumerate(row.columns)}
+        out.update(row.finish(cols, steps, sigma, ok))
+    return out
+
+
+def _progress_report(progress, until_tau, y, st, steps, target, tau_end):
+    """A callable reporting (done, total) to ``progress`` after each launch (None without one)."""
+    if progress is None:
+        return None
+    total = int(target[st == Status.OK].sum())
+    n = y.shape[0]
+
+    def report():
+        if until_tau is None:
+            progress(int(steps.sum()), total)
+        else:
+            done = np.where(st == Status.OK, np.minimum(y[:, 4] / tau_end, 1.0), 1.0)
+            progress(int(1000 * done.sum()), 1000 * n)
+    return report
 
 
 def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fused: bool = False,
@@ -123,13 +227,14 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         state: (N, 5) r, theta, p_r, p_theta, tau.   params: (N, 7) or (7,).
         sigma: step in w, scalar or (N,) (negative steps integrate backwards).
         n_steps: steps per orbit, scalar or (N,).
-        scheme: a registered composition (``nonschw_ti.schemes.SCHEMES``); fused: D..G as one
+        scheme: a registered composition (``nonschw_ti.SCHEMES``); fused: D..G as one
             flow with merged half-steps (same map to rounding, faster).
         indicator: None, "two-particle" (FLI from a neighbour at distance d0, the paper's
-            method) or "tangent" (FLI, lambda and MEGNO from the exact tangent map).
+            method) or "tangent" (FLI, lambda and MEGNO from the exact tangent map); either also
+            gives the sup-FLI (``indicators.REGISTRY``).
         d0: the two-particle initial separation and pull-back distance (default 1e-8).
-        aux: the neighbour states (N, 5) or deviation vectors (N, 4) to start from; default:
-            ``physics.neighbour_states`` (r + d0, p_theta re-solved) or ``physics.tangent_start``.
+        aux: the neighbour states (N, 5) or deviation vectors (N, 4) to start from; default: the
+            indicator's ``start`` (r + d0 with p_theta re-solved, or the unit tangent vector).
         section: collect refined crossings of a Poincare ``Section``.
         samples: keep a strided history of about this many rows per orbit (plus the start).
         escape_radius: r beyond which an orbit is stopped as escaped.
@@ -142,132 +247,44 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         alpha_path: use the alpha-flows even at alpha = 0 (for testing them against the paper's).
     """
     scheme = get_scheme(scheme) if isinstance(scheme, str) else scheme
-    y = np.ascontiguousarray(np.array(state, dtype=np.float64, ndmin=2))
+    y, p, s, target, tau_end = _run_arrays(state, params, sigma, n_steps, until_tau)
+    _check_options(indicator, d0, escape_radius, dj_stride, samples)
+    alpha = _check_alpha(alpha)
     n = y.shape[0]
-    if y.shape != (n, 5):
-        raise NonschwError(f"state has shape {y.shape}; expected (N, 5)")
-    p = np.ascontiguousarray(np.broadcast_to(np.asarray(params, dtype=np.float64), (n, 7)))
-    s = np.ascontiguousarray(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n,)))
-    if not np.all(np.isfinite(s) & (s != 0.0)):
-        raise NonschwError(f"step = {s[~(np.isfinite(s) & (s != 0.0))][0]!r} must be finite and non-zero")
-    target = np.array(np.broadcast_to(np.asarray(n_steps, dtype=np.int64), (n,)), dtype=np.int64)  # written
-    if np.any(target < 0) or np.any(target > MAX_STEPS):
-        raise NonschwError(f"n_steps = {int(target.max())} out of range [0, 2^62]")
-    if not (escape_radius > 2.0):
-        raise NonschwError(f"escape_radius = {escape_radius!r} must be > 2")
-    if int(dj_stride) < 1:
-        raise NonschwError(f"dj_stride = {dj_stride!r} must be >= 1")
-    if indicator not in (None, "two-particle", "tangent"):
-        near = difflib.get_close_matches(str(indicator), ["two-particle", "tangent"], n=1, cutoff=0.0)
-        raise NonschwError(f"unknown FLI method {indicator!r} (did you mean {near[0]!r}?); "
-                           "allowed: two-particle, tangent")
-    if indicator == "two-particle" and not (np.isfinite(d0) and 0.0 < d0 < PULL_BACK_DISTANCE):
-        raise NonschwError(f"d0 = {d0!r} must be in (0, {PULL_BACK_DISTANCE:g})")
-    try:
-        alpha = float(alpha)
-    except (TypeError, ValueError):
-        raise NonschwError(f"alpha = {alpha!r} is not a number") from None
-    if not (math.isfinite(alpha) and -4.0 <= alpha <= 4.0):
-        raise NonschwError(f"alpha = {alpha!r} must lie in [-4, 4]")
-    if until_tau is None:
-        tau_end = np.full(n, np.inf)
-    else:
-        tau_end = np.array(np.broadcast_to(np.asarray(until_tau, dtype=np.float64), (n,)), dtype=np.float64)
-        if not np.all(np.isfinite(tau_end) & (tau_end > 0)):
-            raise NonschwError(f"until_tau = {until_tau!r} must be finite and > 0")
     st = np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32)
     desc = runtime.ensure(arch, threads)
-    from .kernels import orbit_kernel  # imports taichi: only once Taichi is initialised
-
     with np.errstate(all="ignore"):
-        dj0 = physics.constraint_error(y, p)
-        if indicator == "two-particle":
-            if aux is None:
-                aux, nb_ok = physics.neighbour_states(y, p, d0)
-                st[(st == Status.OK) & ~nb_ok] = Status.FORBIDDEN
-            aux = np.array(aux, dtype=np.float64).reshape(n, 5)
-        elif indicator == "tangent":
-            vec = physics.tangent_start(y, p) if aux is None else np.asarray(aux, dtype=np.float64)[:, :4]
-            aux = np.zeros((n, 5))
-            aux[:, :4] = vec
-    if indicator is None:
-        aux_arr, acc = np.zeros((1, 5)), np.zeros((1, 4))
-    else:
-        aux_arr, acc = np.ascontiguousarray(aux), np.zeros((n, 4))
+        dj0 = constraint_error(y, p)
+    aux_arr, acc = _companions(indicator, y, p, st, d0, aux)
     steps = np.zeros(n, np.int64)
     max_dj = np.where(st == Status.OK, dj0, np.nan)
     final_dj = max_dj.copy()
-    total = int(target[st == Status.OK].sum())
-    if samples is not None:
-        samples = int(samples)
-        if samples < 1:
-            raise NonschwError(f"samples = {samples} must be >= 1")
-        if until_tau is None:
-            hist_stride, hist_dtau = max(1, -(-int(target.max(initial=0)) // samples)), 0.0
-            cap = int(target.max(initial=0)) // hist_stride + 2  # start, strided rows, last step
-        else:  # a row each time tau passes a multiple of until_tau / samples
-            hist_stride, hist_dtau = 1, float(tau_end.max()) / samples
-            cap = samples + 3
-        hist = np.full((n, cap, len(HISTORY_COLS)), np.nan)
-        hist[:, 0, 0] = 0.0
-        hist[:, 0, 1] = y[:, 4]
-        hist[:, 0, 2] = dj0
-        hist[:, 0, 3:7] = y[:, :4]
-        if indicator is not None:
-            hist[:, 0, 7] = 0.0
-        hist_count = np.where(st == Status.OK, 1, 0).astype(np.int32)
-        hist[st != Status.OK] = np.nan
-    else:
-        hist_stride, hist_dtau, hist = 1, 0.0, np.zeros((1, 1, len(HISTORY_COLS)))
-        hist_count = np.zeros(1, np.int32)
-    if section is not None:
-        sec = np.full((n, int(section.capacity), len(POINT_COLS)), np.nan)
-        sec_count = np.zeros(n, np.int32)
-        theta_s, direction, tol, max_iter = float(section.theta), float(section.direction), float(section.tol), int(section.max_iter)
-    else:
-        sec, sec_count = np.zeros((1, 1, len(POINT_COLS))), np.zeros(1, np.int32)
-        theta_s, direction, tol, max_iter = math.pi / 2, 1.0, 1e-12, 1
-    spread = desc["arch"] == "cpu"
-    kernel = orbit_kernel(scheme, fused, indicator, section is not None, samples is not None, spread,
-                          alpha=alpha, alpha_path=alpha_path)
-    work = {None: 1, "two-particle": 2, "tangent": 2}[indicator]
+    hist = history.allocate(None if samples is None else int(samples), y, dj0, st, target, tau_end,
+                            until_tau is not None, indicator is not None)
+    sec = section_event.allocate(section, n)
+    kernel = orbit_kernel(KernelConfig(scheme=scheme, fused=bool(fused), indicator=indicator,
+                                       section=section is not None, history=samples is not None,
+                                       spread=desc["arch"] == "cpu", alpha=alpha, alpha_path=bool(alpha_path)))
+    n_blocks = batch.blocks_for(n, desc["threads"])
+
+    def launch(n_launch: int) -> None:
+        kernel(y, p, s, target, steps, st, max_dj, final_dj, aux_arr, acc, float(d0), sec["sec"], sec["sec_count"],
+               sec["theta_s"], sec["direction"], sec["tol"], sec["max_iter"], hist["hist"], hist["hist_count"],
+               hist["stride"], hist["dtau"], tau_end, n_launch, int(dj_stride), float(escape_radius), n_blocks)
+
     t0 = time.perf_counter()
-    while True:
-        live = (st == Status.OK) & (steps < target)
-        n_live = int(live.sum())
-        if n_live == 0:
-            break
-        n_launch = int(min(2**31 - 1, max(1000, LAUNCH_WORK * desc["threads"] // (n_live * work))))
-        kernel(y, p, s, target, steps, st, max_dj, final_dj, aux_arr, acc, float(d0), sec, sec_count,
-               theta_s, direction, tol, max_iter, hist, hist_count, hist_stride, hist_dtau, tau_end,
-               n_launch, int(dj_stride), float(escape_radius), _n_blocks(n, desc["threads"]))
-        if progress is not None:
-            if until_tau is None:
-                progress(int(steps.sum()), total)
-            else:
-                done = np.where(st == Status.OK, np.minimum(y[:, 4] / tau_end, 1.0), 1.0)
-                progress(int(1000 * done.sum()), 1000 * n)
+    batch.run_launches(launch, st, steps, target, desc["threads"], 1 if indicator is None else 2,
+                       _progress_report(progress, until_tau, y, st, steps, target, tau_end))
     wall = time.perf_counter() - t0
-    history = None
-    if samples is not None:
-        history = {name: hist[:, :, c] for c, name in enumerate(HISTORY_COLS)}
-    ok = st == Status.OK
-    fli = lyap = megno = None
-    if indicator is not None:
-        w = steps * s
-        with np.errstate(all="ignore"):
-            fli = np.where(ok, acc[:, 3], np.nan)
-            growth = acc[:, 0] if indicator == "tangent" else acc[:, 3] * math.log(10.0)
-            lyap = np.where(ok & (w != 0), growth / np.abs(w), np.nan)
-            if indicator == "tangent":
-                megno = np.where(ok & (steps > 0), acc[:, 2] / steps, np.nan)
-    return OrbitResult(params=p, initial=np.array(state, dtype=np.float64, ndmin=2), state=y, status=st,
-                       steps=steps, sigma=s, max_dJ=max_dj, final_dJ=final_dj, history=history,
-                       history_count=hist_count if samples is not None else None, scheme=scheme.name,
-                       fused=bool(fused), arch=desc["arch"], threads=desc["threads"], wall_s=wall,
-                       indicator=indicator, d0=float(d0) if indicator == "two-particle" else None,
-                       fli=fli, lyapunov=lyap, megno=megno,
-                       section=SectionPoints(sec, sec_count.astype(np.int64)) if section is not None else None)
+    outputs = _indicator_outputs(indicator, acc, steps, s, st == Status.OK) if indicator is not None else {}
+    return OrbitResult(
+        params=p, initial=np.array(state, dtype=np.float64, ndmin=2), state=y, status=st, steps=steps, sigma=s,
+        max_dJ=max_dj, final_dJ=final_dj,
+        history={name: hist["hist"][:, :, c] for c, name in enumerate(HISTORY_COLS)} if samples is not None else None,
+        history_count=hist["hist_count"] if samples is not None else None, scheme=scheme.name, fused=bool(fused),
+        arch=desc["arch"], threads=desc["threads"], wall_s=wall, indicator=indicator,
+        d0=float(d0) if indicator == "two-particle" else None, outputs=outputs,
+        section=SectionPoints(sec["sec"], sec["sec_count"].astype(np.int64)) if section is not None else None)
 
 
 def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
@@ -283,8 +300,7 @@ def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
     columns.update(r0=r0, theta0=theta0, pr0=pr0)
     for name, values in (vary or {}).items():
         if name not in PARAM_NAMES + START_NAMES:
-            near = difflib.get_close_matches(name, PARAM_NAMES + START_NAMES, n=1, cutoff=0.0)
-            raise NonschwError(f"unknown parameter {name!r} in vary (did you mean {near[0]!r}?)")
+            raise NonschwError(f"unknown parameter {name!r} in vary{did_you_mean(name, PARAM_NAMES + START_NAMES)}")
         if rows is not None and name in PARAM_NAMES:
             raise NonschwError(f"vary[{name!r}] needs a single Params base point")
         columns[name] = values
@@ -348,11 +364,11 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
     if until_tau is not None and not (math.isfinite(until_tau) and until_tau > 0.0):
         raise NonschwError(f"until_tau = {until_tau!r} must be finite and > 0")
     p, r0a, th0, pr0a = _batch(params, r0, vary, theta0, pr0)
-    state, status = physics.initial_states(p, r0a, theta0=th0, pr0=pr0a)
+    state, status = initial_states(p, r0a, theta0=th0, pr0=pr0a)
     if until is not None:
         n_steps = math.ceil(until / abs(step) - 1e-9)
     else:  # a cap: d tau/dw >= min over r in [2, escape_radius] of (1 + h) r^alpha
-        g_min = physics.min_time_factor(p, float(alpha), escape_radius)
+        g_min = min_time_factor(p, float(alpha), escape_radius)
         n_steps = np.ceil(until_tau / (abs(step) * np.maximum(g_min, 1e-300))).astype(np.float64) + 2
         n_steps = np.minimum(n_steps, MAX_STEPS).astype(np.int64)
     if np.any(np.asarray(n_steps) > MAX_STEPS):
@@ -361,3 +377,28 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
                      section=section, samples=samples, escape_radius=escape_radius, dj_stride=dj_stride,
                      status=status, arch=arch, threads=threads, progress=progress, alpha=alpha,
                      until_tau=until_tau)
+
+
+def fast_lyapunov_indicator(params: Params, r0, *, method: str = "two-particle", d0: float = 1e-8,
+                            until: float | None = 2e6, step: float = 4.0, scheme: str = "S4", **kwargs) -> OrbitResult:
+    """FLI, lambda, sup-FLI (and MEGNO for ``method="tangent"``) of the orbits started at ``r0``.
+
+    Defaults are the paper's: S4, sigma = 4, w = 2e6, d0 = 1e-8; the paper reads FLI >= 6
+    (``FLI_THRESHOLD``) as chaotic. Other keyword arguments go to ``integrate`` (vary, theta0,
+    pr0, samples, fused, section, alpha, until_tau, arch, threads, ...); with ``until_tau`` pass
+    ``until=None``. Indicators of orbits whose status is not ok are NaN.
+    """
+    return integrate(params, r0, indicator=method, d0=d0, until=until, step=step, scheme=scheme, **kwargs)
+
+
+def poincare_section(params: Params, r0, *, section: Section = Section(), until: float | None = 1e6,
+                     step: float = 4.0, scheme: str = "S4", **kwargs) -> OrbitResult:
+    """Refined crossings of ``section`` (default theta = pi/2 upwards) for orbits started at r0.
+
+    The points are in ``result.section`` (``SectionPoints``: r, p_r, w, tau, dJ, theta, p_theta).
+    """
+    return integrate(params, r0, section=section, until=until, step=step, scheme=scheme, **kwargs)
+
+
+__all__ = ["FLI_THRESHOLD", "HISTORY_COLS", "OrbitResult", "fast_lyapunov_indicator", "integrate",
+           "poincare_section", "propagate"]

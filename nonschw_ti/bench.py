@@ -7,14 +7,24 @@ checked only at the end of each launch (plain stepping, as a C loop would).
 """
 from __future__ import annotations
 
+import dataclasses
+import json
 import platform
+import subprocess
+import tempfile
 import time
 
 import numpy as np
 
-from . import __version__, physics, reference, runtime
-from .api import propagate
-from .physics import Params
+from ._taichi import TAICHI_VERSION
+from ._version import __version__
+from .api import integrate, propagate
+from .engine import runtime
+from .indicators import classify
+from .integrators import reference
+from .integrators.schemes import SCHEMES
+from .scan import compute_tile, find_spec, load_spec, run_scan
+from .system import Params, initial_states
 
 FIG6A = Params(E=0.9915, L=4.0, Q=8e-4, k0=1e-4, k1=1e-2, k2=0.1, k3=1.0)
 SIGMA = 4.0
@@ -39,7 +49,7 @@ def fig6a_batch(n: int):
     q = 5e-4 + 7e-4 * np.arange(n) / max(n - 1, 1)
     params = np.tile(FIG6A.as_row(), (n, 1))
     params[:, 2] = q
-    state, status = physics.initial_states(params, 70.0)
+    state, status = initial_states(params, 70.0)
     return state, params, status
 
 
@@ -80,8 +90,6 @@ def run_bench(orbits=(2, 64, 4096), steps: int = 40000, threads: int | None = No
         r["scaling"] = r["orbit_steps_per_s"] / (r["threads"] * single[(r["variant"], r["orbits"])])
         plain = next(q for q in rows if (q["variant"], q["threads"], q["orbits"]) == ("literal", r["threads"], r["orbits"]))
         r["cost_vs_literal"] = plain["orbit_steps_per_s"] / r["orbit_steps_per_s"]
-    import taichi
-
     extra = {}
     if extended:
         runtime.ensure("cpu", all_threads)
@@ -96,22 +104,13 @@ def run_bench(orbits=(2, 64, 4096), steps: int = 40000, threads: int | None = No
         fus1 = single[("fused", 64)]
         c_lit = extra["c_baseline"]["literal_s4_orbit_steps_per_s"]
         extra["c_ratio"] = {"literal": lit1 / c_lit, "fused": fus1 / c_lit}
-    try:
-        import numba  # noqa: F401
-
-        extra["numba"] = "installed but no numba variant is implemented"
-    except ImportError:
-        extra["numba"] = "not installed"
-    return {"version": __version__, "taichi": ".".join(map(str, taichi.__version__)), "numpy": np.__version__,
+    return {"version": __version__, "taichi": TAICHI_VERSION, "numpy": np.__version__,
             "machine": _machine(), "scheme": "S4", "sigma": SIGMA, "kernels": rows,
             "numpy_reference": {"orbits": 64, "steps": numpy_steps, "orbit_steps_per_s": np_rate}, **extra}
 
 
 def c_baseline(script: str) -> dict:
     """Run the single-thread C baseline script (e.g. ../shared/bench/run.sh) and parse its JSON line."""
-    import json
-    import subprocess
-
     out = subprocess.run(["sh", script], capture_output=True, text=True, timeout=600)
     if out.returncode != 0:
         raise RuntimeError(f"{script} failed: {out.stderr.strip()[:200]}")
@@ -170,7 +169,6 @@ def format_table(result: dict) -> str:
         for d in a["differ"]:
             lines.append(f"  Q = {d['Q']:.6g}: FLI {d['fli_alpha0']:.2f} (alpha 0) vs {d['fli_alpha']:.2f}"
                          f"{' (borderline)' if d['borderline'] else ''}")
-    lines.append(f"numba: {result.get('numba', 'not installed')}")
     return "\n".join(lines)
 
 
@@ -184,10 +182,8 @@ FLI_CANDIDATES = (("S4", 4.0), ("S4", 8.0), ("S2", 2.0), ("S2", 4.0), ("S4-Suzuk
 
 def accuracy_table(until: float = 1e6, threads: int | None = None) -> list[dict]:
     """max |H + 1/2| to w = until and wall time, per scheme and step, on Fig. 1's two orbits."""
-    from .schemes import SCHEMES
-
     fig1 = Params()
-    state, status = physics.initial_states(np.tile(fig1.as_row(), (2, 1)), [15.0, 50.0])
+    state, status = initial_states(np.tile(fig1.as_row(), (2, 1)), [15.0, 50.0])
     rows = []
     for name in SCHEMES:
         for step in ACCURACY_STEPS.get(name, (4.0,)):
@@ -202,12 +198,6 @@ def accuracy_table(until: float = 1e6, threads: int | None = None) -> list[dict]
 def fli_cost_table(threads: int | None = None) -> dict:
     """The fig06a quick scan's classification with each candidate (scheme, step), against
     S4 at sigma = 4: agreement, wall time, and the cheapest candidate that agrees everywhere."""
-    import dataclasses
-
-    from .indicators import classify
-    from .scan import compute_tile
-    from .spec import find_spec, load_spec
-
     spec = load_spec(find_spec("fig06a"), "quick")
     orbits = np.arange(spec.n_orbits)
     rows, base = [], None
@@ -230,11 +220,6 @@ def fli_cost_table(threads: int | None = None) -> dict:
 def scan_efficiency(spec_name: str = "fig06a", preset: str = "full", threads: int | None = None) -> dict:
     """An end-to-end scan (spec, preset) into a temporary folder: the share of its wall time
     spent in the kernels."""
-    import tempfile
-
-    from .scan import run_scan
-    from .spec import find_spec, load_spec
-
     spec = load_spec(find_spec(spec_name), preset)
     with tempfile.TemporaryDirectory() as tmp:
         out = run_scan(spec, tmp, threads=threads, show_progress=False)
@@ -251,9 +236,6 @@ BORDERLINE = 1.0
 def alpha_accuracy_table(until_tau: float = 1e6, threads: int | None = None) -> list[dict]:
     """max |H + 1/2| and wall time to proper time until_tau on Fig. 1's orbits r0 = 15 and 50,
     for alpha in {0, 1, 3/2} x every scheme x steps."""
-    from .api import integrate
-    from .schemes import SCHEMES
-
     rows = []
     for alpha, factor in ALPHA_STEP_FACTOR.items():
         for name in SCHEMES:
@@ -272,12 +254,6 @@ def alpha_accuracy_table(until_tau: float = 1e6, threads: int | None = None) -> 
 def alpha_scan_comparison(step: float = 0.04, alpha: float = 1.5, threads: int | None = None) -> dict:
     """The fig06a quick scan at the paper's alpha = 0 (sigma = 4, w = 2e6) against alpha = 3/2
     (sigma = 0.04, until proper time 2e6): classifications, borderline orbits, cost ratio."""
-    import dataclasses
-
-    from .indicators import classify
-    from .scan import compute_tile
-    from .spec import find_spec, load_spec
-
     paper = load_spec(find_spec("fig06a"), "quick")
     sund = dataclasses.replace(paper, alpha=alpha, step=step, until=None, until_tau=2e6)
     orbits = np.arange(paper.n_orbits)

@@ -5,14 +5,27 @@ Bad input exits with code 2 and one line naming the bad value (no traceback).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import os
+import pathlib
+import shutil
+import subprocess
 import sys
 
-from . import __version__
+from tqdm import tqdm
+
+from . import bench
+from ._version import __version__
+from .api import fast_lyapunov_indicator, integrate, poincare_section
 from .errors import NonschwError
-from .physics import PARAM_NAMES, Params, require_allowed
-from .schemes import SCHEMES
+from .indicators import METHODS, POINT_COLS, Section, classify
+from .integrators.schemes import SCHEMES
+from .integrators.sundman import alpha_problem
+from .products import compare, plots, recording, reproduce
+from .scan import find_spec, load_spec, run_scan
+from .system import PARAM_NAMES, Params, Status, require_allowed
 
 
 class _Parser(argparse.ArgumentParser):
@@ -57,8 +70,6 @@ def _span(args) -> dict:
 
 
 def _progress_bar(total_hint: str):
-    from tqdm import tqdm
-
     bar = tqdm(total=0, unit="step", unit_scale=True, desc=total_hint, disable=None, leave=False,
                file=sys.stderr)
 
@@ -70,8 +81,6 @@ def _progress_bar(total_hint: str):
 
 
 def cmd_orbit(args) -> int:
-    from .api import integrate
-
     params = _params_from(args)
     require_allowed(params, args.r0, theta0=args.theta0, pr0=args.pr0)
     bar, update = _progress_bar("orbit")
@@ -111,9 +120,6 @@ def _require_start(params: Params, args, r0: float) -> None:
 
 
 def cmd_fli(args) -> int:
-    from .indicators import classify, fast_lyapunov_indicator
-    from .status import Status
-
     params = _params_from(args)
     _require_start(params, args, args.r0)
     bar, update = _progress_bar("fli")
@@ -135,11 +141,9 @@ def cmd_fli(args) -> int:
         m = int(res.history_count[0])
         out["samples"] = {k: [_json_float(x) for x in res.history[k][0, :m]] for k in ("w", "fli", "megno")}
     if args.plot:
-        from .plots import fli_curve_figure, save_figure
-
         if args.samples is None:
             raise NonschwError("--plot needs --samples N (the FLI curve is drawn from the samples)")
-        save_figure(fli_curve_figure(res, threshold=args.threshold), args.plot)
+        plots.save_figure(plots.fli_curve_figure(res, threshold=args.threshold), args.plot)
     if args.json:
         print(json.dumps(out))
         return 0
@@ -156,9 +160,6 @@ def cmd_fli(args) -> int:
 
 
 def cmd_section(args) -> int:
-    from .indicators import poincare_section
-    from .section import POINT_COLS, Section
-
     params = _params_from(args)
     if len(args.r0) == 1:
         _require_start(params, args, args.r0[0])
@@ -180,9 +181,7 @@ def cmd_section(args) -> int:
             row["points"] = {k: v.tolist() for k, v in pts.points(i).items() if k in POINT_COLS[:5]}
         orbits.append(row)
     if args.plot:
-        from .plots import save_figure, section_figure
-
-        save_figure(section_figure(res, labels=[f"r0 = {r:g}" for r in args.r0]), args.plot)
+        plots.save_figure(plots.section_figure(res, labels=[f"r0 = {r:g}" for r in args.r0]), args.plot)
     if args.json:
         print(json.dumps({"orbits": orbits, "steps": [int(s) for s in res.steps], "wall_s": res.wall_s}))
         return 0
@@ -198,16 +197,11 @@ def cmd_section(args) -> int:
 
 
 def cmd_scan(args) -> int:
-    from .scan import run_scan
-    from .spec import find_spec, load_spec
-
     spec = load_spec(find_spec(args.spec), args.preset)
     if args.alpha is not None:
-        import dataclasses as _dc
-
-        if not -4.0 <= args.alpha <= 4.0:
-            raise NonschwError(f"--alpha {args.alpha!r} must lie in [-4, 4]")
-        spec = _dc.replace(spec, alpha=float(args.alpha))
+        if alpha_problem(args.alpha):
+            raise NonschwError(f"--alpha {alpha_problem(args.alpha)}")
+        spec = dataclasses.replace(spec, alpha=float(args.alpha))
     log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
     if args.workers is not None and args.workers < 1:
         raise NonschwError(f"--workers {args.workers} must be >= 1")
@@ -218,9 +212,7 @@ def cmd_scan(args) -> int:
                        scheduler=args.scheduler, workers=args.workers)
     result = outcome.as_json()
     if outcome.complete or outcome.interrupted:
-        from .reproduce import write_products
-
-        result.update(write_products(outcome.mcap, plots=not args.no_plots))
+        result.update(reproduce.write_products(outcome.mcap, plots=not args.no_plots))
     if args.json:
         print(json.dumps(result))
     else:
@@ -240,19 +232,12 @@ def cmd_scan(args) -> int:
 
 
 def cmd_export_rrd(args) -> int:
-    from .recording import export_rrd
-
-    path = export_rrd(args.run, args.out)
+    path = recording.export_rrd(args.run, args.out)
     print(path)
     return 0
 
 
 def cmd_view(args) -> int:
-    import os
-    import pathlib
-    import shutil
-    import subprocess
-
     run = pathlib.Path(args.run)
     if run.is_dir():
         found = sorted(run.glob("*.rrd"))
@@ -260,10 +245,8 @@ def cmd_view(args) -> int:
             raise NonschwError(f"{run} holds no .rrd recordings (run a scan or export-rrd first)")
         targets = found
     elif run.suffix == ".mcap":
-        from .recording import export_rrd
-
         rrd = run.with_suffix(".rrd")
-        targets = [rrd if rrd.exists() else export_rrd(run)]
+        targets = [rrd if rrd.exists() else recording.export_rrd(run)]
     elif run.suffix == ".rrd" and run.exists():
         targets = [run]
     else:
@@ -281,36 +264,28 @@ def cmd_view(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .reproduce import format_table, reproduce
-
     log = (lambda msg: print(f"nonschw-ti reproduce: {msg}", file=sys.stderr))
-    rows = reproduce(args.figure, preset=args.preset, out_dir=args.out, arch=args.arch, threads=args.threads,
+    rows = reproduce.reproduce(args.figure, preset=args.preset, out_dir=args.out, arch=args.arch, threads=args.threads,
                      plots=not args.no_plots, show_progress=not args.json, log=log)
-    print(json.dumps(rows) if args.json else format_table(rows))
+    print(json.dumps(rows) if args.json else reproduce.format_table(rows))
     return 0
 
 
 def cmd_compare(args) -> int:
-    from .compare import compare_files, format_comparison
-
     if not (args.rtol >= 0.0):
         raise NonschwError(f"--rtol {args.rtol!r} must be >= 0")
-    a, b, comparison = compare_files(args.a, args.b, args.rtol)
+    a, b, comparison = compare.compare_files(args.a, args.b, args.rtol)
     if args.json:
-        import dataclasses as _dc
-
-        print(json.dumps(_dc.asdict(comparison)))
+        print(json.dumps(dataclasses.asdict(comparison)))
     else:
-        print(format_comparison(a, b, comparison, args.rtol))
+        print(compare.format_comparison(a, b, comparison, args.rtol))
     return 0 if comparison.within_tolerance else 1
 
 
 def cmd_bench(args) -> int:
-    from .bench import format_table, run_bench
-
-    result = run_bench(orbits=args.orbits, steps=args.steps, threads=args.threads, numpy_steps=args.numpy_steps,
+    result = bench.run_bench(orbits=args.orbits, steps=args.steps, threads=args.threads, numpy_steps=args.numpy_steps,
                        extended=not args.quick, baseline=args.baseline)
-    print(json.dumps(result) if args.json else format_table(result))
+    print(json.dumps(result) if args.json else bench.format_table(result))
     return 0
 
 
@@ -324,31 +299,33 @@ def _positive_int_list(text: str) -> list[int]:
     return values
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="nonschw-ti", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version", version=f"nonschw-ti {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-
-    p = sub.add_parser("orbit", help="integrate one orbit and report conservation and final state")
-    _add_params(p)
-    g = p.add_argument_group("start (theta0, p_r0 given; p_theta > 0 from H = -1/2)")
-    g.add_argument("--r0", type=float, default=15.0, help="initial radius (default 15)")
+def _add_start(p: argparse.ArgumentParser, several: bool = False) -> None:
+    g = p.add_argument_group(f"start{'s' if several else ''} (theta0, p_r0 given; p_theta > 0 from H = -1/2)")
+    if several:
+        g.add_argument("--r0", type=float, nargs="+", default=[15.0, 50.0], help="initial radii (default 15 50)")
+    else:
+        g.add_argument("--r0", type=float, default=15.0, help="initial radius (default 15)")
     g.add_argument("--theta0", type=float, default=math.pi / 2, help="initial polar angle (default pi/2)")
     g.add_argument("--pr0", type=float, default=0.0, help="initial radial momentum (default 0)")
+
+
+def _orbit_parser(sub) -> None:
+    p = sub.add_parser("orbit", help="integrate one orbit and report conservation and final state")
+    _add_params(p)
+    _add_start(p)
     _add_integrator(p, step=1.0, until=1e5)
     p.add_argument("--samples", type=int, default=None, help="keep about N strided samples of the orbit")
     p.add_argument("--escape-radius", type=float, default=1e5, help="stop as escaped beyond this r (default 1e5)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_orbit)
 
+
+def _fli_parser(sub) -> None:
     p = sub.add_parser("fli", help="fast Lyapunov indicator (and lambda, MEGNO) of one orbit")
     _add_params(p)
-    g = p.add_argument_group("start (theta0, p_r0 given; p_theta > 0 from H = -1/2)")
-    g.add_argument("--r0", type=float, default=15.0, help="initial radius (default 15)")
-    g.add_argument("--theta0", type=float, default=math.pi / 2, help="initial polar angle (default pi/2)")
-    g.add_argument("--pr0", type=float, default=0.0, help="initial radial momentum (default 0)")
+    _add_start(p)
     _add_integrator(p, step=4.0, until=2e6)
-    p.add_argument("--method", choices=("two-particle", "tangent"), default="two-particle",
+    p.add_argument("--method", choices=METHODS, default="two-particle",
                    help="two-particle (the paper's, default) or tangent (exact tangent map; adds MEGNO)")
     p.add_argument("--d0", type=float, default=1e-8, help="two-particle separation (default 1e-8)")
     p.add_argument("--threshold", type=float, default=6.0, help="FLI >= threshold reads as chaotic (default 6)")
@@ -357,12 +334,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_fli)
 
+
+def _section_parser(sub) -> None:
     p = sub.add_parser("section", help="Poincare section theta = pi/2 (p_theta > 0) of one or more orbits")
     _add_params(p)
-    g = p.add_argument_group("starts (theta0, p_r0 given; p_theta > 0 from H = -1/2)")
-    g.add_argument("--r0", type=float, nargs="+", default=[15.0, 50.0], help="initial radii (default 15 50)")
-    g.add_argument("--theta0", type=float, default=math.pi / 2, help="initial polar angle (default pi/2)")
-    g.add_argument("--pr0", type=float, default=0.0, help="initial radial momentum (default 0)")
+    _add_start(p, several=True)
     _add_integrator(p, step=4.0, until=1e6)
     p.add_argument("--capacity", type=int, default=4096, help="points kept per orbit (default 4096)")
     p.add_argument("--downward", action="store_true", help="crossings with p_theta < 0 instead")
@@ -371,6 +347,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_section)
 
+
+def _scan_parser(sub) -> None:
     p = sub.add_parser("scan", help="run a TOML scan spec (tiles journalled to DIR/NAME.mcap, resumable)")
     p.add_argument("spec", help="a spec file, or the name of a shipped spec (e.g. fig06a)")
     p.add_argument("--preset", default=None, help="apply the spec's [presets.NAME] overrides (e.g. quick)")
@@ -390,16 +368,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
     p.set_defaults(func=cmd_scan)
 
+
+def _export_rrd_parser(sub) -> None:
     p = sub.add_parser("export-rrd", help="write the rerun recording (.rrd) of a stored run")
     p.add_argument("run", help="a run's .mcap")
     p.add_argument("--out", default=None, help="the .rrd to write (default: beside the .mcap)")
     p.set_defaults(func=cmd_export_rrd)
 
+
+def _view_parser(sub) -> None:
     p = sub.add_parser("view", help="open a run in the rerun viewer (or print the command to)")
     p.add_argument("run", help="a run folder, .mcap or .rrd")
     p.add_argument("--print-only", action="store_true", help="only print the viewer command")
     p.set_defaults(func=cmd_view)
 
+
+def _reproduce_parser(sub) -> None:
     p = sub.add_parser("reproduce", help="run the shipped paper-figure specs and write every figure")
     p.add_argument("figure", help="'all', a spec name (fig06a) or a prefix (fig06)")
     p.add_argument("--preset", choices=("quick", "full"), default="quick", help="quick (default) or full")
@@ -410,6 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(func=cmd_reproduce)
 
+
+def _compare_parser(sub) -> None:
     p = sub.add_parser("compare", help="compare two stored scans; exit 1 when they differ beyond --rtol")
     p.add_argument("a", help="first .mcap")
     p.add_argument("b", help="second .mcap")
@@ -417,6 +403,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_compare)
 
+
+def _bench_parser(sub) -> None:
     p = sub.add_parser("bench", help="orbit-steps per second of the kernels (literal, fused; 1 and all threads)")
     p.add_argument("--orbits", type=_positive_int_list, default=[2, 64, 4096], help="batch sizes (default 2,64,4096)")
     p.add_argument("--steps", type=int, default=40000, help="S4 steps per orbit of the 64-orbit batch; other batches do the same orbit-steps")
@@ -427,6 +415,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also run a C baseline script printing one JSON line (e.g. ../shared/bench/run.sh)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="nonschw-ti", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"nonschw-ti {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for add in (_orbit_parser, _fli_parser, _section_parser, _scan_parser, _export_rrd_parser, _view_parser,
+                _reproduce_parser, _compare_parser, _bench_parser):
+        add(sub)
     return parser
 
 

@@ -1,4 +1,6 @@
-"""Exceptions raised at the Python boundary (kernels only set status codes)."""
+"""Exceptions raised at the Python boundary (kernels only set status codes), and the
+"did you mean" hint of their messages."""
+import difflib
 
 
 class NonschwError(ValueError):
@@ -11,3 +13,18 @@ class ForbiddenOrbitError(NonschwError):
 
 class DeformationError(NonschwError):
     """The deformation makes 1 + h(r) vanish (or turn negative) outside the horizon."""
+
+
+def did_you_mean(value, choices) -> str:
+    """' (did you mean 'X'?)' with the choice nearest to ``value`` (a case-insensitive match
+    first, so 'q' suggests 'Q'), or '' when there are no choices."""
+    choices = [str(c) for c in choices]
+    if not choices:
+        return ""
+    text = str(value)
+    same_case = [c for c in choices if c.lower() == text.lower()]
+    if same_case:
+        return f" (did you mean {same_case[0]!r}?)"
+    lowered = {c.lower(): c for c in choices}
+    near = difflib.get_close_matches(text.lower(), list(lowered), n=1, cutoff=0.0)
+    return f" (did you mean {lowered[near[0]]!r}?)" if near else ""

@@ -1,4 +1,6 @@
-"""Shared fixtures: Taichi initialised once per session (CPU, float64, fast_math off)."""
+"""Shared fixtures: Taichi initialised once per session (CPU, float64, fast_math off), the
+parameter sets of the paper's figures, and small helpers the test modules share."""
+import json
 import os
 
 import numpy as np
@@ -6,7 +8,9 @@ import pytest
 
 os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 
-from nonschw_ti import Params, runtime  # noqa: E402
+from nonschw_ti import Params, system  # noqa: E402
+from nonschw_ti.engine import runtime  # noqa: E402
+from nonschw_ti.products.recording import read_recording  # noqa: E402
 
 #: Fig. 1 of Zhang et al. (2022): E = 0.9965, L = 4, Q = 6e-4, k0 = 1e-3, k1 = 1e-2, k2 = 0.1, k3 = 1.
 FIG1 = Params()
@@ -27,3 +31,66 @@ def rel_err(a, b):
     a = np.asarray(a)[..., :4]
     b = np.asarray(b)[..., :4]
     return np.max(np.abs(a - b), axis=-1) / np.max(np.abs(a), axis=-1)
+
+
+#: The step of the Fig. 6a batch (the paper's sigma = 4).
+SIGMA6A = 4.0
+
+
+def fig6a_batch(n: int):
+    """n orbits of Fig. 6a, r0 = 70, Q spread over [5e-4, 1.2e-3]: (state, params, status)."""
+    q = 5e-4 + 7e-4 * np.arange(n) / max(n - 1, 1)
+    params = np.tile(FIG6A.as_row(), (n, 1))
+    params[:, 2] = q
+    state, status = system.initial_states(params, 70.0)
+    return state, params, status
+
+
+def log_w_slope(w: np.ndarray, fli: np.ndarray) -> float:
+    """Least-squares slope of FLI against log10 w (about 1 for a regular orbit's linear
+    growth of deviations, unbounded for a chaotic one)."""
+    keep = (w > 0) & np.isfinite(fli)
+    return float(np.polyfit(np.log10(w[keep]), fli[keep], 1)[0]) if keep.sum() >= 2 else float("nan")
+
+
+def recording_fingerprint(path) -> str:
+    """A stable JSON dump of what an .rrd holds (to compare two recordings)."""
+    return json.dumps(read_recording(path), sort_keys=True, default=str)
+
+
+#: A scan spec over Fig. 6a's orbits (two-particle FLI against Q at r0 = 70, E = 0.9915, L = 4),
+#: shared by the spec, journal and Dask tests; ``fig6a_spec`` fills in the blanks.
+FIG6A_SPEC = """
+name = "{name}"
+description = "Fig. 6a orbits, for the tests"
+[params]
+E = 0.9915
+L = 4.0
+Q = 8e-4
+k0 = 1e-4
+k1 = 1e-2
+k2 = 0.1
+k3 = 1.0
+r0 = 70.0
+[integrator]
+scheme = "S4"
+step = 4.0
+until = {until}
+[indicator]
+kind = "fli"
+method = "two-particle"
+d0 = 1e-8
+threshold = 6.0
+[[axes]]
+name = "Q"
+start = 5e-4
+stop = 1.2e-3
+num = {num}
+[presets.quick]
+until = {quick_until}
+{quick_num}"""
+
+
+def fig6a_spec(until, *, name: str = "resume_test", num: int = 24, quick_until="2e4", quick_num: str = "") -> str:
+    """The TOML text of ``FIG6A_SPEC`` with these values."""
+    return FIG6A_SPEC.format(name=name, until=until, num=num, quick_until=quick_until, quick_num=quick_num)

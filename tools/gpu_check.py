@@ -15,20 +15,18 @@ import json
 import sys
 import time
 
+import numpy as np
+
+from nonschw_ti import NonschwError, classify, propagate
+from nonschw_ti.bench import SIGMA, fig6a_batch
+from nonschw_ti.engine import runtime
+from nonschw_ti.scan import compute_tile, find_spec, load_spec
+
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.gpu_check")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-
-    import numpy as np
-
-    from nonschw_ti import propagate, runtime
-    from nonschw_ti.bench import SIGMA, fig6a_batch
-    from nonschw_ti.errors import NonschwError
-    from nonschw_ti.indicators import classify
-    from nonschw_ti.scan import compute_tile
-    from nonschw_ti.spec import find_spec, load_spec
 
     report: dict = {}
     y, p, st = fig6a_batch(64)

@@ -4,13 +4,16 @@
 
 For each RUN_DIR/*.mcap: NAME.png and NAME.pdf (threshold plot, FLI map, multi-panel
 sections or Delta J / tau / FLI curves, chosen by the run's kind), and with --rrd the rerun
-recording NAME.rrd. Uses the package's plotting functions (``nonschw_ti.plots``).
+recording NAME.rrd. The products are those of ``nonschw_ti.products.write_products``.
 """
 from __future__ import annotations
 
 import argparse
 import pathlib
 import sys
+
+from nonschw_ti.products import write_products
+from nonschw_ti.scan import JournalError
 
 
 def main(argv=None) -> int:
@@ -19,11 +22,6 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="where to write the figures (default: RUN_DIR)")
     parser.add_argument("--rrd", action="store_true", help="also write the rerun recordings")
     args = parser.parse_args(argv)
-
-    from nonschw_ti.dataset import read_dataset
-    from nonschw_ti.plots import export_figures
-    from nonschw_ti.recording import build_recording
-    from nonschw_ti.storage import JournalError
 
     run_dir = pathlib.Path(args.run_dir)
     runs = sorted(run_dir.glob("*.mcap")) if run_dir.is_dir() else []
@@ -35,15 +33,12 @@ def main(argv=None) -> int:
     status = 0
     for path in runs:
         try:
-            ds = read_dataset(path, tolerate_truncation=False)
+            files = write_products(path, plots=True, rrd=args.rrd, out_dir=out)
         except JournalError as exc:
             print(f"paper_plots: skipped {exc}", file=sys.stderr)
             status = 1
             continue
-        files = [str(p) for p in export_figures(ds, out)]
-        if args.rrd:
-            files.append(str(build_recording(ds, out / f"{ds.name}.rrd")))
-        print(f"{ds.name}: {', '.join(files)}")
+        print(f"{path.stem}: {', '.join(files.get('figures', []) + ([files['rrd']] if 'rrd' in files else []))}")
     return status
 
 

@@ -13,6 +13,8 @@ import shutil
 import sys
 import tempfile
 
+from nonschw_ti.scan import find_spec, load_spec, run_scan
+
 #: (shipped spec, preset) of each archived dataset, written to tests/data/<spec>.mcap
 ARCHIVE = (("fig06a", "quick"), ("fig01c", "quick"), ("map_Q_k0", "tiny"))
 DATA = pathlib.Path(__file__).resolve().parent.parent / "tests" / "data"
@@ -27,9 +29,6 @@ def main(argv=None) -> int:
             print(f"would rewrite {DATA / (spec + '.mcap')} from scans/{spec}.toml --preset {preset}")
         print("pass --yes to do it")
         return 0
-    from nonschw_ti.scan import run_scan
-    from nonschw_ti.spec import find_spec, load_spec
-
     DATA.mkdir(parents=True, exist_ok=True)
     for spec_name, preset in ARCHIVE:
         spec = load_spec(find_spec(spec_name), preset)

@@ -1,0 +1,51 @@
+"""Launching a batch kernel: the CPU thread mapping and the launch loop.
+
+Taichi 1.7 on the CPU hands each thread blocks of ``BLOCK`` = 512 consecutive iterations of a
+parallel loop (and ignores ``ti.loop_config(block_dim=...)``), so a batch of <= 512 orbits on
+``range(n)`` would run on one thread. Spread kernels loop over BLOCK * n_blocks iterations and
+map iteration j to orbit ``orbit_of(j, n_blocks)``; ``blocks_for`` picks n_blocks so that every
+thread gets work. Each launch advances every live orbit by up to ``n_launch`` steps, sized to
+about ``LAUNCH_WORK`` orbit-steps per thread (launch overhead is ~0.1 ms).
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..system import Status
+
+#: Consecutive iterations Taichi's CPU backend gives one thread at a time.
+BLOCK = 512
+#: Orbit-steps per thread handed to one kernel launch (about a second of work).
+LAUNCH_WORK = 4_000_000
+
+
+def blocks_for(n: int, threads: int) -> int:
+    """Blocks of 512 iterations to spread n orbits over: enough for every orbit, and at
+    least 4 per thread (for balance) when there are that many orbits."""
+    return max(-(-n // BLOCK), min(n, 4 * threads))
+
+
+def orbit_of(j, n_blocks: int):
+    """The orbit that iteration j of a spread kernel handles: (j % 512) * n_blocks + j // 512
+    (values >= n are idle iterations)."""
+    return (np.asarray(j) % BLOCK) * n_blocks + np.asarray(j) // BLOCK
+
+
+def launch_steps(n_live: int, threads: int, work_per_step: int) -> int:
+    """Steps per launch: about LAUNCH_WORK orbit-steps per thread, at least 1000, within i32."""
+    return int(min(2**31 - 1, max(1000, LAUNCH_WORK * threads // (n_live * work_per_step))))
+
+
+def run_launches(launch: Callable[[int], None], status: np.ndarray, steps: np.ndarray, target: np.ndarray,
+                 threads: int, work_per_step: int, report: Callable[[], None] | None = None) -> None:
+    """Call ``launch(n_launch)`` until no orbit is live (status ok and steps < target; the
+    kernel updates the arrays in place); ``report()`` after every launch."""
+    while True:
+        n_live = int(((status == Status.OK) & (steps < target)).sum())
+        if n_live == 0:
+            return
+        launch(launch_steps(n_live, threads, work_per_step))
+        if report is not None:
+            report()

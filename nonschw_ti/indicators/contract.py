@@ -1,0 +1,121 @@
+"""The indicator contract: what an indicator module declares, and the hooks the kernel calls.
+
+An indicator is one module with one ``Indicator`` row (registered in ``indicators.REGISTRY``).
+It is either
+
+- a **carrier**, which decides how an orbit is stepped and what rides along with it (nothing,
+  a neighbour orbit, a deviation vector): at most one per run, chosen by ``indicator=``; or
+- an **observer**, which reads the carrier's current FLI after every accepted step (e.g. the
+  sup-FLI); every registered observer whose ``requires`` the carrier provides runs with it.
+
+Per orbit, the kernel keeps an ``aux`` state of 5 floats (the carrier's companion) and an
+accumulator vector; each indicator owns the ``columns`` of it that start at its ``offset``.
+The hooks are ``ti.func``s built by ``make_hooks(ctx)`` for a ``HookContext``:
+
+carrier   advance(y, aux, p, s, escape_radius) -> status code   step the orbit (and companion)
+          update(y, aux, acc, k, d0) -> status code            after a step that passed the
+                                                               checks; may only fail (non-finite)
+                                                               before it changes anything
+          fli(acc) -> f64, megno(acc, k) -> f64                 the current readings (history)
+observer  observe(acc, fli, k)                                  after every accepted step
+
+On the NumPy side, ``start(state, params, d0)`` gives the companion's start and which orbits can
+start, and ``finish(acc, steps, sigma, ok)`` turns the final accumulators into the stored outputs
+(NaN where the orbit's status is not ok).
+"""
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from .._taichi import ti
+from ..integrators.flows import classify_step
+
+ROLES = ("carrier", "observer")
+#: Width of the per-orbit companion state ``aux`` (a neighbour state; a deviation vector uses 4).
+AUX_WIDTH = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class HookContext:
+    """What ``make_hooks`` builds on: the composed steps and the indicator's first column."""
+
+    step: Callable          # step(y, v, p, s) -> bracket: one step of the scheme (v unused)
+    step_tangent: Callable  # the same step carrying a deviation vector v by the exact tangent map
+    offset: int             # first accumulator column of this indicator
+
+
+@dataclasses.dataclass(frozen=True)
+class Hooks:
+    """The ``ti.func``s of one indicator (None where the role has no such hook)."""
+
+    advance: Callable | None = None
+    update: Callable | None = None
+    fli: Callable | None = None
+    megno: Callable | None = None
+    observe: Callable | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Indicator:
+    """One indicator: its name, role, accumulator columns, outputs and hooks (module doc).
+
+    Attributes:
+        name: the registry name ("two-particle", "tangent", "sup-fli", ...).
+        role: "carrier" or "observer".
+        columns: its accumulator columns, in order.
+        outputs: the per-orbit results it produces (``OrbitResult`` fields: fli, lyapunov, megno, sup_fli).
+        make_hooks: ``make_hooks(ctx: HookContext) -> Hooks``.
+        finish: ``finish(acc: dict[column, (N,)], steps (N,), sigma (N,), ok (N,)) -> {output: (N,)}``.
+        start: carriers with a companion: ``start(state (N, 5), params (N, 7), d0) -> (aux (N, 5), ok (N,))``.
+        requires: observers: the carrier outputs they read (e.g. ("fli",)).
+        summary: one line for docs and ``--help``; citation: where the definition comes from.
+    """
+
+    name: str
+    role: str
+    columns: tuple[str, ...]
+    outputs: tuple[str, ...]
+    make_hooks: Callable
+    finish: Callable
+    start: Callable | None = None
+    requires: tuple[str, ...] = ()
+    summary: str = ""
+    citation: str = ""
+
+    def __post_init__(self) -> None:
+        if self.role not in ROLES:
+            raise ValueError(f"indicator {self.name}: role {self.role!r} not in {ROLES}")
+
+    @property
+    def has_fli(self) -> bool:
+        return "fli" in self.outputs
+
+    @property
+    def has_megno(self) -> bool:
+        return "megno" in self.outputs
+
+
+def _plain_hooks(ctx: HookContext) -> Hooks:
+    @ti.func
+    def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s: ti.f64, escape_radius: ti.f64) -> ti.i32:
+        v = ti.Vector([0.0, 0.0, 0.0, 0.0])
+        return classify_step(y, ctx.step(y, v, p, s), escape_radius)
+
+    @ti.func
+    def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k: ti.i64, d0: ti.f64) -> ti.i32:
+        return 0
+
+    return Hooks(advance=advance, update=update)
+
+
+#: Plain stepping: the carrier of a run without an indicator (not in the registry).
+PLAIN = Indicator(name="plain", role="carrier", columns=(), outputs=(), make_hooks=_plain_hooks,
+                  finish=lambda acc, steps, sigma, ok: {}, summary="no indicator: the orbit alone")
+
+
+def masked(values: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``values`` where ``keep``, NaN elsewhere (indicators of orbits that are not ok are missing)."""
+    with np.errstate(all="ignore"):
+        return np.where(keep, values, np.nan)

@@ -1,0 +1,32 @@
+"""Reading the indicators: the paper's threshold classification and, along a 1-D scan, where
+the classification changes (plain NumPy, on stored or fresh results).
+
+The paper reads an orbit as chaotic when FLI >= 6 at w = 2e6 (S4, sigma = 4; Zhang, Zhou, Liu
+& Wu, Universe 8 (2022)).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..system import Status
+
+#: The paper's reading: FLI >= 6 at w = 2e6 (S4, sigma = 4) means chaotic.
+FLI_THRESHOLD = 6.0
+
+
+def classify(fli: np.ndarray, threshold: float = FLI_THRESHOLD) -> np.ndarray:
+    """'chaotic' where FLI >= threshold, 'regular' below, 'n/a' where the FLI is NaN."""
+    fli = np.asarray(fli, dtype=np.float64)
+    return np.where(np.isnan(fli), "n/a", np.where(fli >= threshold, "chaotic", "regular"))
+
+
+def transitions(axis_name: str, values, fli: np.ndarray, status: np.ndarray, threshold: float) -> list[dict]:
+    """Where the classification (FLI >= threshold) changes between neighbouring classified
+    points of a 1-D scan: [{"axis", "between": [a, b], "to": "chaotic" | "regular"}]."""
+    good = np.flatnonzero((np.asarray(status) == Status.OK) & np.isfinite(fli))
+    out = []
+    for a, b in zip(good[:-1], good[1:]):
+        ca, cb = fli[a] >= threshold, fli[b] >= threshold
+        if ca != cb:
+            out.append({"axis": axis_name, "between": [values[a], values[b]], "to": "chaotic" if cb else "regular"})
+    return out

@@ -1,0 +1,147 @@
+"""The Poincare section: a small configuration object, the points it collects, and the kernel
+hook that finds and refines crossings (an event: the plane theta = theta_s, a direction, a root
+finder that re-steps the symplectic map).
+
+A crossing found between two steps is refined onto the plane by re-stepping from the last state
+before it with a fractional step e, found by the Illinois iteration (regula falsi with halving
+of the retained end's value) on g(e) = direction (theta(e) - theta_s), g(0) < 0 <= g(sigma).
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .._taichi import ti
+from ..errors import NonschwError
+from ..integrators.flows import hamiltonian
+
+#: Columns of a stored section point.
+POINT_COLS = ("r", "p_r", "w", "tau", "dJ", "theta", "p_theta")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Section:
+    """The surface theta = ``theta`` crossed in ``direction`` (+1: theta increasing, i.e.
+    p_theta > 0, the paper's choice; -1: decreasing).
+
+    Each crossing found between two steps is refined onto the plane by re-stepping from the
+    last state before it with a fractional step e in (0, sigma), solved for by the Illinois
+    (regula falsi) iteration on theta(e) - theta_s until |theta - theta_s| <= ``tol`` (at most
+    ``max_iter`` steps). Up to ``capacity`` points are kept per orbit; further crossings are
+    counted as overflow, never silently dropped.
+    """
+
+    theta: float = math.pi / 2
+    direction: int = 1
+    capacity: int = 4096
+    tol: float = 1e-12
+    max_iter: int = 60
+
+    def __post_init__(self) -> None:
+        if not (0.0 < float(self.theta) < math.pi):
+            raise NonschwError(f"section theta = {self.theta!r} must lie in (0, pi)")
+        if self.direction not in (1, -1):
+            raise NonschwError(f"section direction = {self.direction!r} must be +1 or -1")
+        if int(self.capacity) < 1:
+            raise NonschwError(f"section capacity = {self.capacity!r} must be >= 1")
+        if not (0.0 < float(self.tol) <= 1e-6):
+            raise NonschwError(f"section tol = {self.tol!r} must be in (0, 1e-6]")
+        if int(self.max_iter) < 1:
+            raise NonschwError(f"section max_iter = {self.max_iter!r} must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class SectionPoints:
+    """Points of every orbit: ``data`` (N, capacity, 7) in ``POINT_COLS`` order (NaN padded),
+    ``crossings`` (N,) found, ``count`` (N,) stored = min(crossings, capacity),
+    ``overflow`` (N,) = crossings - count."""
+
+    data: np.ndarray
+    crossings: np.ndarray
+
+    @property
+    def count(self) -> np.ndarray:
+        return np.minimum(self.crossings, self.data.shape[1])
+
+    @property
+    def overflow(self) -> np.ndarray:
+        return self.crossings - self.count
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, :, POINT_COLS.index(name)]
+
+    def points(self, i: int) -> dict[str, np.ndarray]:
+        """The stored points of orbit ``i`` as a dict of 1-D arrays."""
+        m = int(self.count[i])
+        return {name: self.data[i, :m, c].copy() for c, name in enumerate(POINT_COLS)}
+
+
+def make_hooks(step):
+    """``record(i, prev, y, p, s, k, sec, sec_count, theta_s, direction, tol, max_iter)``: after an
+    accepted step from ``prev`` to ``y`` (the k-th to the (k+1)-th), store the refined crossing of
+    orbit i if the step crossed the plane in ``direction`` (past the capacity: only counted)."""
+
+    @ti.func
+    def refine(z: ti.template(), y0: ti.template(), p: ti.template(), s: ti.f64, theta_s: ti.f64,
+               direction: ti.f64, ga0: ti.f64, gb0: ti.f64, tol: ti.f64, max_iter: ti.i32) -> ti.f64:
+        """z <- the state one fractional step e from y0 with theta(z) on the plane; returns e."""
+        v = ti.Vector([0.0, 0.0, 0.0, 0.0])
+        a = 0.0
+        b = s
+        ga = ga0
+        gb = gb0
+        side = 0
+        e = s
+        for _ in range(max_iter):
+            e = (a * gb - b * ga) / (gb - ga)
+            z = y0
+            step(z, v, p, e)
+            ge = direction * (z[1] - theta_s)
+            if ti.abs(ge) <= tol:
+                break
+            if ge < 0.0:
+                a = e
+                ga = ge
+                if side == -1:
+                    gb *= 0.5
+                side = -1
+            else:
+                b = e
+                gb = ge
+                if side == 1:
+                    ga *= 0.5
+                side = 1
+        return e
+
+    @ti.func
+    def record(i: ti.i32, prev: ti.template(), y: ti.template(), p: ti.template(), s: ti.f64, k: ti.i64,
+               sec: ti.template(), sec_count: ti.template(), theta_s: ti.f64, direction: ti.f64, tol: ti.f64,
+               max_iter: ti.i32):
+        ga = direction * (prev[1] - theta_s)
+        gb = direction * (y[1] - theta_s)
+        if ga < 0.0 and gb >= 0.0:
+            z = prev
+            e = refine(z, prev, p, s, theta_s, direction, ga, gb, tol, max_iter)
+            m = sec_count[i]
+            if m < sec.shape[1]:
+                sec[i, m, 0] = z[0]
+                sec[i, m, 1] = z[2]
+                sec[i, m, 2] = ti.cast(k, ti.f64) * s + e
+                sec[i, m, 3] = z[4]
+                sec[i, m, 4] = ti.abs(hamiltonian(z, p) + 0.5)
+                sec[i, m, 5] = z[1]
+                sec[i, m, 6] = z[3]
+            sec_count[i] = m + 1
+
+    return record
+
+
+def allocate(section: "Section | None", n: int) -> dict:
+    """The kernel's section buffers and settings (dummies of size 1 without a section)."""
+    if section is None:
+        return {"sec": np.zeros((1, 1, len(POINT_COLS))), "sec_count": np.zeros(1, np.int32), "theta_s": math.pi / 2,
+                "direction": 1.0, "tol": 1e-12, "max_iter": 1}
+    return {"sec": np.full((n, int(section.capacity), len(POINT_COLS)), np.nan), "sec_count": np.zeros(n, np.int32),
+            "theta_s": float(section.theta), "direction": float(section.direction), "tol": float(section.tol),
+            "max_iter": int(section.max_iter)}

@@ -1,0 +1,101 @@
+"""FLI, Lyapunov exponent and MEGNO from the exact tangent map of the splitting scheme.
+
+A unit deviation vector tangent to H = -1/2 is carried by the exact Jacobians of the sub-flows
+(``integrators.tangent``), composed in the order of the scheme, renormalised every step with the
+growth ln|v| accumulated (Froeschle, Lega & Gonczi, Celest. Mech. 67 (1997) 41):
+
+    FLI(w) = sum_j log10 |v_j|,     lambda = (sum_j ln |v_j|) / w
+
+and the discrete MEGNO (Cincotta, Giordano & Simo, Physica D 182 (2003) 151)
+
+    Y_k = (2/k) sum_{j<=k} j ln(|v_j|/|v_{j-1}|),    <Y>_k = (1/k) sum_{j<=k} Y_j
+
+which tends to 2 for quasi-periodic orbits, to 0 for stable periodic ones and grows like
+lambda w / 2 for chaotic ones. No d0 to choose.
+"""
+
+import math
+
+import numpy as np
+
+from .._taichi import ti
+from ..integrators.flows import classify_step
+from ..system import hamiltonian_gradient
+from .contract import HookContext, Hooks, Indicator, masked
+
+LN10 = math.log(10.0)
+
+
+def tangent_start(state, params):
+    """Unit deviation vectors tangent to the energy surface, along the two-particle
+    neighbour's direction: (1, 0, 0, -H_r/H_pth) normalised; where |H_pth| is negligible, the
+    projection of e_r onto the surface. Shape (N, 4)."""
+    grad = hamiltonian_gradient(np.atleast_2d(state), params)
+    v = np.zeros_like(grad)
+    v[:, 0] = 1.0
+    gnorm2 = np.sum(grad * grad, axis=-1)
+    along = np.abs(grad[:, 3]) > 1e-6 * np.sqrt(gnorm2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v[:, 3] = np.where(along, -grad[:, 0] / np.where(along, grad[:, 3], 1.0), 0.0)
+        proj = v - (grad[:, 0] / gnorm2)[:, None] * grad
+    v = np.where(along[:, None], v, proj)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def start(state, params, d0):
+    """The companion of every orbit: its unit tangent deviation vector in aux[:, :4]."""
+    aux = np.zeros((np.atleast_2d(state).shape[0], 5))
+    aux[:, :4] = tangent_start(state, params)
+    return aux, np.ones(aux.shape[0], dtype=bool)
+
+
+def make_hooks(ctx: HookContext) -> Hooks:
+    lg, s1, sy, fl = (ctx.offset + j for j in range(4))  # log_growth, megno_s1, megno_sum_y, fli
+
+    @ti.func
+    def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s: ti.f64, escape_radius: ti.f64) -> ti.i32:
+        v = ti.Vector([aux[0], aux[1], aux[2], aux[3]])
+        bmin = ctx.step_tangent(y, v, p, s)
+        for c in ti.static(range(4)):
+            aux[c] = v[c]
+        return classify_step(y, bmin, escape_radius)
+
+    @ti.func
+    def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k: ti.i64, d0: ti.f64) -> ti.i32:
+        code = 0
+        nrm = ti.sqrt(aux[0] * aux[0] + aux[1] * aux[1] + aux[2] * aux[2] + aux[3] * aux[3])
+        if not (nrm < ti.math.inf) or nrm == 0.0:
+            code = 5
+        else:
+            dl = ti.log(nrm)
+            for c in ti.static(range(4)):
+                aux[c] = aux[c] / nrm
+            acc[lg] += dl
+            acc[s1] += ti.cast(k, ti.f64) * dl
+            acc[sy] += 2.0 * acc[s1] / ti.cast(k, ti.f64)
+            acc[fl] = acc[lg] / LN10
+        return code
+
+    @ti.func
+    def fli(acc: ti.template()) -> ti.f64:
+        return acc[fl]
+
+    @ti.func
+    def megno(acc: ti.template(), k: ti.i64) -> ti.f64:
+        return acc[sy] / ti.cast(k, ti.f64)
+
+    return Hooks(advance=advance, update=update, fli=fli, megno=megno)
+
+
+def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:
+    w = steps * sigma
+    with np.errstate(all="ignore"):
+        return {"fli": masked(acc["fli"], ok), "lyapunov": masked(acc["log_growth"] / np.abs(w), ok & (w != 0)),
+                "megno": masked(acc["megno_sum_y"] / steps, ok & (steps > 0))}
+
+
+INDICATOR = Indicator(
+    name="tangent", role="carrier", columns=("log_growth", "megno_s1", "megno_sum_y", "fli"),
+    outputs=("fli", "lyapunov", "megno"), make_hooks=make_hooks, finish=finish, start=start,
+    summary="FLI, lambda and MEGNO from the exact tangent map of the scheme (no d0)",
+    citation="Froeschle, Lega & Gonczi, Celest. Mech. 67 (1997) 41; Cincotta, Giordano & Simo, Physica D 182 (2003) 151")

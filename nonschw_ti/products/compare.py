@@ -1,0 +1,114 @@
+"""Comparing two stored scans: per-quantity differences and changed classifications."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..errors import NonschwError
+from ..scan.dataset import Dataset, read_dataset
+
+QUANTITIES = ("fli", "lyapunov", "megno", "w", "tau", "max_dj", "final_dj", "steps", "crossings")
+
+
+@dataclasses.dataclass
+class Comparison:
+    rows: list          # [{"quantity", "max_abs", "max_rel", "n_differ"}]
+    status_changed: list  # [orbit]
+    class_changed: list   # [{"orbit", "values", "a", "b", "fli_a", "fli_b"}]
+    points_differ: list   # [orbit] sections / samples that differ beyond tolerance
+    identical: bool
+    within_tolerance: bool
+
+
+def _rel(a, b):
+    scale = np.maximum(np.abs(a), np.abs(b))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(scale > 0, np.abs(a - b) / scale, 0.0)
+
+
+def _arrays_differ(a: np.ndarray, b: np.ndarray, rtol: float) -> bool:
+    if a.shape != b.shape:
+        return True
+    nan_a, nan_b = np.isnan(a), np.isnan(b)
+    if np.any(nan_a != nan_b):
+        return True
+    return bool(np.any(_rel(a[~nan_a], b[~nan_b]) > rtol))
+
+
+def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0) -> Comparison:
+    """Differences between two datasets over the same grid (raises ``NonschwError`` otherwise)."""
+    if a.n_orbits != b.n_orbits or a.kind != b.kind or a.grid_shape != b.grid_shape:
+        raise NonschwError(f"{a.path} and {b.path} cover different grids ({a.kind} {a.grid_shape} x "
+                           f"{a.n_orbits} orbits vs {b.kind} {b.grid_shape} x {b.n_orbits})")
+    for ax_a, ax_b in zip(a.axes, b.axes):
+        if ax_a["name"] != ax_b["name"] or not np.allclose(ax_a["values"], ax_b["values"], rtol=1e-12, atol=0):
+            raise NonschwError(f"{a.path} and {b.path} scan different axis values ({ax_a['name']} vs {ax_b['name']})")
+    both = a.present & b.present
+    rows = []
+    exact = True
+    for q in QUANTITIES:
+        x, y = a.arrays[q][both].astype(np.float64), b.arrays[q][both].astype(np.float64)
+        nan_mismatch = np.isnan(x) != np.isnan(y)
+        fin = ~np.isnan(x) & ~np.isnan(y)
+        rel = _rel(x[fin], y[fin])
+        absd = np.abs(x[fin] - y[fin])
+        n_differ = int(np.count_nonzero(rel > rtol) + np.count_nonzero(nan_mismatch))
+        exact &= bool(np.array_equal(x[fin], y[fin]) and not nan_mismatch.any())
+        rows.append({"quantity": q, "max_abs": float(absd.max()) if absd.size else 0.0,
+                     "max_rel": float(rel.max()) if rel.size else 0.0, "n_differ": n_differ})
+    status_changed = [int(o) for o in np.flatnonzero(both & (a.status != b.status))]
+    class_changed = []
+    if a.kind == "fli":
+        ca, cb = a.classification(), b.classification()
+        for o in np.flatnonzero(both & (ca != cb)):
+            values = [a.arrays[ax["name"] if ax["name"] in a.arrays else "r0"][o] for ax in a.axes]
+            class_changed.append({"orbit": int(o), "values": [float(v) for v in values], "a": str(ca[o]),
+                                  "b": str(cb[o]), "fli_a": float(a.fli[o]), "fli_b": float(b.fli[o])})
+    points_differ = []
+    for store_a, store_b, cols in ((a.sections, b.sections, ("r", "p_r", "w")),
+                                   (a.samples, b.samples, ("w", "tau", "dJ", "r", "fli"))):
+        for o in sorted(set(store_a) | set(store_b)):
+            pa, pb = store_a.get(o), store_b.get(o)
+            if pa is None or pb is None or any(_arrays_differ(pa[c], pb[c], rtol) for c in cols):
+                points_differ.append(int(o))
+            elif any(not np.array_equal(pa[c], pb[c], equal_nan=True) for c in cols):
+                exact = False
+    missing = bool(np.any(a.present != b.present))
+    within = (not missing and all(r["n_differ"] == 0 for r in rows) and not status_changed
+              and not class_changed and not points_differ)
+    return Comparison(rows=rows, status_changed=status_changed, class_changed=class_changed,
+                      points_differ=points_differ, identical=within and exact and a.digest == b.digest,
+                      within_tolerance=within)
+
+
+def format_comparison(a: Dataset, b: Dataset, c: Comparison, rtol: float) -> str:
+    lines = [f"A: {a.path}  ({a.name}, {int(a.present.sum())}/{a.n_orbits} orbits)",
+             f"B: {b.path}  ({b.name}, {int(b.present.sum())}/{b.n_orbits} orbits)",
+             f"tolerance: rtol = {rtol:g}", "",
+             f"{'quantity':10} {'max |A-B|':>12} {'max rel':>12} {'# beyond':>9}"]
+    for r in c.rows:
+        lines.append(f"{r['quantity']:10} {r['max_abs']:12.4e} {r['max_rel']:12.4e} {r['n_differ']:9d}")
+    lines.append("")
+    if c.status_changed:
+        lines.append(f"status changed for {len(c.status_changed)} orbits: {c.status_changed[:20]}")
+    if c.class_changed:
+        lines.append(f"classification changed for {len(c.class_changed)} orbits:")
+        lines.append(f"  {'orbit':>6} {'at':>24} {'A':>8} {'B':>8} {'FLI A':>9} {'FLI B':>9}")
+        for row in c.class_changed[:50]:
+            at = ", ".join(f"{v:.6g}" for v in row["values"])
+            lines.append(f"  {row['orbit']:6d} {at:>24} {row['a']:>8} {row['b']:>8} {row['fli_a']:9.3f} {row['fli_b']:9.3f}")
+    if c.points_differ:
+        lines.append(f"section points / samples differ for orbits {c.points_differ[:20]}")
+    verdict = "identical (bit for bit)" if c.identical else ("equal within tolerance" if c.within_tolerance
+                                                            else "DIFFERENT beyond tolerance")
+    lines.append(f"verdict: {verdict}")
+    return "\n".join(lines)
+
+
+def compare_files(path_a, path_b, rtol: float = 0.0):
+    a, b = read_dataset(path_a, tolerate_truncation=False), read_dataset(path_b, tolerate_truncation=False)
+    return a, b, compare_datasets(a, b, rtol)
+
+
+__all__ = ["Comparison", "compare_datasets", "compare_files", "format_comparison"]

@@ -1,0 +1,234 @@
+"""Figures from results (matplotlib, Agg backend; PNG or PDF by the file's suffix)."""
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from ..errors import NonschwError
+from ..indicators import transitions
+
+
+def _pyplot():
+    """pyplot with the non-interactive Agg backend, chosen before pyplot is first imported."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(fig, path) -> pathlib.Path:
+    """Write ``fig`` to ``path`` (.png or .pdf) and close it."""
+    path = pathlib.Path(path)
+    if path.suffix.lower() not in (".png", ".pdf"):
+        raise NonschwError(f"plot file {str(path)!r} must end in .png or .pdf")
+    if not path.parent.exists():
+        raise NonschwError(f"plot folder {str(path.parent)!r} does not exist")
+    fig.savefig(path, dpi=150)
+    _pyplot().close(fig)
+    return path
+
+
+def section_figure(result, labels=None, ax=None):
+    """Poincare section: r against p_r, small dots, one colour per orbit, legend with r0."""
+    plt = _pyplot()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(5.5, 4.5), constrained_layout=True)
+    pts = result.section
+    for i in range(result.n):
+        d = pts.points(i)
+        label = labels[i] if labels is not None else f"r0 = {result.initial[i, 0]:g}"
+        ax.plot(d["r"], d["p_r"], ".", ms=1.5, label=f"{label} ({d['r'].size})")
+    ax.set_xlabel("r  [M]")
+    ax.set_ylabel("p_r")
+    ax.set_title("Poincare section  theta = pi/2, p_theta > 0" if result.section is not None else "")
+    ax.legend(markerscale=6, fontsize="small", loc="best")
+    return fig if fig is not None else ax.figure
+
+
+def fli_curve_figure(result, threshold: float = 6.0, ax=None):
+    """FLI against log10 w for every orbit of a run with samples, with the threshold dashed."""
+    plt = _pyplot()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(5.5, 4.0), constrained_layout=True)
+    h = result.history
+    for i in range(result.n):
+        m = int(result.history_count[i])
+        w, f = h["w"][i, 1:m], h["fli"][i, 1:m]
+        keep = w > 0
+        ax.plot(np.log10(w[keep]), f[keep], lw=1.0, label=f"r0 = {result.initial[i, 0]:g}")
+    ax.axhline(threshold, ls="--", color="k", lw=0.8, label=f"threshold {threshold:g}")
+    ax.set_xlabel("log10 w")
+    ax.set_ylabel("FLI")
+    ax.legend(fontsize="small")
+    return fig if fig is not None else ax.figure
+
+
+# ---------------------------------------------------------------------------------------------
+# Paper-style figures from stored datasets (nonschw_ti.dataset.Dataset): no re-running.
+
+AXIS_LABELS = {"E": "E", "L": "L", "Q": "Q = qB", "k0": "k0", "k1": "k1", "k2": "k2", "k3": "k3",
+               "r0": "r0  [M]", "pr0": "p_r0"}
+
+
+def _span_label(ds) -> str:
+    """'w = 2e+06' or 'tau = 2e+06' (runs given in proper time), with alpha when not the paper's."""
+    integ = ds.spec["integrator"]
+    span = f"tau = {integ['until_tau']:g}" if integ.get("until_tau") is not None else f"w = {integ['until']:g}"
+    alpha = integ.get("alpha", 0.0) or 0.0
+    return span + (f", alpha = {alpha:g}" if alpha else "")
+
+
+def _transitions(ds):
+    """Where a stored 1-D FLI scan changes classification (``indicators.transitions``)."""
+    if ds.kind != "fli" or len(ds.axes) != 1:
+        return []
+    axis = ds.axes[0]
+    return transitions(axis["name"], axis["values"], ds.fli, ds.status, ds.threshold)
+
+
+def threshold_plot(ds, ax=None):
+    """Indicator against the scanned parameter: dashed threshold, chaotic points marked,
+    detected transitions annotated (1-D FLI scans; the paper's Figs. 6, 8, 10, 12, 14)."""
+    plt = _pyplot()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
+    axis = ds.axes[0]
+    x = np.asarray(axis["values"])
+    fli, thr = ds.fli, ds.threshold
+    ax.plot(x, fli, "-", color="0.6", lw=0.8, zorder=1)
+    chaotic = fli >= thr
+    ax.plot(x[~chaotic], fli[~chaotic], "o", ms=3.5, color="tab:blue", label="regular", zorder=2)
+    ax.plot(x[chaotic], fli[chaotic], "s", ms=3.5, color="tab:red", label="chaotic", zorder=2)
+    bad = np.isnan(fli)
+    if bad.any():
+        ax.plot(x[bad], np.full(bad.sum(), thr), "x", color="k", ms=4, label="no FLI (status not ok)")
+    ax.axhline(thr, ls="--", color="k", lw=1.0, label=f"threshold {thr:g}")
+    for tr in _transitions(ds):
+        mid = 0.5 * (tr["between"][0] + tr["between"][1])
+        ax.axvline(mid, color="tab:green", lw=0.8, ls=":")
+        ax.annotate(f"{axis['name']} = {mid:.4g}\n-> {tr['to']}", xy=(mid, thr), xytext=(4, 8),
+                    textcoords="offset points", fontsize=7, color="tab:green", rotation=90, va="bottom")
+    ax.set_xlabel(AXIS_LABELS.get(axis["name"], axis["name"]))
+    ax.set_ylabel(f"FLI at {_span_label(ds)}")
+    ax.set_title(ds.name, fontsize=9)
+    ax.legend(fontsize="x-small", loc="upper left")
+    return fig if fig is not None else ax.figure
+
+
+def map_plot(ds, ax=None):
+    """2-D FLI map with colour bar, axis labels and the threshold contour."""
+    plt = _pyplot()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.0, 4.8), constrained_layout=True)
+    a0, a1 = ds.axes
+    x, y = np.asarray(a0["values"]), np.asarray(a1["values"])
+    grid = ds.grid("fli").T  # rows: axis 1
+    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(grid), shading="nearest", cmap="viridis")
+    cbar = ax.figure.colorbar(mesh, ax=ax)
+    cbar.set_label(f"FLI at {_span_label(ds)}")
+    if np.isfinite(grid).sum() > 3 and np.nanmin(grid) < ds.threshold < np.nanmax(grid):
+        ax.contour(x, y, np.nan_to_num(grid, nan=-1e9), levels=[ds.threshold], colors="w", linewidths=0.9)
+    cbar.ax.axhline(ds.threshold, color="w", lw=1.5)
+    ax.set_xlabel(AXIS_LABELS.get(a0["name"], a0["name"]))
+    ax.set_ylabel(AXIS_LABELS.get(a1["name"], a1["name"]))
+    ax.set_title(f"{ds.name}: FLI (white contour: threshold {ds.threshold:g})", fontsize=9)
+    return fig if fig is not None else ax.figure
+
+
+def _panel_titles(ds) -> list[str]:
+    axes = ds.axes
+    if not axes:
+        return [ds.name]
+    mesh = np.meshgrid(*[np.asarray(a["values"]) for a in axes], indexing="ij")
+    flat = [m.ravel() for m in mesh]
+    return [", ".join(f"{a['name']} = {f[p]:g}" for a, f in zip(axes, flat)) for p in range(flat[0].size)]
+
+
+def sections_plot(ds):
+    """Sections r against p_r, one panel per grid point (shared axes), one colour per orbit,
+    legend with r0 (the paper's Figs. 1c, 2, 3, 5, 7, 9, 11, 13)."""
+    plt = _pyplot()
+    titles = _panel_titles(ds)
+    n = len(titles)
+    fig, axs = plt.subplots(1, n, figsize=(4.2 * n, 4.0), sharex=True, sharey=True, constrained_layout=True,
+                            squeeze=False)
+    for p, ax in enumerate(axs[0]):
+        for o, pts in sorted(ds.sections.items()):
+            if int(pts["panel"]) != p:
+                continue
+            ax.plot(pts["r"], pts["p_r"], ".", ms=1.2, label=f"r0 = {pts['r0']:g}")
+        ax.set_title(f"({chr(97 + p)}) {titles[p]}", fontsize=9)
+        ax.set_xlabel("r  [M]")
+        if p == 0:
+            ax.set_ylabel("p_r")
+        ax.legend(markerscale=6, fontsize="xx-small", loc="upper right")
+    fig.suptitle(f"{ds.name}: Poincare sections theta = pi/2, p_theta > 0", fontsize=10)
+    return fig
+
+
+def curves_plot(ds):
+    """Delta J against w (log), tau against w and FLI against log10 w with the threshold, for
+    every orbit with stored samples (the paper's Figs. 1a, 1b, 4)."""
+    plt = _pyplot()
+    smp = ds.samples
+    has_fli = any(np.isfinite(s["fli"]).any() for s in smp.values())
+    kinds = (["dJ", "tau"] if ds.kind == "orbit" else []) + (["fli"] if has_fli else [])
+    kinds = kinds or ["dJ"]
+    fig, axs = plt.subplots(1, len(kinds), figsize=(4.8 * len(kinds), 4.0), constrained_layout=True, squeeze=False)
+    titles = _panel_titles(ds)
+    for ax, kind in zip(axs[0], kinds):
+        for o, s in sorted(smp.items()):
+            label = (f"{s['scheme']}, sigma = {s['step']:g}" if ds.kind == "orbit" else titles[int(s["panel"])])
+            w = s["w"]
+            if kind == "dJ":
+                keep = w > 0
+                ax.loglog(w[keep], np.maximum(s["dJ"][keep], 1e-18), lw=0.8, label=label)
+                ax.set_ylabel("Delta J = |H + 1/2|")
+                ax.set_xlabel("w")
+            elif kind == "tau":
+                ax.plot(w, s["tau"], lw=0.8, label=label)
+                ax.set_ylabel("tau (proper time)")
+                ax.set_xlabel("w")
+            else:
+                keep = w > 0
+                ax.plot(np.log10(w[keep]), s["fli"][keep], lw=0.8, label=label)
+                ax.set_xlabel("log10 w")
+                ax.set_ylabel("FLI")
+        if kind == "fli":
+            ax.axhline(ds.threshold, ls="--", color="k", lw=0.9, label=f"threshold {ds.threshold:g}")
+        ax.legend(fontsize="xx-small")
+    fig.suptitle(ds.name, fontsize=10)
+    return fig
+
+
+def dataset_figure(ds):
+    """The paper-style figure for a dataset, chosen by its kind and axes."""
+    if ds.kind == "fli" and len(ds.axes) == 2:
+        return map_plot(ds)
+    if ds.kind == "fli" and ds.samples and len(ds.axes) == 1 and len(ds.axes[0]["values"]) <= 12:
+        return curves_plot(ds)  # a few orbits with FLI(w) curves (Fig. 4)
+    if ds.kind == "fli":
+        return threshold_plot(ds)
+    if ds.kind == "section":
+        return sections_plot(ds)
+    return curves_plot(ds)
+
+
+def export_figures(ds, out_dir=None) -> list:
+    """Write NAME.png and NAME.pdf of ``ds`` (default: beside its MCAP file)."""
+    out_dir = pathlib.Path(out_dir) if out_dir else ds.path.parent
+    paths = []
+    fig = dataset_figure(ds)
+    for suffix in (".png", ".pdf"):
+        path = out_dir / f"{ds.name}{suffix}"
+        fig.savefig(path, dpi=150)
+        paths.append(path)
+    _pyplot().close(fig)
+    return paths

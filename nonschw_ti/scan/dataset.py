@@ -1,0 +1,222 @@
+"""Reading a scan's MCAP journal back as numpy arrays (no re-running)."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+
+import numpy as np
+
+from ..errors import NonschwError
+from ..indicators import classify
+from . import journal
+
+ORBIT_FIELDS = ("fli", "lyapunov", "megno", "status", "steps", "w", "tau", "max_dj", "final_dj", "crossings",
+                "r0", "pr0", "E", "L", "Q", "k0", "k1", "k2", "k3", "panel", "member")
+
+
+@dataclasses.dataclass
+class Dataset:
+    """A stored scan.
+
+    Attributes:
+        path, meta (the last /scan/meta as a dict), spec (the resolved spec as a dict),
+        n_orbits, present (N,) bool: orbits whose tile is in the file;
+        per-orbit arrays (N,) named as in ``ORBIT_FIELDS`` (NaN / -1 where not present);
+        sections: {orbit: {r, p_r, w, tau, dJ, theta, p_theta, crossings}};
+        samples: {orbit: {w, tau, dJ, r, theta, p_r, p_theta, fli, megno, scheme, step}};
+        tiles: sorted tile indices present; truncated: the file was cut short;
+        digest: SHA-256 of the data messages (equal digests = bit-identical data).
+    """
+
+    path: pathlib.Path
+    meta: dict
+    spec: dict
+    n_orbits: int
+    present: np.ndarray
+    arrays: dict
+    sections: dict
+    samples: dict
+    tiles: list
+    truncated: bool
+    digest: str
+    timing: dict
+
+    @property
+    def fli(self) -> np.ndarray:
+        """FLI per orbit (NaN where not ok or not present) (N,)."""
+        return self.arrays["fli"]
+
+    @property
+    def lyapunov(self) -> np.ndarray:
+        """Lyapunov exponent per unit w (N,)."""
+        return self.arrays["lyapunov"]
+
+    @property
+    def megno(self) -> np.ndarray:
+        """mean MEGNO (tangent method) (N,)."""
+        return self.arrays["megno"]
+
+    @property
+    def status(self) -> np.ndarray:
+        """status code (-1 where not present) (N,)."""
+        return self.arrays["status"]
+
+    @property
+    def steps(self) -> np.ndarray:
+        """steps taken (N,)."""
+        return self.arrays["steps"]
+
+    @property
+    def w(self) -> np.ndarray:
+        """final w (N,)."""
+        return self.arrays["w"]
+
+    @property
+    def tau(self) -> np.ndarray:
+        """final proper time (N,)."""
+        return self.arrays["tau"]
+
+    @property
+    def max_dj(self) -> np.ndarray:
+        """max |H + 1/2| over checked steps (N,)."""
+        return self.arrays["max_dj"]
+
+    @property
+    def final_dj(self) -> np.ndarray:
+        """final |H + 1/2| (N,)."""
+        return self.arrays["final_dj"]
+
+    @property
+    def crossings(self) -> np.ndarray:
+        """section crossings found (N,)."""
+        return self.arrays["crossings"]
+
+    @property
+    def r0(self) -> np.ndarray:
+        """initial radius (N,)."""
+        return self.arrays["r0"]
+
+    @property
+    def pr0(self) -> np.ndarray:
+        """initial p_r (N,)."""
+        return self.arrays["pr0"]
+
+    @property
+    def E(self) -> np.ndarray:
+        """energy (N,)."""
+        return self.arrays["E"]
+
+    @property
+    def L(self) -> np.ndarray:
+        """angular momentum (N,)."""
+        return self.arrays["L"]
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Q = qB (N,)."""
+        return self.arrays["Q"]
+
+    @property
+    def k0(self) -> np.ndarray:
+        """deformation k0 (N,)."""
+        return self.arrays["k0"]
+
+    @property
+    def k1(self) -> np.ndarray:
+        """deformation k1 (N,)."""
+        return self.arrays["k1"]
+
+    @property
+    def k2(self) -> np.ndarray:
+        """deformation k2 (N,)."""
+        return self.arrays["k2"]
+
+    @property
+    def k3(self) -> np.ndarray:
+        """deformation k3 (N,)."""
+        return self.arrays["k3"]
+
+    @property
+    def panel(self) -> np.ndarray:
+        """panel index in the axes grid (N,)."""
+        return self.arrays["panel"]
+
+    @property
+    def member(self) -> np.ndarray:
+        """member index in its panel (N,)."""
+        return self.arrays["member"]
+
+    @property
+    def name(self) -> str:
+        return self.meta["name"]
+
+    @property
+    def kind(self) -> str:
+        return self.meta["kind"]
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.meta.get("complete")) and bool(self.present.all())
+
+    @property
+    def axes(self) -> list[dict]:
+        return self.spec["axes"]
+
+    @property
+    def threshold(self) -> float:
+        return float(self.spec["indicator"]["threshold"])
+
+    @property
+    def grid_shape(self) -> tuple:
+        return tuple(int(g) for g in self.meta["grid_shape"])
+
+    def grid(self, name: str) -> np.ndarray:
+        """A per-orbit array reshaped to the axes grid (FLI scans: one orbit per grid point)."""
+        if self.kind != "fli":
+            raise NonschwError(f"{self.path}: grid() is for FLI scans; this is a {self.kind} run")
+        return self.arrays[name].reshape(self.grid_shape)
+
+    def classification(self) -> np.ndarray:
+        """'chaotic' / 'regular' / 'n/a' per orbit (FLI >= threshold)."""
+        return classify(self.arrays["fli"], self.threshold)
+
+
+def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
+    """Read a scan journal. Raises ``journal.JournalError`` (one line) for unreadable files."""
+    path = pathlib.Path(path)
+    contents = journal.read_journal(path, tolerate_truncation=tolerate_truncation)
+    metas = [m for t, m, _ in contents.messages if t == "/scan/meta"]
+    if not metas:
+        raise journal.JournalError(f"{path}: holds no /scan/meta; not a scan journal")
+    meta = journal.message_arrays(metas[-1])
+    spec = json.loads(meta["spec_json"])
+    n = int(meta["n_orbits"])
+    arrays = {k: np.full(n, np.nan) for k in ORBIT_FIELDS}
+    for k in ("status", "steps", "crossings", "panel", "member"):
+        arrays[k] = np.full(n, -1, dtype=np.int64)
+    present = np.zeros(n, dtype=bool)
+    sections, samples, tiles, timing = {}, {}, set(), {}
+    for topic, msg, _ in contents.messages:
+        if topic == "/scan/tile":
+            d = journal.message_arrays(msg)
+            o = d["orbit"]
+            if o.size and (o.min() < 0 or o.max() >= n):
+                raise journal.JournalError(f"{path}: tile {d['tile']} names orbits outside 0..{n - 1}")
+            for k in ORBIT_FIELDS:
+                arrays[k][o] = d[k]
+            present[o] = True
+            tiles.add(int(d["tile"]))
+        elif topic == "/section/points":
+            d = journal.message_arrays(msg)
+            sections[int(d["orbit"])] = {**{c: d[f] for c, f in journal.SECTION_FIELDS.items()},
+                                         **{k: d[k] for k in journal.ORBIT_KEYS}, "crossings": d["crossings"]}
+        elif topic == "/orbit/samples":
+            d = journal.message_arrays(msg)
+            samples[int(d["orbit"])] = {**{c: d[f] for c, f in journal.SAMPLE_FIELDS.items()},
+                                        **{k: d[k] for k in journal.ORBIT_KEYS}, "scheme": d["scheme"], "step": d["step"]}
+        elif topic == "/scan/timing":
+            timing[int(msg.tile)] = float(msg.wall_s)
+    return Dataset(path=path, meta=meta, spec=spec, n_orbits=n, present=present, arrays=arrays, sections=sections,
+                   samples=samples, tiles=sorted(tiles), truncated=contents.truncated,
+                   digest=journal.data_digest(contents.messages), timing=timing)

@@ -1,0 +1,80 @@
+"""Running a scan's tiles as tasks on a Dask cluster; only the client writes the journal.
+
+Workers initialise Taichi lazily inside the task thread (Taichi kernels must run in the thread
+that called ``ti.init``), so clusters should run one thread per worker process
+(``threads_per_worker=1``); the Taichi CPU thread count inside a task is the scan's ``threads``
+(default 1 per worker). A task returns plain numpy arrays. A worker that dies mid-task is
+replaced by its nanny and the scheduler runs the task again elsewhere; a tile computed twice
+gives the same arrays (each orbit is independent and deterministic), and the client writes each
+tile once, so results are identical to a local run.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+
+from ..errors import NonschwError
+from .tile import compute_tile, tile_orbits
+
+
+def tile_task(spec, orbits, arch: str, threads: int) -> dict:
+    """The Dask task: ``tile.compute_tile`` in the worker, plus who computed it."""
+    out = compute_tile(spec, orbits, arch=arch, threads=threads)
+    out["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return out
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None):
+    """A ``distributed.Client``: connected to ``scheduler`` (tcp://HOST:PORT), or to a local
+    cluster of ``workers`` single-threaded worker processes started (and stopped) here."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise NonschwError("Dask is not installed: pip install 'nonschw-ti[dask]'") from None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise NonschwError(f"cannot reach the Dask scheduler {scheduler!r} ({type(exc).__name__})") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    if not workers or workers < 1:
+        raise NonschwError(f"--workers {workers!r} must be >= 1")
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=40)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def run_tiles(client, spec, tiles: list[int], tile_size: int, *, arch: str, threads: int, stop):
+    """Submit every tile; yield (tile, result) as they complete. ``stop()`` true: cancel the rest."""
+    from distributed import as_completed  # optional dependency (the dask extra)
+
+    n = spec.n_orbits
+    digest = spec.digest()[:12]
+    scattered = client.scatter(spec, broadcast=True)
+    futures = {}
+    for t in tiles:
+        orbits = tile_orbits(t, tile_size, n)
+        fut = client.submit(tile_task, scattered, orbits, arch, threads, key=f"nonschw-{digest}-tile-{t}",
+                            pure=False, retries=3)
+        futures[fut] = t
+    done = as_completed(list(futures))
+    try:
+        for fut in done:
+            if stop():
+                break
+            yield futures[fut], fut.result()
+    finally:
+        for fut in futures:
+            if not fut.done():
+                fut.cancel()

@@ -1,0 +1,275 @@
+"""The MCAP journal of a scan: protobuf schemas built at run time, a crash-safe writer and a
+reader that returns numpy arrays.
+
+Topics (package ``nonschw_ti.v1``; every float is an exact float64, packed):
+
+    /scan/meta       ScanMeta       the resolved spec, versions, commit, arch, threads, times
+    /scan/tile       ScanTile       per orbit of a tile: grid indices, parameters, indicators,
+                                    status codes, steps, w, tau, max/final |H + 1/2|
+    /section/points  SectionPoints  one orbit's refined crossings (r, p_r, w, tau, dJ, ...)
+    /orbit/samples   OrbitSamples   one orbit's strided history (w, tau, dJ, r, ..., FLI, MEGNO)
+    /scan/timing     TileTiming     wall time of a tile (not part of the dataset)
+
+The schemas are ``FileDescriptorProto``s made in Python (no protoc step); the MCAP schema
+records carry the serialized ``FileDescriptorSet``, so mcap-protobuf-support's
+``DecoderFactory`` (and the rerun viewer) decode the messages without this package.
+
+Crash safety: messages are buffered into one chunk per tile and the chunk is written and
+fsynced when the tile is complete (``Journal.commit``). A file cut anywhere loses at most the
+tile being written; ``read_journal(..., tolerate_truncation=True)`` returns every complete
+chunk before the cut.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import struct
+import zlib
+from typing import Iterable
+
+import numpy as np
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf.message import DecodeError
+from mcap.exceptions import EndOfFile
+from mcap.reader import NonSeekingReader
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.decoder import DecoderFactory
+from mcap_protobuf.schema import register_schema
+
+from .._version import __version__
+from ..errors import NonschwError
+
+PACKAGE = "nonschw_ti.v1"
+_F = descriptor_pb2.FieldDescriptorProto
+_TYPES = {"double": _F.TYPE_DOUBLE, "int64": _F.TYPE_INT64, "int32": _F.TYPE_INT32,
+          "string": _F.TYPE_STRING, "bool": _F.TYPE_BOOL}
+
+#: message name -> [(field, type, repeated)]
+SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
+    "ScanMeta": [
+        ("name", "string", False), ("kind", "string", False), ("description", "string", False),
+        ("spec_json", "string", False), ("spec_toml", "string", False), ("spec_digest", "string", False),
+        ("preset", "string", False), ("axis_names", "string", True), ("grid_shape", "int64", True),
+        ("n_orbits", "int64", False), ("tile_size", "int64", False), ("n_tiles", "int64", False),
+        ("package_version", "string", False), ("taichi_version", "string", False),
+        ("numpy_version", "string", False), ("python_version", "string", False),
+        ("platform", "string", False), ("git_commit", "string", False), ("arch", "string", False),
+        ("threads", "int64", False), ("started", "string", False), ("finished", "string", False),
+        ("complete", "bool", False), ("state", "string", False), ("resumed", "int64", False),
+    ],
+    "ScanTile": [
+        ("tile", "int64", False), ("orbit", "int64", True), ("panel", "int64", True), ("member", "int64", True),
+        ("E", "double", True), ("L", "double", True), ("Q", "double", True), ("k0", "double", True),
+        ("k1", "double", True), ("k2", "double", True), ("k3", "double", True), ("r0", "double", True),
+        ("pr0", "double", True), ("axis0", "double", True), ("axis1", "double", True),
+        ("fli", "double", True), ("lyapunov", "double", True), ("megno", "double", True),
+        ("status", "int32", True), ("steps", "int64", True), ("w", "double", True), ("tau", "double", True),
+        ("max_dj", "double", True), ("final_dj", "double", True), ("crossings", "int64", True),
+    ],
+    "SectionPoints": [
+        ("tile", "int64", False), ("orbit", "int64", False), ("panel", "int64", False), ("member", "int64", False),
+        ("r0", "double", False), ("status", "int32", False), ("crossings", "int64", False),
+        ("r", "double", True), ("p_r", "double", True), ("w", "double", True), ("tau", "double", True),
+        ("dj", "double", True), ("theta", "double", True), ("p_theta", "double", True),
+    ],
+    "OrbitSamples": [
+        ("tile", "int64", False), ("orbit", "int64", False), ("panel", "int64", False), ("member", "int64", False),
+        ("r0", "double", False), ("scheme", "string", False), ("step", "double", False), ("status", "int32", False),
+        ("w", "double", True), ("tau", "double", True), ("dj", "double", True), ("r", "double", True),
+        ("theta", "double", True), ("p_r", "double", True), ("p_theta", "double", True),
+        ("fli", "double", True), ("megno", "double", True),
+    ],
+    "TileTiming": [("tile", "int64", False), ("orbits", "int64", False), ("wall_s", "double", False),
+                   ("finished", "string", False), ("kernel_s", "double", False), ("worker", "string", False)],
+}
+TOPICS = {"/scan/meta": "ScanMeta", "/scan/tile": "ScanTile", "/section/points": "SectionPoints",
+          "/orbit/samples": "OrbitSamples", "/scan/timing": "TileTiming"}
+DATA_TOPICS = ("/scan/tile", "/section/points", "/orbit/samples")
+#: The columns of a section point (``indicators.section.POINT_COLS``) as SectionPoints fields.
+SECTION_FIELDS = {"r": "r", "p_r": "p_r", "w": "w", "tau": "tau", "dJ": "dj", "theta": "theta", "p_theta": "p_theta"}
+#: The columns of a history row (``engine.history.HISTORY_COLS``) as OrbitSamples fields.
+SAMPLE_FIELDS = {"w": "w", "tau": "tau", "dJ": "dj", "r": "r", "theta": "theta", "p_r": "p_r", "p_theta": "p_theta",
+                 "fli": "fli", "megno": "megno"}
+#: Fields of the per-orbit messages that say which orbit they belong to.
+ORBIT_KEYS = ("r0", "panel", "member", "status")
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _file_descriptor() -> descriptor_pb2.FileDescriptorProto:
+    fd = descriptor_pb2.FileDescriptorProto(name="nonschw_ti/v1/scan.proto", package=PACKAGE, syntax="proto3")
+    for msg_name, fields in SCHEMAS.items():
+        m = fd.message_type.add(name=msg_name)
+        for number, (fname, ftype, repeated) in enumerate(fields, start=1):
+            m.field.add(name=fname, number=number, type=_TYPES[ftype],
+                        label=_F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL)
+    return fd
+
+
+_POOL = descriptor_pool.DescriptorPool()
+_FILE = _POOL.Add(_file_descriptor())
+MESSAGES = {name: message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"{PACKAGE}.{name}"))
+            for name in SCHEMAS}
+
+
+def new_message(schema: str, /, **fields):
+    """A message of ``schema`` with fields set from numpy arrays, lists or scalars."""
+    msg = MESSAGES[schema]()
+    spec = {f: (t, rep) for f, t, rep in SCHEMAS[schema]}
+    for key, value in fields.items():
+        ftype, repeated = spec[key]
+        if repeated:
+            arr = np.asarray(value)
+            if ftype == "double":
+                getattr(msg, key).extend(arr.astype(np.float64).tolist())
+            elif ftype in ("int64", "int32"):
+                getattr(msg, key).extend(arr.astype(np.int64).tolist())
+            else:
+                getattr(msg, key).extend([str(v) for v in value])
+        elif value is not None:
+            setattr(msg, key, value)
+    return msg
+
+
+def message_arrays(msg) -> dict:
+    """A decoded message as a dict: repeated fields as numpy arrays (float64 / int64)."""
+    out = {}
+    for fname, ftype, repeated in SCHEMAS[type(msg).DESCRIPTOR.name]:
+        value = getattr(msg, fname)
+        if repeated and ftype == "double":
+            out[fname] = np.array(value, dtype=np.float64)
+        elif repeated and ftype in ("int64", "int32"):
+            out[fname] = np.array(value, dtype=np.int64)
+        elif repeated:
+            out[fname] = list(value)
+        else:
+            out[fname] = value
+    return out
+
+
+class Journal:
+    """Append-only MCAP writer: one chunk per ``commit`` (a finished tile), fsynced."""
+
+    def __init__(self, fileobj):
+        self._file = fileobj
+        self._writer = Writer(fileobj, chunk_size=1 << 40, compression=CompressionType.ZSTD, enable_crcs=True)
+        self._writer.start(profile="protobuf", library=f"nonschw-ti {__version__}")
+        self._channels = {}
+        for topic, name in TOPICS.items():
+            schema_id = register_schema(self._writer, MESSAGES[name])
+            self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="protobuf",
+                                                                  schema_id=schema_id)
+        self._sequence = 0
+        self.commit()
+
+    def write(self, topic: str, message, log_time: int) -> None:
+        if TOPICS[topic] != type(message).DESCRIPTOR.name:
+            raise ValueError(f"topic {topic} takes {TOPICS[topic]}, not {type(message).DESCRIPTOR.name}")
+        self._sequence += 1
+        self._writer.add_message(self._channels[topic], log_time=int(log_time),
+                                 data=message.SerializeToString(deterministic=True),
+                                 publish_time=int(log_time), sequence=self._sequence)
+
+    def commit(self) -> None:
+        """Close the current chunk, write it out and fsync: everything so far survives a crash."""
+        self._writer.flush()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def finish(self) -> None:
+        """Write the summary and index sections and the footer (a finalised MCAP file)."""
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+
+@dataclasses.dataclass
+class JournalContents:
+    messages: list  # [(topic, decoded message, log_time)]
+    truncated: bool
+
+
+class JournalError(NonschwError):
+    """A file that is not a readable scan journal (not MCAP, corrupted, foreign schema)."""
+
+
+def read_journal(path, *, tolerate_truncation: bool = True) -> JournalContents:
+    """Every message of an MCAP journal in file order, decoded.
+
+    A file cut short (a crash) yields the messages of every complete chunk before the cut and
+    ``truncated=True``; a file that is not MCAP or is corrupted inside raises ``JournalError``.
+    """
+    path = os.fspath(path)
+    try:
+        fh = open(path, "rb")
+    except OSError as exc:
+        raise JournalError(f"{path}: cannot be opened ({exc.strerror})") from None
+    messages, truncated = [], False
+    with fh:
+        head = fh.read(8)
+        if head[:5] != MCAP_MAGIC[:5]:
+            raise JournalError(f"{path}: not an MCAP file")
+        fh.seek(0)
+        reader = NonSeekingReader(fh, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        try:
+            for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+                if channel.topic not in TOPICS or not schema.name.startswith(PACKAGE + "."):
+                    raise JournalError(f"{path}: not a nonschw-ti scan journal (topic {channel.topic!r})")
+                messages.append((channel.topic, decoded, message.log_time))
+        except JournalError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - mcap raises EndOfFile, struct.error, CRC, zstd errors...
+            # A read that failed because the bytes ran out is a cut-short file (a crash); a failure
+            # before the end of the file (bad CRC, undecodable chunk, bad record) is corruption.
+            size = os.fstat(fh.fileno()).st_size
+            at_end = isinstance(exc, EndOfFile) or fh.tell() >= size
+            fh.seek(max(0, size - 8))
+            finalised = size > 16 and fh.read(8) == MCAP_MAGIC  # a finished file ends with the magic
+            if not at_end or finalised or isinstance(exc, DecodeError):
+                kind = type(exc).__name__
+                raise JournalError(f"{path}: corrupted MCAP data after {len(messages)} messages ({kind})") from None
+            if not tolerate_truncation:
+                raise JournalError(f"{path}: the file is truncated (a run that crashed? try --resume)") from None
+            truncated = True
+        if not truncated:
+            _check_summary_crc(fh, path)
+    return JournalContents(messages, truncated)
+
+
+def _check_summary_crc(fh, path) -> None:
+    """A finished file's footer holds a CRC32 of the summary section (MCAP spec): check it, so
+    that damage after the data section is caught too."""
+    size = os.fstat(fh.fileno()).st_size
+    footer_at = size - 8 - 29  # footer record: opcode, length, summary_start, summary_offset_start, crc
+    if footer_at < 8:
+        return
+    fh.seek(footer_at)
+    rec = fh.read(29)
+    if rec[0] != 0x02:
+        raise JournalError(f"{path}: corrupted MCAP footer")
+    summary_start, _offset_start, crc = struct.unpack("<QQI", rec[9:29])
+    if crc == 0:
+        return
+    start = summary_start if summary_start else footer_at
+    if not (8 <= start <= footer_at):
+        raise JournalError(f"{path}: corrupted MCAP footer")
+    fh.seek(start)
+    body = fh.read(footer_at - start) + rec[:25]
+    if zlib.crc32(body) != crc:
+        raise JournalError(f"{path}: corrupted MCAP data (summary CRC mismatch)")
+
+
+def data_digest(messages: Iterable) -> str:
+    """SHA-256 over the data messages (tiles, section points, samples), ordered by topic,
+    tile and orbit: equal digests mean bit-identical datasets."""
+    rows = []
+    for topic, msg, _ in messages:
+        if topic in DATA_TOPICS:
+            orbit = getattr(msg, "orbit", 0)
+            orbit = orbit if isinstance(orbit, int) else (orbit[0] if len(orbit) else -1)
+            rows.append((topic, int(msg.tile), int(orbit), msg.SerializeToString(deterministic=True)))
+    h = hashlib.sha256()
+    for row in sorted(rows):
+        h.update(row[0].encode())
+        h.update(row[3])
+    return h.hexdigest()

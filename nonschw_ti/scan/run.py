@@ -1,0 +1,261 @@
+"""The scanner: a spec's orbits cut into tiles, run through the kernels, journalled to MCAP.
+
+``run_scan(spec, out_dir)`` writes ``out_dir/NAME.mcap``. Every finished tile is appended to
+the journal as one fsynced chunk; ``resume=True`` reads what a journal holds (a truncated tail
+from a crash is tolerated), copies it to a fresh file and runs only the missing tiles, so a
+resumed run's data is bit-identical to an uninterrupted one (each orbit is computed by itself,
+independently of tiling and threads). A lock file keeps two runs off the same output; Ctrl-C
+finishes the current tile, writes it, finalises the file and stops.
+
+The steps of a run: ``_existing_tiles`` (what an existing journal holds), ``_open_journal`` (a
+fresh journal with the recovered tiles, replacing the old one atomically), ``_SigintGuard``
+(Ctrl-C finishes the tile), ``_tile_source`` (local tiles or Dask tasks), ``_write_tile``.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import pathlib
+import signal
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from ..engine import runtime
+from ..errors import NonschwError
+from ..indicators import transitions
+from ..system import status_counts
+from . import journal, metadata
+from .dataset import read_dataset
+from .distributed import dask_client, run_tiles
+from .lock import OutputLock
+from .spec import ScanSpec, differing_keys, spec_from_meta
+from .tile import compute_tile, default_tile_size, tile_messages, tile_orbits
+
+
+class ScanError(NonschwError):
+    """A scan that cannot start or continue (output locked, foreign journal, ...)."""
+
+
+@dataclasses.dataclass
+class ScanOutcome:
+    mcap: pathlib.Path
+    orbits: int
+    status_counts: dict
+    transitions: list
+    wall_s: float
+    tiles_run: int
+    tiles_recovered: int
+    interrupted: bool
+    complete: bool
+    kernel_s: float = 0.0
+
+    def as_json(self) -> dict:
+        return {"mcap": str(self.mcap), "orbits": self.orbits, "status_counts": self.status_counts,
+                "transitions": self.transitions, "wall_s": round(self.wall_s, 3),
+                "tiles_run": self.tiles_run, "tiles_recovered": self.tiles_recovered,
+                "interrupted": self.interrupted, "complete": self.complete, "kernel_s": round(self.kernel_s, 3)}
+
+
+def scan_transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray) -> list:
+    """The transitions of a 1-D FLI scan (``indicators.transitions``); [] for other scans."""
+    if spec.kind != "fli" or len(spec.axes) != 1:
+        return []
+    return transitions(spec.axes[0].name, spec.axes[0].values, fli, status, spec.threshold)
+
+
+def _foreign_spec_message(path, meta: dict, spec: ScanSpec) -> str:
+    try:
+        keys = differing_keys(spec_from_meta(meta), spec)
+    except NonschwError:
+        keys = []
+    what = f"differs in {', '.join(keys)}" if keys else f"is {meta['name']!r} (preset {meta['preset'] or 'none'})"
+    return (f"{path}: was written by another spec (the stored spec {what}); refusing to resume it with "
+            f"{spec.name!r} (preset {spec.preset or 'none'})")
+
+
+def recover(path: pathlib.Path, spec: ScanSpec) -> tuple[list, dict]:
+    """Messages of the complete tiles in an existing journal, checked against ``spec``.
+
+    Returns (messages grouped per tile in tile order: [(tile, [(topic, msg, log_time), ...])],
+    the journal's first meta as a dict)."""
+    contents = journal.read_journal(path, tolerate_truncation=True)
+    metas = [m for t, m, _ in contents.messages if t == "/scan/meta"]
+    if not metas and contents.truncated and not contents.messages:
+        return [], None  # cut before its first commit: nothing to keep, start again
+    if not metas:
+        raise ScanError(f"{path}: holds no scan metadata; not a journal of this scan")
+    meta = journal.message_arrays(metas[0])
+    if meta["spec_digest"] != spec.digest():
+        raise ScanError(_foreign_spec_message(path, meta, spec))
+    tiles: dict[int, list] = {}
+    for topic, msg, log_time in contents.messages:
+        if topic in journal.DATA_TOPICS or topic == "/scan/timing":
+            tiles.setdefault(int(msg.tile), []).append((topic, msg, log_time))
+    complete = {t: msgs for t, msgs in tiles.items() if any(tp == "/scan/tile" for tp, _, _ in msgs)}
+    return sorted(complete.items()), meta
+
+
+def complete_journal_of(path: pathlib.Path, spec: ScanSpec) -> bool:
+    """True if ``path`` is a finished journal of exactly this spec (so a rerun can reuse it)."""
+    try:
+        contents = journal.read_journal(path, tolerate_truncation=False)
+    except journal.JournalError:
+        return False
+    metas = [journal.message_arrays(m) for t, m, _ in contents.messages if t == "/scan/meta"]
+    return bool(metas) and metas[-1]["spec_digest"] == spec.digest() and bool(metas[-1]["complete"])
+
+
+def _existing_tiles(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool, log) -> tuple[list, dict]:
+    """(recovered tiles, old meta) of an existing output: resumed, reused when complete, or refused."""
+    if not path.exists() or (overwrite and not resume):
+        return [], None
+    if not resume:
+        if not complete_journal_of(path, spec):
+            raise ScanError(f"{path} exists; use --resume to continue it or --overwrite to replace it")
+        if log:
+            log(f"{path} already holds this complete scan; reusing it (--overwrite recomputes)")
+    return recover(path, spec)
+
+
+def _open_journal(fh, path: pathlib.Path, tmp: pathlib.Path, meta, recovered: list) -> journal.Journal:
+    """A fresh journal in ``tmp`` holding the start meta and the recovered tiles (one chunk each),
+    moved over ``path`` atomically."""
+    out = journal.Journal(fh)
+    out.write("/scan/meta", meta, 0)
+    for _tile, msgs in recovered:
+        for topic, msg, log_time in msgs:
+            out.write(topic, msg, log_time)
+        out.commit()
+    out.commit()
+    os.replace(tmp, path)  # the recovered journal replaces the old one atomically
+    return out
+
+
+class _SigintGuard:
+    """Within the block, a first Ctrl-C sets ``flag`` (finish the tile, then stop); a second aborts."""
+
+    def __init__(self, log):
+        self.flag = False
+        self._log = log
+
+    def _handler(self, signum, frame):
+        if self.flag:
+            signal.signal(signal.SIGINT, self._previous)
+            raise KeyboardInterrupt
+        self.flag = True
+        if self._log:
+            self._log("interrupt: finishing the current tile (Ctrl-C again to abort now)")
+
+    def __enter__(self) -> "_SigintGuard":
+        self._previous = signal.getsignal(signal.SIGINT)
+        signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        signal.signal(signal.SIGINT, self._previous)
+
+
+def _tile_source(stack, spec, todo, tile_size, *, arch, threads, guard, scheduler, workers, on_progress):
+    """(tile, result) pairs for the tiles ``todo``: computed here, or as tasks on a Dask cluster."""
+    if scheduler or workers:
+        client = stack.enter_context(dask_client(scheduler, workers))
+        return run_tiles(client, spec, todo, tile_size, arch=arch, threads=threads, stop=lambda: guard.flag)
+
+    def local():
+        for t in todo:
+            if guard.flag:
+                return
+            orbits = tile_orbits(t, tile_size, spec.n_orbits)
+            yield t, compute_tile(spec, orbits, arch=arch, threads=threads,
+                                  progress=lambda done, total, m=orbits.size: on_progress(m, done, total))
+    return local()
+
+
+def _write_tile(out: journal.Journal, t: int, result: dict, spec: ScanSpec, wall_s: float) -> None:
+    """The tile's messages and its timing, committed as one fsynced chunk."""
+    for topic, msg in tile_messages(spec, t, result):
+        out.write(topic, msg, t + 1)
+    out.write("/scan/timing", journal.new_message(
+        "TileTiming", tile=t, orbits=result["orbit"].size, wall_s=wall_s, finished=metadata.utc_now(),
+        kernel_s=result["kernel_s"], worker=result.get("worker", "local")), t + 1)
+    out.commit()
+
+
+def _output_path(spec: ScanSpec, out_dir) -> pathlib.Path:
+    out_dir = pathlib.Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScanError(f"--out {out_dir} exists and is not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir / f"{spec.name}.mcap"
+
+
+def _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, **source_args) -> tuple[int, float]:
+    """Run and journal the tiles ``todo``; returns (tiles run, kernel seconds)."""
+    progress = {"orbits": n_done, "tiles": 0, "kernel_s": 0.0}
+
+    def on_progress(m, done, total):
+        if total:
+            bar.n = progress["orbits"] + m * min(1.0, done / total)
+            bar.refresh()
+
+    with contextlib.ExitStack() as stack:
+        t0 = time.perf_counter()
+        for t, result in _tile_source(stack, spec, todo, tile_size, guard=guard, on_progress=on_progress,
+                                      **source_args):
+            _write_tile(out, t, result, spec, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            progress["kernel_s"] += result["kernel_s"]
+            progress["tiles"] += 1
+            progress["orbits"] += result["orbit"].size
+            bar.n = progress["orbits"]
+            bar.refresh()
+            if guard.flag:
+                break
+    return progress["tiles"], progress["kernel_s"]
+
+
+def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool = False, arch: str = "cpu",
+             threads: int | None = None, tile_size: int | None = None, show_progress: bool = True,
+             log=None, scheduler: str | None = None, workers: int | None = None) -> ScanOutcome:
+    """Run (or resume) ``spec`` into ``out_dir/NAME.mcap``; see the module docstring.
+
+    With ``scheduler`` (a Dask scheduler address) or ``workers`` (start a local Dask cluster
+    of that many single-threaded workers), tiles run as Dask tasks; ``threads`` is then the
+    Taichi thread count inside each task (default 1). The journal is written here only."""
+    distributed = bool(scheduler or workers)
+    threads = (1 if distributed else runtime.default_threads()) if threads is None else int(threads)
+    path = _output_path(spec, out_dir)
+    t_start = time.perf_counter()
+    with OutputLock(path):
+        recovered, old_meta = _existing_tiles(path, spec, resume, overwrite, log)
+        tile_size = int(old_meta["tile_size"]) if old_meta else int(tile_size or default_tile_size(spec, threads))
+        started = old_meta["started"] if old_meta else metadata.utc_now()
+        if tile_size < 1:
+            raise ScanError(f"tile size = {tile_size} must be >= 1")
+        if not distributed:
+            runtime.ensure(arch, threads)
+        n, done_tiles = spec.n_orbits, {t for t, _ in recovered}
+        n_tiles = -(-n // tile_size)
+        todo = [t for t in range(n_tiles) if t not in done_tiles]
+        n_done = sum(tile_orbits(t, tile_size, n).size for t in done_tiles)
+        meta = dict(tile_size=tile_size, arch=arch, threads=threads, started=started, resumed=int(bool(recovered)))
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh, _SigintGuard(log) as guard, \
+                tqdm(total=n, initial=n_done, unit="orbit", desc=spec.name, disable=not show_progress or None,
+                     dynamic_ncols=True, smoothing=0.1) as bar:
+            out = _open_journal(fh, path, tmp, metadata.meta_message(spec, **meta), recovered)
+            tiles_run, kernel_s = _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, arch=arch,
+                                             threads=threads, scheduler=scheduler, workers=workers)
+            complete = len(done_tiles) + tiles_run == n_tiles
+            out.write("/scan/meta", metadata.meta_message(
+                spec, **meta, finished=metadata.utc_now(), complete=complete,
+                state="complete" if complete else "interrupted"), n_tiles + 1)
+            out.finish()
+    ds = read_dataset(path)
+    return ScanOutcome(mcap=path, orbits=n, status_counts=status_counts(ds.status[ds.present]),
+                       transitions=scan_transitions(spec, ds.fli, ds.status), wall_s=time.perf_counter() - t_start,
+                       tiles_run=tiles_run, tiles_recovered=len(done_tiles), interrupted=guard.flag,
+                       complete=complete, kernel_s=kernel_s)

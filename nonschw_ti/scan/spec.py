@@ -1,0 +1,472 @@
+"""Scan specifications: TOML files that describe a parameter scan or a figure reproduction.
+
+    name = "fig06a"                  description = "..."
+    [params]      E L Q k0 k1 k2 k3 r0 pr0     (the base point; every key may be scanned)
+    [integrator]  scheme step until | until_tau, alpha, fused, variants=[{scheme, step}, ...] (kind "orbit")
+    [indicator]   kind = "fli" | "section" | "orbit", method, d0, threshold, samples
+    [[axes]]      name (one of E L Q k0 k1 k2 k3 r0 pr0), start stop num | values
+    [section]     r0 = [...] (the orbits of every panel) or [[...], ...] (one list per panel), capacity
+    [presets.N]   overrides: until step scheme samples capacity r0 num = [per axis]
+
+Unknown keys are rejected with the nearest valid one; every error is one line that names the
+file and the key. ``load_spec(path, preset)`` returns a frozen, fully resolved ``ScanSpec``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import pathlib
+
+import numpy as np
+
+from ..errors import NonschwError, did_you_mean
+from ..indicators import METHODS
+from ..indicators.two_particle import PULL_BACK
+from ..integrators.schemes import SCHEMES, get_scheme
+from ..integrators.sundman import alpha_problem
+from ..system import PARAM_NAMES, Params
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+AXIS_NAMES = PARAM_NAMES + ("r0", "pr0")
+KINDS = ("fli", "section", "orbit")
+TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "presets")
+INTEGRATOR_KEYS = ("scheme", "step", "until", "until_tau", "alpha", "fused", "variants")
+INDICATOR_KEYS = ("kind", "method", "d0", "threshold", "samples")
+AXIS_KEYS = ("name", "start", "stop", "num", "values")
+SECTION_KEYS = ("r0", "capacity")
+PRESET_KEYS = ("until", "until_tau", "step", "scheme", "samples", "capacity", "r0", "num")
+VARIANT_KEYS = ("scheme", "step")
+
+
+class SpecError(NonschwError):
+    """A scan specification that cannot be used (one line naming the file and the key)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    name: str
+    values: tuple[float, ...]
+
+    @property
+    def num(self) -> int:
+        return len(self.values)
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    scheme: str
+    step: float
+
+
+@dataclasses.dataclass(frozen=True)
+class ScanSpec:
+    """A resolved scan: base point, integrator, indicator, axes and (for sections) orbits."""
+
+    name: str
+    description: str
+    params: dict
+    scheme: str
+    step: float
+    until: float | None
+    fused: bool
+    variants: tuple[Variant, ...]
+    kind: str
+    method: str
+    d0: float
+    threshold: float
+    samples: int | None
+    axes: tuple[Axis, ...]
+    section_r0: tuple[float, ...]
+    capacity: int
+    preset: str | None
+    presets: tuple[str, ...]
+    source: str
+    alpha: float = 0.0
+    until_tau: float | None = None
+
+    @property
+    def grid_shape(self) -> tuple[int, ...]:
+        return tuple(a.num for a in self.axes)
+
+    @property
+    def n_panels(self) -> int:
+        return int(np.prod(self.grid_shape)) if self.axes else 1
+
+    @property
+    def orbits_per_panel(self) -> int:
+        if self.kind == "section":
+            return len(self.section_r0[0])
+        if self.kind == "orbit":
+            return len(self.variants)
+        return 1
+
+    @property
+    def n_orbits(self) -> int:
+        return self.n_panels * self.orbits_per_panel
+
+    def base_params(self) -> Params:
+        return Params(**{k: self.params[k] for k in PARAM_NAMES})
+
+    def resolved(self) -> dict:
+        """Everything that determines the results, as plain JSON-able data."""
+        integrator = {"scheme": self.scheme, "step": self.step, "until": self.until, "fused": self.fused,
+                      "variants": [dataclasses.asdict(v) for v in self.variants]}
+        if self.alpha != 0.0 or self.until_tau is not None:  # (absent keys keep older digests valid)
+            integrator.update(alpha=self.alpha, until_tau=self.until_tau)
+        return {
+            "name": self.name, "description": self.description, "params": self.params,
+            "integrator": integrator,
+            "indicator": {"kind": self.kind, "method": self.method, "d0": self.d0,
+                          "threshold": self.threshold, "samples": self.samples},
+            "axes": [{"name": a.name, "values": list(a.values)} for a in self.axes],
+            "section": {"r0": [list(r) for r in self.section_r0], "capacity": self.capacity},
+            "preset": self.preset,
+        }
+
+    def digest(self) -> str:
+        """SHA-256 of the resolved spec: two runs with the same digest compute the same thing."""
+        blob = json.dumps(self.resolved(), sort_keys=True, separators=(",", ":")).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+    def orbit_table(self):
+        """Per-orbit (params (N, 7), r0 (N,), pr0 (N,), panel index (N,), member index (N,)).
+
+        Orbit o belongs to panel o // orbits_per_panel (a flat index into the axes grid, C
+        order) and is member o % orbits_per_panel of it (section orbit or integrator variant)."""
+        base = dict(self.params)
+        n_pan, per = self.n_panels, self.orbits_per_panel
+        cols = {k: np.full(n_pan, float(base[k])) for k in AXIS_NAMES}
+        if self.axes:
+            mesh = np.meshgrid(*[np.asarray(a.values) for a in self.axes], indexing="ij")
+            for a, m in zip(self.axes, mesh):
+                cols[a.name] = m.ravel().astype(np.float64)
+        panel = np.repeat(np.arange(n_pan), per)
+        member = np.tile(np.arange(per), n_pan)
+        params = np.stack([cols[k][panel] for k in PARAM_NAMES], axis=-1)
+        r0 = cols["r0"][panel].copy()
+        if self.kind == "section":
+            r0 = np.asarray(self.section_r0, dtype=np.float64)[panel, member]
+        return params, r0, cols["pr0"][panel].copy(), panel, member
+
+
+def _fail(path, message: str):
+    raise SpecError(f"{path}: {message}")
+
+
+def _check_keys(path, where: str, table: dict, allowed: tuple) -> None:
+    if not isinstance(table, dict):
+        _fail(path, f"{where} must be a table")
+    for key in table:
+        if key not in allowed:
+            full = f"{where}.{key}" if where else key
+            _fail(path, f"unknown key {full!r}{did_you_mean(key, allowed)}")
+
+
+def _number(path, where: str, value, *, positive=False, nonzero=False, allow_none=False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(path, f"{where} = {value!r} must be a number")
+    value = float(value)
+    if not math.isfinite(value):
+        _fail(path, f"{where} = {value!r} must be finite")
+    if positive and value <= 0:
+        _fail(path, f"{where} = {value!r} must be > 0")
+    if nonzero and value == 0:
+        _fail(path, f"{where} = {value!r} must be non-zero")
+    return value
+
+
+def _integer(path, where: str, value, minimum: int):
+    if isinstance(value, bool) or not isinstance(value, int):
+        _fail(path, f"{where} = {value!r} must be an integer")
+    if value < minimum:
+        _fail(path, f"{where} = {value!r} must be >= {minimum}")
+    return int(value)
+
+
+def _string(path, where: str, value, choices=None):
+    if not isinstance(value, str):
+        _fail(path, f"{where} = {value!r} must be a string")
+    if choices is not None and value not in choices:
+        _fail(path, f"{where} = {value!r} is not one of {', '.join(choices)}{did_you_mean(value, choices)}")
+    return value
+
+
+def _scheme(path, where: str, value):
+    value = _string(path, where, value)
+    if value not in SCHEMES:
+        try:
+            get_scheme(value)
+        except NonschwError as exc:
+            _fail(path, f"{where}: {exc}")
+    return value
+
+
+def _axis(path, i: int, table: dict, num_override=None) -> Axis:
+    where = f"axes[{i}]"
+    _check_keys(path, where, table, AXIS_KEYS)
+    if "name" not in table:
+        _fail(path, f"{where}.name is missing")
+    name = _string(path, f"{where}.name", table["name"], AXIS_NAMES)
+    has_values = "values" in table
+    has_range = any(k in table for k in ("start", "stop", "num"))
+    if has_values and has_range:
+        _fail(path, f"{where} ({name}): give either values or start/stop/num, not both")
+    if has_values:
+        vals = table["values"]
+        if not isinstance(vals, list):
+            _fail(path, f"{where}.values must be a list of numbers")
+        if not vals:
+            _fail(path, f"{where} ({name}): values is empty")
+        values = tuple(_number(path, f"{where}.values[{j}]", v) for j, v in enumerate(vals))
+        if num_override is not None:
+            _fail(path, f"preset num cannot resize axis {name!r}, which lists its values")
+    else:
+        for key in ("start", "stop", "num"):
+            if key not in table:
+                _fail(path, f"{where} ({name}): {key} is missing (or give values = [...])")
+        start = _number(path, f"{where}.start", table["start"])
+        stop = _number(path, f"{where}.stop", table["stop"])
+        num = _integer(path, f"{where}.num", table["num"], 0)
+        if num_override is not None:
+            num = _integer(path, f"preset num for axis {name!r}", num_override, 0)
+        if num < 1:
+            _fail(path, f"{where} ({name}): num = {num} leaves the axis empty")
+        values = tuple(float(v) for v in np.linspace(start, stop, num))
+    return Axis(name, values)
+
+
+def _read_toml(path, text: str) -> dict:
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        _fail(path, f"not valid TOML: {str(exc).splitlines()[0]}")
+    _check_keys(path, "", raw, TOP_KEYS)
+    for key in ("name", "params", "integrator", "indicator"):
+        if key not in raw:
+            _fail(path, f"missing [{key}]" if key != "name" else "missing name")
+    return raw
+
+
+def _header(path, raw: dict) -> tuple[str, str]:
+    """name (a plain file name) and description."""
+    name = _string(path, "name", raw["name"])
+    if not name or any(c in name for c in "/\\ ") or name.startswith("."):
+        _fail(path, f"name = {name!r} must be a plain file name")
+    return name, _string(path, "description", raw.get("description", ""))
+
+
+def _preset_table(path, raw: dict, preset: str | None) -> tuple[dict, tuple]:
+    """[presets.NAME]: the overrides of the chosen preset, and the names of all presets."""
+    presets = raw.get("presets", {})
+    _check_keys(path, "presets", presets, tuple(presets))
+    if preset is None:
+        return {}, tuple(presets)
+    if preset not in presets:
+        choices = tuple(presets) or ("(none defined)",)
+        _fail(path, f"unknown preset {preset!r}{did_you_mean(preset, presets)}; defined: {', '.join(choices)}")
+    _check_keys(path, f"presets.{preset}", presets[preset], PRESET_KEYS)
+    return presets[preset], tuple(presets)
+
+
+def _params_table(path, params: dict) -> dict:
+    """[params]: the base point (every key may be scanned); r0 may be left to the axes or sections."""
+    _check_keys(path, "params", params, AXIS_NAMES)
+    defaults = dataclasses.asdict(Params())
+    resolved = {}
+    for key in AXIS_NAMES:
+        if key in params:
+            resolved[key] = _number(path, f"params.{key}", params[key])
+        elif key in defaults:
+            _fail(path, f"params.{key} is missing")
+        else:
+            resolved[key] = None if key == "r0" else 0.0
+    try:
+        Params(**{k: resolved[k] for k in PARAM_NAMES})
+    except NonschwError as exc:
+        _fail(path, f"params: {exc}")
+    return resolved
+
+
+def _integrator_table(path, integ: dict, over: dict) -> dict:
+    """[integrator]: scheme, step, until | until_tau, alpha, fused (variants are read apart)."""
+    _check_keys(path, "integrator", integ, INTEGRATOR_KEYS)
+    has_w = "until" in integ or "until" in over
+    has_tau = "until_tau" in integ or "until_tau" in over
+    if has_w == has_tau:
+        _fail(path, "integrator needs exactly one of until (in w) and until_tau (in proper time)")
+    alpha = _number(path, "integrator.alpha", integ.get("alpha", 0.0))
+    if alpha_problem(alpha):
+        _fail(path, f"integrator.alpha = {alpha_problem(alpha)}")
+    fused = integ.get("fused", False)
+    if not isinstance(fused, bool):
+        _fail(path, f"integrator.fused = {fused!r} must be true or false")
+    span = {key: (_number(path, f"integrator.{key}", over.get(key, integ.get(key)), positive=True) if has else None)
+            for key, has in (("until", has_w), ("until_tau", has_tau))}
+    return {"scheme": _scheme(path, "integrator.scheme", over.get("scheme", integ.get("scheme", "S4"))),
+            "step": _number(path, "integrator.step", over.get("step", integ.get("step", 4.0)), nonzero=True),
+            **span, "alpha": alpha, "fused": fused}
+
+
+def _indicator_table(path, ind: dict, over: dict) -> dict:
+    """[indicator]: kind, method, d0, threshold, samples."""
+    _check_keys(path, "indicator", ind, INDICATOR_KEYS)
+    kind = _string(path, "indicator.kind", ind.get("kind", "fli"), KINDS)
+    d0 = _number(path, "indicator.d0", ind.get("d0", 1e-8), positive=True)
+    if d0 >= PULL_BACK:
+        _fail(path, f"indicator.d0 = {d0!r} must be < {PULL_BACK:g} (the pull-back distance)")
+    samples = over.get("samples", ind.get("samples"))
+    samples = None if samples is None else _integer(path, "indicator.samples", samples, 1)
+    return {"kind": kind, "method": _string(path, "indicator.method", ind.get("method", "two-particle"), METHODS),
+            "d0": d0, "threshold": _number(path, "indicator.threshold", ind.get("threshold", 6.0)),
+            "samples": 1000 if kind == "orbit" and samples is None else samples}
+
+
+def _variants(path, integ: dict, kind: str, scheme: str, step: float) -> tuple:
+    """integrator.variants: the {scheme, step} of each orbit of a panel (kind "orbit" only)."""
+    if "variants" not in integ:
+        return (Variant(scheme, step),) if kind == "orbit" else ()
+    if kind != "orbit":
+        _fail(path, "integrator.variants is only for indicator.kind = \"orbit\"")
+    if not isinstance(integ["variants"], list) or not integ["variants"]:
+        _fail(path, "integrator.variants must be a non-empty list of {scheme, step} tables")
+    out = []
+    for j, v in enumerate(integ["variants"]):
+        _check_keys(path, f"integrator.variants[{j}]", v, VARIANT_KEYS)
+        out.append(Variant(_scheme(path, f"integrator.variants[{j}].scheme", v.get("scheme", scheme)),
+                           _number(path, f"integrator.variants[{j}].step", v.get("step", step), nonzero=True)))
+    return tuple(out)
+
+
+def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None) -> tuple[Axis, ...]:
+    """[[axes]]: at most two scanned names, each start/stop/num or values (preset num resizes)."""
+    axes_raw = raw.get("axes", [])
+    if not isinstance(axes_raw, list):
+        _fail(path, "axes must be an array of tables ([[axes]])")
+    if len(axes_raw) > 2:
+        _fail(path, f"{len(axes_raw)} axes given; a scan has at most 2")
+    if kind == "fli" and not axes_raw:
+        _fail(path, "indicator.kind = \"fli\" needs one or two [[axes]]")
+    nums = over.get("num")
+    if nums is not None and (not isinstance(nums, list) or len(nums) != len(axes_raw)):
+        _fail(path, f"presets.{preset}.num must list one count per axis ({len(axes_raw)})")
+    axes = tuple(_axis(path, i, a, None if nums is None else nums[i]) for i, a in enumerate(axes_raw))
+    names = [a.name for a in axes]
+    if len(set(names)) != len(names):
+        _fail(path, f"axis {names[0]!r} is scanned twice")
+    return axes
+
+
+def _section_r0(path, r0_list, n_panels: int) -> tuple:
+    """section.r0: one list of orbits for every panel, or one list per panel."""
+    if not isinstance(r0_list, list) or not r0_list:
+        _fail(path, "indicator.kind = \"section\" needs section.r0 = [ ... ] (the orbits to draw)")
+    if not all(isinstance(v, list) for v in r0_list):
+        flat = tuple(_number(path, f"section.r0[{j}]", v, positive=True) for j, v in enumerate(r0_list))
+        return tuple(flat for _ in range(n_panels))
+    if len(r0_list) != n_panels:
+        _fail(path, f"section.r0 gives {len(r0_list)} lists of orbits for {n_panels} panels")
+    if len({len(v) for v in r0_list}) != 1 or not r0_list[0]:
+        _fail(path, "section.r0: every panel needs the same (non-zero) number of orbits")
+    return tuple(tuple(_number(path, f"section.r0[{i}][{j}]", v, positive=True) for j, v in enumerate(row))
+                 for i, row in enumerate(r0_list))
+
+
+def _section_table(path, raw: dict, over: dict, kind: str, axes: tuple, params: dict) -> tuple[tuple, int]:
+    """[section]: the orbits of every panel and the capacity; fills params.r0 where sections give it."""
+    sec = raw.get("section", {})
+    _check_keys(path, "section", sec, SECTION_KEYS)
+    r0_list = over.get("r0", sec.get("r0"))
+    capacity = _integer(path, "section.capacity", over.get("capacity", sec.get("capacity", 4096)), 1)
+    names = [a.name for a in axes]
+    section_r0: tuple = ()
+    if kind == "section":
+        section_r0 = _section_r0(path, r0_list, int(np.prod([a.num for a in axes])) if axes else 1)
+        if "r0" in names:
+            _fail(path, "a section scan cannot also scan r0 (section.r0 lists the orbits)")
+    elif r0_list is not None:
+        _fail(path, "section.r0 is only for indicator.kind = \"section\"")
+    if kind != "section" and params["r0"] is None and "r0" not in names:
+        _fail(path, "params.r0 is missing")
+    if params["r0"] is None:
+        params["r0"] = float("nan")
+    return section_r0, capacity
+
+
+def parse_spec(text: str, path="<spec>", preset: str | None = None) -> ScanSpec:
+    """Parse and validate the TOML ``text`` of a scan spec, applying ``preset`` if given."""
+    raw = _read_toml(path, text)
+    name, description = _header(path, raw)
+    over, presets = _preset_table(path, raw, preset)
+    params = _params_table(path, raw["params"])
+    integ = _integrator_table(path, raw["integrator"], over)
+    ind = _indicator_table(path, raw["indicator"], over)
+    variants = _variants(path, raw["integrator"], ind["kind"], integ["scheme"], integ["step"])
+    axes = _axes_table(path, raw, over, ind["kind"], preset)
+    section_r0, capacity = _section_table(path, raw, over, ind["kind"], axes, params)
+    return ScanSpec(name=name, description=description, params=params, variants=variants, axes=axes,
+                    section_r0=section_r0, capacity=capacity, preset=preset, presets=presets, source=text,
+                    **integ, **ind)
+
+
+def spec_from_meta(meta: dict) -> ScanSpec:
+    """The ScanSpec a journal was made with (from its stored TOML and preset)."""
+    return parse_spec(meta["spec_toml"], f"<{meta['name']} journal>", meta["preset"] or None)
+
+
+def differing_keys(a: ScanSpec, b: ScanSpec) -> list[str]:
+    """The dotted keys of the resolved specs where ``a`` and ``b`` differ (e.g. ["integrator.until"])."""
+    ra, rb = a.resolved(), b.resolved()
+    out = []
+    for table in sorted(set(ra) | set(rb)):
+        va, vb = ra.get(table), rb.get(table)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += [f"{table}.{k}" for k in sorted(set(va) | set(vb)) if va.get(k) != vb.get(k)]
+        elif va != vb:
+            out.append(table)
+    return out
+
+
+def load_spec(path, preset: str | None = None) -> ScanSpec:
+    """Read and validate a scan spec file (``SpecError`` with one line on any problem)."""
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise SpecError(f"{path}: no such spec file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(f"{path}: cannot be read ({exc.__class__.__name__})") from None
+    return parse_spec(text, path, preset)
+
+
+def shipped_specs_dir() -> pathlib.Path:
+    """The shipped figure specs: ``scans/`` of a source checkout, else the installed copy
+    (``nonschw_ti.scans``)."""
+    checkout = pathlib.Path(__file__).resolve().parents[2] / "scans"
+    if checkout.is_dir():
+        return checkout
+    try:
+        import nonschw_ti.scans as installed  # a namespace package holding the .toml files
+
+        return pathlib.Path(list(installed.__path__)[0])
+    except (ModuleNotFoundError, IndexError):  # pragma: no cover
+        return checkout
+
+
+def find_spec(name_or_path: str) -> pathlib.Path:
+    """A spec path, or the shipped spec called ``name`` (e.g. ``fig06a``)."""
+    p = pathlib.Path(name_or_path)
+    if p.exists() or p.suffix == ".toml":
+        return p
+    shipped = shipped_specs_dir() / f"{name_or_path}.toml"
+    if shipped.exists():
+        return shipped
+    names = sorted(q.stem for q in shipped_specs_dir().glob("*.toml"))
+    raise SpecError(f"no spec file or shipped spec named {name_or_path!r}{did_you_mean(name_or_path, names)}")

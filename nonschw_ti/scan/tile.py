@@ -1,0 +1,144 @@
+"""A tile: a run of consecutive orbits of a scan, computed by itself and journalled as one chunk.
+
+``compute_tile`` is the pure function (spec, orbit indices) -> arrays that a local run and a
+distributed worker both call; ``tile_messages`` turns its result into journal messages. Each
+orbit is computed independently of tiling and threads, so any tiling gives the same data.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..api import propagate
+from ..indicators import REGISTRY, Section
+from ..indicators.section import POINT_COLS
+from ..system import initial_states, min_time_factor
+from . import journal
+from .spec import ScanSpec
+
+#: Default orbit-steps of work per tile (a few seconds on one core).
+TILE_WORK = 2e7
+#: The per-orbit indicator outputs a tile stores: those of the registered indicators that the
+#: ScanTile message has a field for (fli, lyapunov, megno).
+STORED_OUTPUTS = tuple(dict.fromkeys(o for row in REGISTRY.values() for o in row.outputs
+                                     if o in {f for f, _, _ in journal.SCHEMAS["ScanTile"]}))
+
+
+def tile_orbits(tile: int, tile_size: int, n_orbits: int) -> np.ndarray:
+    """The flat orbit indices of ``tile``: tile * tile_size up to (tile + 1) * tile_size, within n_orbits."""
+    return np.arange(tile * tile_size, min(n_orbits, (tile + 1) * tile_size))
+
+
+def steps_for(spec: ScanSpec, step: float, params=None) -> int | np.ndarray:
+    """Steps per orbit: until/step, or with until_tau the cap until_tau / (step min g_alpha)
+    (an upper bound; each orbit stops when its proper time reaches until_tau)."""
+    if spec.until is not None:
+        return math.ceil(spec.until / abs(step) - 1e-9)
+    if params is None:
+        return math.ceil(spec.until_tau / abs(step))  # a size estimate for tiling
+    g_min = min_time_factor(params, spec.alpha, 1e5)
+    return (np.ceil(spec.until_tau / (abs(step) * np.maximum(g_min, 1e-300))) + 2).astype(np.int64)
+
+
+def default_tile_size(spec: ScanSpec, threads: int) -> int:
+    """Orbits per tile: about TILE_WORK orbit-steps, at least 4 per thread, at most 4096."""
+    steps = max(steps_for(spec, v.step) for v in spec.variants) if spec.variants else steps_for(spec, spec.step)
+    cost = 2 if spec.kind == "fli" else 1
+    size = int(TILE_WORK * threads / max(1, steps * cost))
+    return int(min(4096, max(4 * threads, size), spec.n_orbits)) or 1
+
+
+def _empty_result(orbits, panel, member, params, r0, pr0, status) -> dict:
+    n = orbits.size
+    return {"orbit": orbits, "panel": panel, "member": member, "params": params, "r0": r0, "pr0": pr0,
+            **{name: np.full(n, np.nan) for name in STORED_OUTPUTS},
+            "status": status.astype(np.int32), "steps": np.zeros(n, np.int64), "w": np.zeros(n),
+            "tau": np.full(n, np.nan), "max_dj": np.full(n, np.nan), "final_dj": np.full(n, np.nan),
+            "crossings": np.zeros(n, np.int64), "sections": None, "samples": None, "kernel_s": 0.0}
+
+
+def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float) -> None:
+    """Copy one propagate result (orbits ``idx`` of the tile) into the tile's arrays."""
+    out["kernel_s"] += res.wall_s
+    out["status"][idx] = res.status
+    out["steps"][idx] = res.steps
+    out["w"][idx] = res.w
+    out["tau"][idx] = np.where(np.isfinite(res.max_dJ), res.state[:, 4], np.nan)
+    out["max_dj"][idx] = res.max_dJ
+    out["final_dj"][idx] = res.final_dJ
+    for name in STORED_OUTPUTS:
+        if getattr(res, name) is not None:
+            out[name][idx] = getattr(res, name)
+    if res.section is not None:
+        out["crossings"][idx] = res.section.crossings
+        for k, i in enumerate(idx):
+            out["sections"][i] = res.section.points(k)
+    if res.history is not None:
+        for k, i in enumerate(idx):
+            m = int(res.history_count[k])
+            out["samples"][i] = {name: res.history[name][k, :m].copy() for name in res.history}
+            out["samples"][i]["scheme"], out["samples"][i]["step"] = scheme, float(step)
+
+
+def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threads: int | None = None,
+                 progress=None) -> dict:
+    """Run the orbits ``orbits`` (flat indices) of ``spec``; returns plain arrays:
+
+    {"orbit", "panel", "member", "params" (n, 7), "r0", "pr0", "fli", "lyapunov", "megno", "status",
+     "steps", "w", "tau", "max_dj", "final_dj", "crossings", "sections": [dict per orbit] | None,
+     "samples": [dict per orbit] | None, "kernel_s"}
+    """
+    orbits = np.asarray(orbits, dtype=np.int64)
+    params, r0, pr0, panel, member = (a[orbits] for a in spec.orbit_table())
+    state, status = initial_states(params, r0, pr0=pr0)
+    out = _empty_result(orbits, panel, member, params, r0, pr0, status)
+    out["samples"] = [None] * orbits.size if spec.samples is not None else None
+    out["sections"] = [None] * orbits.size if spec.kind == "section" else None
+    groups = [(np.arange(orbits.size), spec.scheme, spec.step)]
+    if spec.kind == "orbit":
+        groups = [(np.flatnonzero(member == j), v.scheme, v.step) for j, v in enumerate(spec.variants)]
+    for idx, scheme, step in groups:
+        if idx.size == 0:
+            continue
+        res = propagate(state[idx], params[idx], step, steps_for(spec, step, params[idx]), scheme=scheme,
+                        fused=spec.fused, indicator=spec.method if spec.kind == "fli" else None, d0=spec.d0,
+                        section=Section(capacity=spec.capacity) if spec.kind == "section" else None,
+                        samples=spec.samples, status=status[idx], arch=arch, threads=threads, progress=progress,
+                        alpha=spec.alpha, until_tau=spec.until_tau)
+        _store(out, idx, res, scheme, step)
+    return out
+
+
+def _tile_record(spec: ScanSpec, tile: int, result: dict):
+    """The /scan/tile message: per orbit, grid indices, parameters, indicators, status, steps, ..."""
+    p = result["params"]
+    cols = {"E": p[:, 0], "L": p[:, 1], "Q": p[:, 2], "k0": p[:, 3], "k1": p[:, 4], "k2": p[:, 5],
+            "k3": p[:, 6], "r0": result["r0"], "pr0": result["pr0"]}
+    names = [a.name for a in spec.axes]
+    axis_vals = {f"axis{j}": cols[names[j]] if j < len(names) else [] for j in range(2)}
+    per_orbit = ("fli", "lyapunov", "megno", "status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
+    return journal.new_message("ScanTile", tile=tile, orbit=result["orbit"], panel=result["panel"],
+                               member=result["member"], **cols, **axis_vals, **{k: result[k] for k in per_orbit})
+
+
+def tile_messages(spec: ScanSpec, tile: int, result: dict) -> list:
+    """The journal messages (topic, message) of a computed tile."""
+    msgs = [("/scan/tile", _tile_record(spec, tile, result))]
+
+    def common(k: int) -> dict:
+        return dict(tile=tile, orbit=int(result["orbit"][k]), panel=int(result["panel"][k]),
+                    member=int(result["member"][k]), r0=float(result["r0"][k]), status=int(result["status"][k]))
+
+    for k, pts in enumerate(result["sections"] or ()):
+        pts = pts or {c: np.zeros(0) for c in POINT_COLS}
+        msgs.append(("/section/points", journal.new_message(
+            "SectionPoints", **common(k), crossings=int(result["crossings"][k]),
+            **{f: pts[c] for c, f in journal.SECTION_FIELDS.items()})))
+    for k, smp in enumerate(result["samples"] or ()):
+        if smp is None:
+            continue
+        msgs.append(("/orbit/samples", journal.new_message(
+            "OrbitSamples", **common(k), scheme=smp["scheme"], step=smp["step"],
+            **{f: smp[c] for c, f in journal.SAMPLE_FIELDS.items()})))
+    return msgs

@@ -1,0 +1,79 @@
+"""The indicator contract: the registry drives the kernel, and a new indicator is one row.
+
+The sup-FLI (``indicators.sup_fli``) was written through the contract; a test-defined observer
+(the least FLI of the run) shows that a registry row alone reaches the results.
+"""
+import numpy as np
+import pytest
+
+from nonschw_ti import fast_lyapunov_indicator, indicators, integrate
+from nonschw_ti._taichi import ti
+from nonschw_ti.indicators import REGISTRY, Hooks, Indicator
+from nonschw_ti.indicators.contract import masked
+
+from conftest import FIG1
+
+
+def test_registry_rows_are_complete():
+    assert set(indicators.METHODS) == {"two-particle", "tangent"}
+    for row in REGISTRY.values():
+        assert row.columns and row.outputs and row.summary and row.citation
+        if row.role == "carrier":
+            assert row.start is not None and row.has_fli
+        else:
+            assert set(row.requires) <= {"fli"}
+    assert indicators.outputs_of("tangent") == ("fli", "lyapunov", "megno", "sup_fli")
+
+
+@pytest.mark.parametrize("method", indicators.METHODS)
+def test_sup_fli_is_the_largest_fli_of_the_run(method):
+    # with a history row at every step, the sup-FLI is the maximum of the recorded FLI (and of
+    # FLI(0) = 0) exactly; it is never below the final FLI
+    res = fast_lyapunov_indicator(FIG1, [15.0, 50.0], method=method, until=2e4, samples=5000)
+    assert res.history_count.min() == 5001  # the start and every step
+    fli_rows = res.history["fli"]
+    np.testing.assert_array_equal(res.sup_fli, np.maximum(0.0, np.nanmax(fli_rows, axis=1)))
+    assert np.all(res.sup_fli >= res.fli)
+
+
+def test_sup_fli_reads_a_regular_orbit_steadily():
+    # Fig. 1's regular orbit: the instantaneous FLI swings with the phase (-0.08 at w = 1e6,
+    # 2.58 at 2e6 in REFERENCE_VALUES, an independent C implementation); the sup does not fall
+    early = fast_lyapunov_indicator(FIG1, 15.0, until=1e6)
+    late = fast_lyapunov_indicator(FIG1, 15.0, until=2e6)
+    assert early.fli[0] < 0.5 < late.fli[0]
+    assert 1.0 < early.sup_fli[0] <= late.sup_fli[0] < 6.0
+
+
+def _least_fli_row() -> Indicator:
+    def make_hooks(ctx):
+        col = ctx.offset
+
+        @ti.func
+        def observe(acc: ti.template(), fli: ti.f64, k: ti.i64):
+            if k == 1 or fli < acc[col]:
+                acc[col] = fli
+        return Hooks(observe=observe)
+
+    return Indicator(name="least-fli", role="observer", columns=("least_fli",), outputs=("least_fli",),
+                     requires=("fli",), make_hooks=make_hooks,
+                     finish=lambda acc, steps, sigma, ok: {"least_fli": masked(acc["least_fli"], ok)},
+                     summary="the least FLI after the first step (a test row)", citation="this test")
+
+
+def test_a_registry_row_alone_adds_an_indicator(monkeypatch):
+    monkeypatch.setitem(REGISTRY, "least-fli", _least_fli_row())
+    assert "least_fli" in indicators.outputs_of("two-particle")
+    res = integrate(FIG1, [15.0, 50.0], indicator="two-particle", step=4.0, until=2e4, samples=5000)
+    rows = res.history["fli"][:, 1:]  # after the first step
+    np.testing.assert_array_equal(res.outputs["least_fli"], np.nanmin(rows, axis=1))
+    # and the other outputs are untouched by the extra observer
+    plain = integrate(FIG1, [15.0, 50.0], indicator="two-particle", step=4.0, until=2e4)
+    monkeypatch.delitem(REGISTRY, "least-fli")
+    np.testing.assert_array_equal(res.fli, plain.fli)
+    assert "least_fli" not in integrate(FIG1, 15.0, indicator="tangent", until=400.0, step=4.0).outputs
+
+
+def test_unknown_method_names_the_nearest():
+    with pytest.raises(Exception, match="did you mean 'tangent'"):
+        indicators.carrier("tangnet")

@@ -1,0 +1,116 @@
+"""Scans on a Dask cluster: identical to a local run, survive a killed worker, resume."""
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")  # part of the test extra; skip only without it
+
+from nonschw_ti.scan import journal as storage  # noqa: E402
+from nonschw_ti.scan import read_dataset  # noqa: E402
+from nonschw_ti.scan import run_scan  # noqa: E402
+from nonschw_ti.scan import parse_spec  # noqa: E402
+
+from conftest import fig6a_spec  # noqa: E402
+
+TILE = 3  # orbits per tile: 8 tiles of the 24-orbit spec
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                 silence_logs=50)
+    yield c
+    c.close()
+
+
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory):
+    spec = parse_spec(fig6a_spec(4e5))
+    out = run_scan(spec, tmp_path_factory.mktemp("local"), tile_size=TILE, show_progress=False)
+    return read_dataset(out.mcap)
+
+
+def _worker_pids(address):
+    with distributed.Client(address) as client:
+        return client.run(os.getpid)
+
+
+def test_dask_run_is_bit_identical_to_a_local_run(cluster, local_run, tmp_path):
+    spec = parse_spec(fig6a_spec(4e5))
+    out = run_scan(spec, tmp_path, tile_size=TILE, show_progress=False, scheduler=cluster.scheduler_address)
+    assert out.complete and out.tiles_run == 8
+    ds = read_dataset(out.mcap)
+    assert ds.digest == local_run.digest
+    workers = {w for w in (storage.message_arrays(m)["worker"] for t, m, _ in storage.read_journal(out.mcap).messages
+                           if t == "/scan/timing")}
+    assert len(workers) == 2, workers  # both workers computed tiles; only this process wrote the file
+
+
+@pytest.mark.slow
+def test_killed_worker_is_retried_and_the_scan_completes_identically(cluster, local_run, tmp_path):
+    spec = parse_spec(fig6a_spec(4e5))
+    path = tmp_path / "resume_test.mcap"
+    pids = list(_worker_pids(cluster.scheduler_address).values())
+    killed = {}
+
+    def killer():
+        t0 = time.time()
+        while time.time() - t0 < 120:
+            try:
+                n = sum(1 for t, _, _ in storage.read_journal(path).messages if t == "/scan/tile")
+            except Exception:
+                n = 0
+            if n >= 1:
+                os.kill(pids[0], signal.SIGKILL)
+                killed["at"] = n
+                return
+            time.sleep(0.02)
+
+    th = threading.Thread(target=killer)
+    th.start()
+    out = run_scan(spec, tmp_path, tile_size=TILE, show_progress=False, scheduler=cluster.scheduler_address)
+    th.join()
+    assert killed and killed["at"] < 8, killed
+    assert out.complete and out.tiles_run == 8
+    assert read_dataset(path).digest == local_run.digest
+    # the nanny has replaced the killed worker
+    deadline = time.time() + 60
+    while len(_worker_pids(cluster.scheduler_address)) < 2 and time.time() < deadline:
+        time.sleep(0.5)
+    assert pids[0] not in _worker_pids(cluster.scheduler_address).values()
+
+
+def test_resume_on_dask_from_a_cut_journal(cluster, local_run, tmp_path):
+    data = local_run.path.read_bytes()
+    path = tmp_path / "resume_test.mcap"
+    path.write_bytes(data[: int(len(data) * 0.3)])
+    spec = parse_spec(fig6a_spec(4e5))
+    out = run_scan(spec, tmp_path, resume=True, show_progress=False, scheduler=cluster.scheduler_address)
+    assert 0 < out.tiles_recovered < 8 and out.tiles_recovered + out.tiles_run == 8
+    assert read_dataset(path).digest == local_run.digest
+
+
+def test_cli_workers_and_bad_scheduler(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    spec = tmp_path / "resume_test.toml"
+    spec.write_text(fig6a_spec(4e5))
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    out = subprocess.run([sys.executable, "-m", "nonschw_ti", "scan", str(spec), "--preset", "quick", "--out",
+                          str(tmp_path / "o"), "--workers", "2", "--json", "--no-plots"],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["complete"]
+    bad = subprocess.run([sys.executable, "-m", "nonschw_ti", "scan", str(spec), "--out", str(tmp_path / "b"),
+                          "--scheduler", "tcp://127.0.0.1:9"], capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 2 and "cannot reach the Dask scheduler" in bad.stderr
+    both = subprocess.run([sys.executable, "-m", "nonschw_ti", "scan", str(spec), "--out", str(tmp_path / "c"),
+                           "--scheduler", "tcp://127.0.0.1:9", "--workers", "2"], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert both.returncode == 2 and "not both" in both.stderr

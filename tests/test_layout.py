@@ -1,0 +1,137 @@
+"""The package's shape: layers that import only downwards, no import circle, short functions.
+
+The layer order is written here, once. A module may import modules of its own layer or of a
+lower one; an import of a higher layer (or of the package root, which re-exports the API) is a
+failure, and so is any circle among the modules, counting every import in the file (also those
+inside functions).
+"""
+import ast
+import pathlib
+
+import pytest
+
+PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "nonschw_ti"
+
+#: Lowest first. Each entry names the top-level modules / subpackages of ``nonschw_ti`` in a layer.
+LAYERS = (
+    ("errors", "_version", "_taichi"),
+    ("system",),
+    ("integrators",),
+    ("indicators",),
+    ("engine",),
+    ("api",),
+    ("scan",),
+    ("products",),
+    ("bench", "cli", "__main__"),
+    ("__init__",),  # the package root: the public facade, imported by nobody inside
+)
+#: Packages of data, not code (the shipped scan specs install as nonschw_ti.scans).
+DATA_PACKAGES = {"nonschw_ti.scans"}
+#: The longest function the package may hold, in lines (decorators included).
+MAX_FUNCTION_LINES = 100
+
+
+def _modules() -> dict[str, pathlib.Path]:
+    """{dotted name: path} of every module of the package."""
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _layer(module: str) -> int:
+    parts = module.split(".")
+    top = parts[1] if len(parts) > 1 else "__init__"
+    for i, names in enumerate(LAYERS):
+        if top in names:
+            return i
+    raise AssertionError(f"{module}: its top-level name {top!r} is in no layer of LAYERS")
+
+
+def _package_of(module: str, path: pathlib.Path) -> str:
+    return module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+
+
+def _imports(module: str, path: pathlib.Path) -> set[str]:
+    """The package modules that ``module`` imports (relative imports resolved; ``from P import x``
+    names the submodule P.x where one exists, else P)."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.split(".")[0] == "nonschw_ti"}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = _package_of(module, path).split(".")
+                base = base[:len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target.split(".")[0] != "nonschw_ti":
+                continue
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                out.add(sub if sub in MODULES else target)
+    out.discard(module)
+    return out - DATA_PACKAGES
+
+
+GRAPH = {m: _imports(m, p) for m, p in MODULES.items()}
+
+
+def test_every_module_has_a_layer():
+    for module in MODULES:
+        _layer(module)
+    for module, targets in GRAPH.items():
+        assert targets <= set(MODULES), f"{module} imports unknown package modules {targets - set(MODULES)}"
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_imports_only_run_downwards(module):
+    for target in GRAPH[module]:
+        assert _layer(target) <= _layer(module), (
+            f"{module} (layer {LAYERS[_layer(module)]}) imports {target} (layer {LAYERS[_layer(target)]}), "
+            "a higher layer")
+
+
+def test_no_import_circle():
+    state: dict[str, int] = {}  # 1: on the stack, 2: done
+
+    def visit(m: str, stack: list[str]) -> None:
+        state[m] = 1
+        for n in sorted(GRAPH[m]):
+            if state.get(n) == 1:
+                circle = stack[stack.index(n):] + [n]
+                raise AssertionError("import circle: " + " -> ".join(circle))
+            if n not in state:
+                visit(n, stack + [n])
+        state[m] = 2
+
+    for m in sorted(GRAPH):
+        if m not in state:
+            visit(m, [m])
+
+
+def test_the_checker_sees_an_upward_import_and_a_circle(tmp_path):
+    # the rules are not blind: a lower module importing the API is caught
+    src = "from ..api import integrate\n"
+    fake = tmp_path / "nonschw_ti" / "system" / "bad.py"
+    fake.parent.mkdir(parents=True)
+    fake.write_text(src)
+    targets = _imports("nonschw_ti.system.bad", fake)
+    assert targets == {"nonschw_ti.api"} and _layer("nonschw_ti.api") > _layer("nonschw_ti.system.bad")
+
+
+def test_functions_are_short():
+    long = []
+    for module, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                start = min([node.lineno] + [d.lineno for d in node.decorator_list])
+                if node.end_lineno - start + 1 > MAX_FUNCTION_LINES:
+                    long.append(f"{module}.{node.name}: {node.end_lineno - start + 1} lines")
+    assert not long, long
