@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from ..engine import runtime
 from ..errors import NonschwError
+from ..files import check_folder
 from ..indicators import transitions
 from ..system import status_counts
 from . import journal, metadata
@@ -185,11 +186,11 @@ def _write_tile(out: journal.Journal, t: int, result: dict, spec: ScanSpec, wall
 
 
 def _output_path(spec: ScanSpec, out_dir) -> pathlib.Path:
-    out_dir = pathlib.Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScanError(f"--out {out_dir} exists and is not a folder")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    return out_dir / f"{spec.name}.mcap"
+    """out_dir/NAME.mcap, the folder checked (a file in the way, not writable) and created."""
+    path = check_folder(out_dir) / f"{spec.name}.mcap"
+    if path.exists() and not path.is_file():
+        raise ScanError(f"--out {out_dir}: {path} is not a file")
+    return path
 
 
 def _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, **source_args) -> tuple[int, float]:

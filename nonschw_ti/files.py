@@ -1,0 +1,95 @@
+"""Where a command may write its products: never onto one of its inputs, never over a file it did
+not write (unless told to), and only into a folder that exists and can be written.
+
+``check_output`` is called before anything is created, so a refused output leaves nothing behind.
+"""
+from __future__ import annotations
+
+import os
+import pathlib
+from typing import Callable, Iterable
+
+from .errors import NonschwError
+
+#: The first bytes of an MCAP file (a journal is never replaced by a product).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: The first bytes of a rerun recording.
+RRD_MAGIC = b"RRF2"
+#: The application id our recordings carry (``products.recording.APP_ID``), near their start.
+APP_ID = b"nonschw-ti"
+
+
+class OutputError(NonschwError):
+    """An output location that cannot or must not be written."""
+
+
+def is_our_recording(path: pathlib.Path) -> bool:
+    """True if ``path`` is a rerun recording written by nonschw-ti (its magic and our app id in
+    the uncompressed store info at the start of the file)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    return head.startswith(RRD_MAGIC) and APP_ID in head
+
+
+def _is_journal(path: pathlib.Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+    except OSError:
+        return False
+
+
+def _same_file(a: pathlib.Path, b: pathlib.Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_output(path, *, inputs: Iterable = (), overwrite: bool = False,
+                 ours: Callable[[pathlib.Path], bool] = lambda p: False, what: str = "--out") -> pathlib.Path:
+    """``path`` if a product may be written there, else ``OutputError`` (one line).
+
+    Refused: an input (the same file under any name), a folder, a path below a file, a missing or
+    read-only folder, a journal (an MCAP file), and an existing file that ``ours`` does not
+    recognise as one this package wrote, unless ``overwrite``."""
+    path = pathlib.Path(path)
+    for source in inputs:
+        if _same_file(path, pathlib.Path(source)):
+            raise OutputError(f"{what} {path} is the input {source}; choose another file")
+    if path.is_dir():
+        raise OutputError(f"{what} {path} is a folder; give a file name")
+    parent = path.parent if str(path.parent) else pathlib.Path(".")
+    for up in (parent, *parent.parents):
+        if up.exists() and not up.is_dir():
+            raise OutputError(f"{what} {path}: {up} is a file, not a folder")
+        if up.exists():
+            break
+    if not parent.is_dir():
+        raise OutputError(f"{what} {path}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {path}: the folder {parent} is not writable")
+    if path.exists():
+        if _is_journal(path):
+            raise OutputError(f"{what} {path} is a scan journal (MCAP); a product never replaces one")
+        if not overwrite and not ours(path):
+            raise OutputError(f"{what} {path} exists and was not written by nonschw-ti; pass --overwrite to replace it")
+    return path
+
+
+def check_folder(folder, *, what: str = "--out") -> pathlib.Path:
+    """``folder`` if outputs can be made in it (created if missing), else ``OutputError``: a file
+    in its place or above it, or a folder that cannot be written. Creates nothing when refused."""
+    folder = pathlib.Path(folder)
+    for up in (folder, *folder.parents):
+        if up.exists() and not up.is_dir():
+            raise OutputError(f"{what} {folder}: {up} is a file, not a folder")
+        if up.exists():
+            if not os.access(up, os.W_OK | os.X_OK):
+                raise OutputError(f"{what} {folder}: {up} is not writable")
+            break
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
