@@ -17,7 +17,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from . import indicators
+from . import indicators, xarray_io
 from .engine import batch, history, runtime
 from .engine.kernel import KernelConfig, accumulator_layout, orbit_kernel
 from .errors import NonschwError, did_you_mean
@@ -33,6 +33,8 @@ from .system import (PARAM_NAMES, STATE_NAMES, Params, Status, constraint_error,
 #: Names that ``integrate(vary=...)`` accepts besides the parameters.
 START_NAMES = ("r0", "theta0", "pr0")
 MAX_STEPS = 2**62
+#: The largest per-orbit count of section points or history rows (32-bit counters in the kernels).
+MAX_COUNT = 2**31 - 1
 #: Columns of ``OrbitResult.history``.
 HISTORY_COLS = history.HISTORY_COLS
 
@@ -123,6 +125,11 @@ class OrbitResult:
             "wall_s": float(self.wall_s),
         }
 
+    def to_xarray(self):
+        """The result as an ``xarray.Dataset`` on an ``orbit`` dimension, with NaN-padded samples
+        and section points (``nonschw_ti.xarray_io``; needs the ``xarray`` extra)."""
+        return xarray_io.result_to_xarray(self)
+
 
 def _check_alpha(alpha) -> float:
     """alpha as a float in ``sundman.ALPHA_RANGE`` (the range the alpha-flows are tested over)."""
@@ -156,6 +163,40 @@ def _run_arrays(state, params, sigma, n_steps, until_tau) -> tuple:
         if not np.all(np.isfinite(tau_end) & (tau_end > 0)):
             raise NonschwError(f"until_tau = {until_tau!r} must be finite and > 0")
     return y, p, s, target, tau_end
+
+
+def memory_limit() -> int:
+    """Bytes a run may allocate for its buffers: half the memory available now (Linux
+    /proc/meminfo), or 8 GiB where that cannot be read."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024 // 2
+    except (OSError, ValueError, IndexError):
+        pass
+    return 8 << 30
+
+
+def check_buffers(n: int, samples, target: np.ndarray, section: Section | None, until_tau) -> None:
+    """Refuse, before allocating, history and section buffers that cannot fit (one line naming the
+    value and the limit); section and history counts are 32-bit in the kernels."""
+    limit = memory_limit()
+    if section is not None:
+        if int(section.capacity) > MAX_COUNT:
+            raise NonschwError(f"section capacity = {section.capacity} must be <= {MAX_COUNT}")
+        need = n * int(section.capacity) * 7 * 8
+        if need > limit:
+            raise NonschwError(f"section capacity = {section.capacity} needs {need / 2**30:.3g} GiB for {n} orbits; "
+                               f"the limit here is {limit / 2**30:.3g} GiB (half the available memory)")
+    if samples is not None:
+        rows = int(samples) + 3 if until_tau is not None else min(int(samples), int(target.max(initial=0))) + 2
+        if rows > MAX_COUNT:
+            raise NonschwError(f"samples = {samples} must be <= {MAX_COUNT}")
+        need = n * rows * len(HISTORY_COLS) * 8
+        if need > limit:
+            raise NonschwError(f"samples = {samples} needs {need / 2**30:.3g} GiB of history for {n} orbits; "
+                               f"the limit here is {limit / 2**30:.3g} GiB (half the available memory)")
 
 
 def _check_options(indicator, d0, escape_radius, dj_stride, samples) -> None:
@@ -249,6 +290,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     scheme = get_scheme(scheme) if isinstance(scheme, str) else scheme
     y, p, s, target, tau_end = _run_arrays(state, params, sigma, n_steps, until_tau)
     _check_options(indicator, d0, escape_radius, dj_stride, samples)
+    check_buffers(y.shape[0], samples, target, section, until_tau)
     alpha = _check_alpha(alpha)
     n = y.shape[0]
     st = np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32)

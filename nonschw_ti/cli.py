@@ -20,12 +20,44 @@ from . import bench
 from ._version import __version__
 from .api import fast_lyapunov_indicator, integrate, poincare_section
 from .errors import NonschwError
+from .files import is_our_recording, is_recording
 from .indicators import METHODS, POINT_COLS, Section, classify
 from .integrators.schemes import SCHEMES
 from .integrators.sundman import alpha_problem
-from .products import compare, plots, recording, reproduce
+from .products import compare, export, plots, recording, reproduce
 from .scan import find_spec, load_spec, run_scan
+from .scan.journal import read_journal
 from .system import PARAM_NAMES, Params, Status, require_allowed
+
+
+def _finite(text: str) -> float:
+    """A finite number (nan and inf are refused where any number is read)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def _count(text: str) -> int:
+    """A whole number >= 1 (threads, samples, capacity, tile size, steps, workers)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    return value
+
+
+def _polar_angle(text: str) -> float:
+    """theta0 in (0, pi): the coordinates fail on the axis."""
+    value = _finite(text)
+    if not 0.0 < value < math.pi:
+        raise argparse.ArgumentTypeError(f"{text!r} must lie in (0, pi)")
+    return value
 
 
 class _Parser(argparse.ArgumentParser):
@@ -37,23 +69,23 @@ def _add_params(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("parameters (defaults: Fig. 1 of Zhang et al. 2022)")
     defaults = Params()
     for name in PARAM_NAMES:
-        g.add_argument(f"--{name}", type=float, default=getattr(defaults, name), metavar="X",
+        g.add_argument(f"--{name}", type=_finite, default=getattr(defaults, name), metavar="X",
                        help=f"(default {getattr(defaults, name):g})")
 
 
 def _add_integrator(p: argparse.ArgumentParser, *, step: float, until: float) -> None:
     g = p.add_argument_group("integrator")
     g.add_argument("--scheme", default="S4", help=f"composition scheme: {', '.join(SCHEMES)} (default S4)")
-    g.add_argument("--step", type=float, default=step, help=f"step sigma in w (default {step:g})")
-    g.add_argument("--until", type=float, default=None, help=f"integrate to this w (default {until:g})")
-    g.add_argument("--until-tau", type=float, default=None,
+    g.add_argument("--step", type=_finite, default=step, help=f"step sigma in w (default {step:g})")
+    g.add_argument("--until", type=_finite, default=None, help=f"integrate to this w (default {until:g})")
+    g.add_argument("--until-tau", type=_finite, default=None,
                    help="instead: integrate until the proper time reaches this (natural for --alpha != 0)")
-    g.add_argument("--alpha", type=float, default=0.0,
+    g.add_argument("--alpha", type=_finite, default=0.0,
                    help="Sundman-type transformation d tau = (1+h) r^alpha dw (default 0: the paper's)")
     g.set_defaults(default_until=until)
     g.add_argument("--fused", action="store_true", help="fuse D..G into one flow (faster, same map to rounding)")
     g.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
-    g.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    g.add_argument("--threads", type=_count, default=None, help="CPU threads (default: all cores)")
 
 
 def _params_from(args) -> Params:
@@ -231,26 +263,43 @@ def cmd_scan(args) -> int:
     return 0
 
 
-def cmd_export_rrd(args) -> int:
-    path = recording.export_rrd(args.run, args.out)
+def cmd_export(args) -> int:
+    path = export.export_journal(args.journal, args.format, args.out, overwrite=args.overwrite)
     print(path)
     return 0
 
 
-def cmd_view(args) -> int:
-    run = pathlib.Path(args.run)
+def cmd_export_rrd(args) -> int:  # the older name of export --format rrd
+    path = export.export_journal(args.run, "rrd", args.out, overwrite=args.overwrite)
+    print(path)
+    return 0
+
+
+def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
+    """The recordings to open for a run folder, a journal (its recording, made if missing or
+    stale, after the journal is checked) or a recording (checked to be one)."""
     if run.is_dir():
         found = sorted(run.glob("*.rrd"))
         if not found:
             raise NonschwError(f"{run} holds no .rrd recordings (run a scan or export-rrd first)")
-        targets = found
-    elif run.suffix == ".mcap":
+        bad = [str(f) for f in found if not is_recording(f)]
+        if bad:
+            raise NonschwError(f"{bad[0]} is not a rerun recording")
+        return found
+    if run.suffix == ".mcap":
+        read_journal(run, tolerate_truncation=False)  # a damaged journal is refused, whatever lies beside it
         rrd = run.with_suffix(".rrd")
-        targets = [rrd if rrd.exists() else recording.export_rrd(run)]
-    elif run.suffix == ".rrd" and run.exists():
-        targets = [run]
-    else:
-        raise NonschwError(f"{run}: not a run folder, .mcap or .rrd file")
+        fresh = rrd.exists() and is_our_recording(rrd) and rrd.stat().st_mtime >= run.stat().st_mtime
+        return [rrd if fresh else recording.export_rrd(run)]
+    if run.suffix == ".rrd" and run.is_file():
+        if not is_recording(run):
+            raise NonschwError(f"{run} is not a rerun recording")
+        return [run]
+    raise NonschwError(f"{run}: not a run folder, .mcap or .rrd file")
+
+
+def cmd_view(args) -> int:
+    targets = _view_targets(pathlib.Path(args.run))
     viewer = shutil.which("rerun")
     command = [viewer or "rerun", *map(str, targets)]
     has_screen = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform == "darwin"
@@ -283,6 +332,8 @@ def cmd_compare(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.baseline is not None and not pathlib.Path(args.baseline).is_file():
+        raise NonschwError(f"--baseline {args.baseline}: no such script")
     result = bench.run_bench(orbits=args.orbits, steps=args.steps, threads=args.threads, numpy_steps=args.numpy_steps,
                        extended=not args.quick, baseline=args.baseline)
     print(json.dumps(result) if args.json else bench.format_table(result))
@@ -302,11 +353,11 @@ def _positive_int_list(text: str) -> list[int]:
 def _add_start(p: argparse.ArgumentParser, several: bool = False) -> None:
     g = p.add_argument_group(f"start{'s' if several else ''} (theta0, p_r0 given; p_theta > 0 from H = -1/2)")
     if several:
-        g.add_argument("--r0", type=float, nargs="+", default=[15.0, 50.0], help="initial radii (default 15 50)")
+        g.add_argument("--r0", type=_finite, nargs="+", default=[15.0, 50.0], help="initial radii (default 15 50)")
     else:
-        g.add_argument("--r0", type=float, default=15.0, help="initial radius (default 15)")
-    g.add_argument("--theta0", type=float, default=math.pi / 2, help="initial polar angle (default pi/2)")
-    g.add_argument("--pr0", type=float, default=0.0, help="initial radial momentum (default 0)")
+        g.add_argument("--r0", type=_finite, default=15.0, help="initial radius (default 15)")
+    g.add_argument("--theta0", type=_polar_angle, default=math.pi / 2, help="initial polar angle (default pi/2)")
+    g.add_argument("--pr0", type=_finite, default=0.0, help="initial radial momentum (default 0)")
 
 
 def _orbit_parser(sub) -> None:
@@ -314,8 +365,8 @@ def _orbit_parser(sub) -> None:
     _add_params(p)
     _add_start(p)
     _add_integrator(p, step=1.0, until=1e5)
-    p.add_argument("--samples", type=int, default=None, help="keep about N strided samples of the orbit")
-    p.add_argument("--escape-radius", type=float, default=1e5, help="stop as escaped beyond this r (default 1e5)")
+    p.add_argument("--samples", type=_count, default=None, help="keep about N strided samples of the orbit")
+    p.add_argument("--escape-radius", type=_finite, default=1e5, help="stop as escaped beyond this r (default 1e5)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_orbit)
 
@@ -327,9 +378,9 @@ def _fli_parser(sub) -> None:
     _add_integrator(p, step=4.0, until=2e6)
     p.add_argument("--method", choices=METHODS, default="two-particle",
                    help="two-particle (the paper's, default) or tangent (exact tangent map; adds MEGNO)")
-    p.add_argument("--d0", type=float, default=1e-8, help="two-particle separation (default 1e-8)")
-    p.add_argument("--threshold", type=float, default=6.0, help="FLI >= threshold reads as chaotic (default 6)")
-    p.add_argument("--samples", type=int, default=None, help="keep about N samples of FLI(w)")
+    p.add_argument("--d0", type=_finite, default=1e-8, help="two-particle separation (default 1e-8)")
+    p.add_argument("--threshold", type=_finite, default=6.0, help="FLI >= threshold reads as chaotic (default 6)")
+    p.add_argument("--samples", type=_count, default=None, help="keep about N samples of FLI(w)")
     p.add_argument("--plot", metavar="FILE", default=None, help="draw FLI against log10 w (PNG/PDF; needs --samples)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_fli)
@@ -340,7 +391,7 @@ def _section_parser(sub) -> None:
     _add_params(p)
     _add_start(p, several=True)
     _add_integrator(p, step=4.0, until=1e6)
-    p.add_argument("--capacity", type=int, default=4096, help="points kept per orbit (default 4096)")
+    p.add_argument("--capacity", type=_count, default=4096, help="points kept per orbit (default 4096)")
     p.add_argument("--downward", action="store_true", help="crossings with p_theta < 0 instead")
     p.add_argument("--points", action="store_true", help="with --json: include the points")
     p.add_argument("--plot", metavar="FILE", default=None, help="draw r against p_r (PNG/PDF)")
@@ -356,23 +407,35 @@ def _scan_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue the journal DIR/NAME.mcap (after a crash or Ctrl-C)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/NAME.mcap")
     p.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
-    p.add_argument("--threads", type=int, default=None,
+    p.add_argument("--threads", type=_count, default=None,
                    help="CPU threads (default: all cores; with Dask: Taichi threads per worker, default 1)")
-    p.add_argument("--tile-size", type=int, default=None, help="orbits per tile (default: about 2e7 orbit-steps)")
+    p.add_argument("--tile-size", type=_count, default=None, help="orbits per tile (default: about 2e7 orbit-steps)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run the tiles on this Dask cluster (workers with one thread each)")
-    p.add_argument("--workers", type=int, default=None, help="start a local Dask cluster of N worker processes")
-    p.add_argument("--alpha", type=float, default=None,
+    p.add_argument("--workers", type=_count, default=None, help="start a local Dask cluster of N worker processes")
+    p.add_argument("--alpha", type=_finite, default=None,
                    help="override the spec's integrator.alpha (d tau = (1+h) r^alpha dw)")
     p.add_argument("--no-plots", action="store_true", help="do not write DIR/NAME.png and .pdf")
     p.add_argument("--json", action="store_true", help="print one JSON object (no progress bar)")
     p.set_defaults(func=cmd_scan)
 
 
+def _export_parser(sub) -> None:
+    p = sub.add_parser("export", help="write a stored run as netCDF, Zarr (for xarray) or a rerun recording")
+    p.add_argument("journal", help="a run's .mcap")
+    p.add_argument("--format", choices=tuple(export.FORMATS), default=None,
+                   help="netcdf (.nc), zarr (.zarr folder) or rrd (default: from the --out suffix)")
+    p.add_argument("--out", default=None, help="the file or store to write (default: beside the .mcap, "
+                                               "with the format's suffix)")
+    p.add_argument("--overwrite", action="store_true", help="replace a file (or Zarr store) not written by nonschw-ti")
+    p.set_defaults(func=cmd_export)
+
+
 def _export_rrd_parser(sub) -> None:
-    p = sub.add_parser("export-rrd", help="write the rerun recording (.rrd) of a stored run")
+    p = sub.add_parser("export-rrd", help="write the rerun recording (.rrd) of a stored run (= export --format rrd)")
     p.add_argument("run", help="a run's .mcap")
     p.add_argument("--out", default=None, help="the .rrd to write (default: beside the .mcap)")
+    p.add_argument("--overwrite", action="store_true", help="replace a file not written by nonschw-ti")
     p.set_defaults(func=cmd_export_rrd)
 
 
@@ -389,7 +452,7 @@ def _reproduce_parser(sub) -> None:
     p.add_argument("--preset", choices=("quick", "full"), default="quick", help="quick (default) or full")
     p.add_argument("--out", default="figures", help="output folder (default ./figures)")
     p.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
-    p.add_argument("--threads", type=int, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--threads", type=_count, default=None, help="CPU threads (default: all cores)")
     p.add_argument("--no-plots", action="store_true", help="write MCAP and .rrd only")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(func=cmd_reproduce)
@@ -399,7 +462,7 @@ def _compare_parser(sub) -> None:
     p = sub.add_parser("compare", help="compare two stored scans; exit 1 when they differ beyond --rtol")
     p.add_argument("a", help="first .mcap")
     p.add_argument("b", help="second .mcap")
-    p.add_argument("--rtol", type=float, default=0.0, help="relative tolerance (default 0: exact)")
+    p.add_argument("--rtol", type=_finite, default=0.0, help="relative tolerance (default 0: exact)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_compare)
 
@@ -407,9 +470,9 @@ def _compare_parser(sub) -> None:
 def _bench_parser(sub) -> None:
     p = sub.add_parser("bench", help="orbit-steps per second of the kernels (literal, fused; 1 and all threads)")
     p.add_argument("--orbits", type=_positive_int_list, default=[2, 64, 4096], help="batch sizes (default 2,64,4096)")
-    p.add_argument("--steps", type=int, default=40000, help="S4 steps per orbit of the 64-orbit batch; other batches do the same orbit-steps")
-    p.add_argument("--threads", type=int, default=None, help="the 'all threads' count (default: all cores)")
-    p.add_argument("--numpy-steps", type=int, default=200, help="steps of the NumPy reference (default 200)")
+    p.add_argument("--steps", type=_count, default=40000, help="S4 steps per orbit of the 64-orbit batch; other batches do the same orbit-steps")
+    p.add_argument("--threads", type=_count, default=None, help="the 'all threads' count (default: all cores)")
+    p.add_argument("--numpy-steps", type=_count, default=200, help="steps of the NumPy reference (default 200)")
     p.add_argument("--quick", action="store_true", help="kernel rates only (skip the accuracy, FLI-cost and scan tables)")
     p.add_argument("--baseline", metavar="SCRIPT", default=None,
                    help="also run a C baseline script printing one JSON line (e.g. ../shared/bench/run.sh)")
@@ -421,8 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="nonschw-ti", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"nonschw-ti {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for add in (_orbit_parser, _fli_parser, _section_parser, _scan_parser, _export_rrd_parser, _view_parser,
-                _reproduce_parser, _compare_parser, _bench_parser):
+    for add in (_orbit_parser, _fli_parser, _section_parser, _scan_parser, _export_parser, _export_rrd_parser,
+                _view_parser, _reproduce_parser, _compare_parser, _bench_parser):
         add(sub)
     return parser
 

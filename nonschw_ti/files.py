@@ -23,6 +23,15 @@ class OutputError(NonschwError):
     """An output location that cannot or must not be written."""
 
 
+def is_recording(path: pathlib.Path) -> bool:
+    """True if ``path`` starts like a rerun recording (.rrd)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(RRD_MAGIC)) == RRD_MAGIC
+    except OSError:
+        return False
+
+
 def is_our_recording(path: pathlib.Path) -> bool:
     """True if ``path`` is a rerun recording written by nonschw-ti (its magic and our app id in
     the uncompressed store info at the start of the file)."""
@@ -32,6 +41,16 @@ def is_our_recording(path: pathlib.Path) -> bool:
     except OSError:
         return False
     return head.startswith(RRD_MAGIC) and APP_ID in head
+
+
+def is_our_figure(path: pathlib.Path) -> bool:
+    """True if ``path`` is a PNG or PDF figure written by nonschw-ti (``products.plots`` puts the
+    package's name in the file's Software / Creator metadata)."""
+    try:
+        data = path.read_bytes()[:1 << 22]
+    except OSError:
+        return False
+    return (data.startswith(b"\x89PNG") or data.startswith(b"%PDF")) and APP_ID in data
 
 
 def _is_journal(path: pathlib.Path) -> bool:
@@ -80,9 +99,10 @@ def check_output(path, *, inputs: Iterable = (), overwrite: bool = False,
     return path
 
 
-def check_folder(folder, *, what: str = "--out") -> pathlib.Path:
-    """``folder`` if outputs can be made in it (created if missing), else ``OutputError``: a file
-    in its place or above it, or a folder that cannot be written. Creates nothing when refused."""
+def check_folder(folder, *, what: str = "--out", create: bool = True) -> pathlib.Path:
+    """``folder`` if outputs can be made in it (created if missing and ``create``), else
+    ``OutputError``: a file in its place or above it, or a folder that cannot be written.
+    Creates nothing when refused."""
     folder = pathlib.Path(folder)
     for up in (folder, *folder.parents):
         if up.exists() and not up.is_dir():
@@ -91,5 +111,6 @@ def check_folder(folder, *, what: str = "--out") -> pathlib.Path:
             if not os.access(up, os.W_OK | os.X_OK):
                 raise OutputError(f"{what} {folder}: {up} is not writable")
             break
-    folder.mkdir(parents=True, exist_ok=True)
+    if create:
+        folder.mkdir(parents=True, exist_ok=True)
     return folder

@@ -58,12 +58,12 @@ def test_captured_orbit_is_a_result_not_an_error():
     (["--k3", "-30"], "vanishes at r = 3.09"),
     (["--k0", "-2"], "1 + k0"),
     (["--scheme", "S3"], "unknown scheme 'S3'"),
-    (["--step", "abc"], "--step: invalid float value: 'abc'"),
+    (["--step", "abc"], "--step: invalid number: 'abc'"),
     (["--step", "0"], "step = 0.0"),
-    (["--E", "nan"], "E = nan"),
+    (["--E", "nan"], "--E: 'nan' is not a finite number"),
     (["--until", "-5"], "until = -5.0"),
-    (["--samples", "0"], "samples = 0"),
-    (["--threads", "0"], "threads = 0"),
+    (["--samples", "0"], "--samples: 0 must be >= 1"),
+    (["--threads", "0"], "--threads: 0 must be >= 1"),
     (["--arch", "tpu"], "unknown arch 'tpu'"),
     (["--bogus"], "unrecognized arguments: --bogus"),
 ])
@@ -140,4 +140,4 @@ def test_section_cli(tmp_path):
     out = run("section", "--r0", "1000", "--until", "10")
     assert out.returncode == 2 and "forbidden" in out.stderr
     out = run("section", "--until", "10", "--capacity", "0")
-    assert out.returncode == 2 and "capacity = 0" in out.stderr
+    assert out.returncode == 2 and "--capacity: 0 must be >= 1" in out.stderr

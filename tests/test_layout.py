@@ -19,7 +19,7 @@ LAYERS = (
     ("integrators",),
     ("indicators",),
     ("engine",),
-    ("api",),
+    ("api", "xarray_io"),
     ("scan",),
     ("products",),
     ("bench", "cli", "__main__"),

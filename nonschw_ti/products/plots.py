@@ -6,7 +6,9 @@ import pathlib
 import numpy as np
 
 from ..errors import NonschwError
+from ..files import check_output, is_our_figure
 from ..indicators import transitions
+from .colors import fli_scale
 
 
 def _pyplot():
@@ -19,14 +21,20 @@ def _pyplot():
     return plt
 
 
-def save_figure(fig, path) -> pathlib.Path:
-    """Write ``fig`` to ``path`` (.png or .pdf) and close it."""
+def _write(fig, path: pathlib.Path) -> None:
+    """savefig with the package's name in the metadata (so ``files.is_our_figure`` knows the file)."""
+    key = "Creator" if path.suffix.lower() == ".pdf" else "Software"
+    fig.savefig(path, dpi=150, metadata={key: "nonschw-ti"})
+
+
+def save_figure(fig, path, *, overwrite: bool = False) -> pathlib.Path:
+    """Write ``fig`` to ``path`` (.png or .pdf) and close it; an existing file is replaced only if
+    it is a figure of ours (or ``overwrite``)."""
     path = pathlib.Path(path)
     if path.suffix.lower() not in (".png", ".pdf"):
         raise NonschwError(f"plot file {str(path)!r} must end in .png or .pdf")
-    if not path.parent.exists():
-        raise NonschwError(f"plot folder {str(path.parent)!r} does not exist")
-    fig.savefig(path, dpi=150)
+    check_output(path, overwrite=overwrite, ours=is_our_figure, what="--plot")
+    _write(fig, path)
     _pyplot().close(fig)
     return path
 
@@ -122,7 +130,8 @@ def threshold_plot(ds, ax=None):
 
 
 def map_plot(ds, ax=None):
-    """2-D FLI map with colour bar, axis labels and the threshold contour."""
+    """2-D FLI map with colour bar, axis labels and the threshold contour, on the shared scale
+    of ``colors.fli_scale`` (diverging at the threshold, clipped at three times it; grey: no FLI)."""
     plt = _pyplot()
     fig = None
     if ax is None:
@@ -130,15 +139,17 @@ def map_plot(ds, ax=None):
     a0, a1 = ds.axes
     x, y = np.asarray(a0["values"]), np.asarray(a1["values"])
     grid = ds.grid("fli").T  # rows: axis 1
-    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(grid), shading="nearest", cmap="viridis")
-    cbar = ax.figure.colorbar(mesh, ax=ax)
-    cbar.set_label(f"FLI at {_span_label(ds)}")
+    scale = fli_scale(ds.threshold)
+    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(grid), shading="nearest", cmap=scale.colormap(),
+                         norm=scale.norm())
+    cbar = ax.figure.colorbar(mesh, ax=ax, extend="both")
+    cbar.set_label(f"FLI at {_span_label(ds)}\n({scale.label})", fontsize=8)
     if np.isfinite(grid).sum() > 3 and np.nanmin(grid) < ds.threshold < np.nanmax(grid):
-        ax.contour(x, y, np.nan_to_num(grid, nan=-1e9), levels=[ds.threshold], colors="w", linewidths=0.9)
-    cbar.ax.axhline(ds.threshold, color="w", lw=1.5)
+        ax.contour(x, y, np.nan_to_num(grid, nan=-1e9), levels=[ds.threshold], colors="k", linewidths=0.9)
+    cbar.ax.axhline(ds.threshold, color="k", lw=1.5)
     ax.set_xlabel(AXIS_LABELS.get(a0["name"], a0["name"]))
     ax.set_ylabel(AXIS_LABELS.get(a1["name"], a1["name"]))
-    ax.set_title(f"{ds.name}: FLI (white contour: threshold {ds.threshold:g})", fontsize=9)
+    ax.set_title(f"{ds.name}: FLI (black contour: threshold {ds.threshold:g})", fontsize=9)
     return fig if fig is not None else ax.figure
 
 
@@ -228,7 +239,7 @@ def export_figures(ds, out_dir=None) -> list:
     fig = dataset_figure(ds)
     for suffix in (".png", ".pdf"):
         path = out_dir / f"{ds.name}{suffix}"
-        fig.savefig(path, dpi=150)
+        _write(fig, path)
         paths.append(path)
     _pyplot().close(fig)
     return paths

@@ -13,7 +13,9 @@ import pathlib
 
 import numpy as np
 
+from ..files import check_output, is_our_recording
 from ..scan.dataset import Dataset, read_dataset
+from .colors import fli_scale
 
 APP_ID = "nonschw-ti"
 
@@ -24,16 +26,6 @@ def _rr():
     import rerun.blueprint as rrb
 
     return rr, rrb
-
-
-def _colormap(values: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
-    """RGB uint8 image of ``values`` through viridis; NaN (orbits not ok) in grey."""
-    from matplotlib import colormaps
-
-    span = vmax - vmin if vmax > vmin else 1.0
-    rgba = colormaps["viridis"](np.clip((values - vmin) / span, 0.0, 1.0))
-    rgba[np.isnan(values)] = (0.6, 0.6, 0.6, 1.0)
-    return (rgba[..., :3] * 255).round().astype(np.uint8)
 
 
 def metadata_markdown(ds: Dataset) -> str:
@@ -57,6 +49,29 @@ def _label(ds: Dataset, orbit: int, store: dict) -> str:
     if ds.kind == "orbit":
         return f"panel{int(d['panel'])}/{d['scheme']}_step{d['step']:g}"
     return f"panel{int(d['panel'])}/r0_{d['r0']:g}"
+
+
+def _log_map(rec, ds: Dataset):
+    """Log a 2-D FLI map (``map/fli``, ``map/image`` on the scale of ``colors.fli_scale``,
+    ``map/classification``, ``map/axes``) and return its view."""
+    rr, rrb = _rr()
+    thr, (a0, a1) = ds.threshold, ds.axes
+    img = ds.grid("fli").T[::-1]  # (n0, n1) -> axis 0 along x, axis 1 along y (upwards)
+    fin = img[np.isfinite(img)]
+    scale = fli_scale(thr)  # the same scale as plots.map_plot
+    rec.log("map/fli", rr.Tensor(img, dim_names=[f"{a1['name']} (down)", a0["name"]]), static=True)
+    rec.log("map/image", rr.Image(scale.rgb(img)), static=True)
+    chaotic = np.where(np.isnan(img), 0.5, (img >= thr).astype(np.float64))
+    rec.log("map/classification", rr.Image((np.stack([chaotic, 0.2 + 0 * chaotic, 1 - chaotic], -1) * 255)
+                                           .round().astype(np.uint8)), static=True)
+    values = f"{fin.min():.3g} .. {fin.max():.3g}" if fin.size else "none"
+    rec.log("map/axes", rr.TextDocument(
+        f"x: {a0['name']} from {a0['values'][0]:g} to {a0['values'][-1]:g} ({len(a0['values'])})\n"
+        f"y: {a1['name']} from {a1['values'][0]:g} (bottom) to {a1['values'][-1]:g} (top) ({len(a1['values'])})\n"
+        f"FLI colour range {scale.description}; grey: orbit not ok; FLI values {values}\n"
+        f"classification: red chaotic (FLI >= {thr:g}), blue regular"), static=True)
+    return rrb.Vertical(rrb.Spatial2DView(origin="map", name="FLI map", contents=["map/image"]),
+                        rrb.TextDocumentView(origin="map/axes", name="axes"), row_shares=[4, 1])
 
 
 def build_recording(ds: Dataset, path) -> pathlib.Path:
@@ -85,24 +100,7 @@ def build_recording(ds: Dataset, path) -> pathlib.Path:
         views.append(rrb.TimeSeriesView(origin="scan", name=f"FLI vs {ax['name']}",
                                         contents=["scan/fli", "scan/threshold"]))
     elif ds.kind == "fli" and len(axes) == 2:
-        grid = ds.grid("fli")  # (n0, n1): axis 0 along x, axis 1 along y (upwards)
-        img = grid.T[::-1]
-        fin = img[np.isfinite(img)]
-        vmin, vmax = (float(fin.min()), float(fin.max())) if fin.size else (0.0, 1.0)
-        rec.log("map/fli", rr.Tensor(img, dim_names=[f"{axes[1]['name']} (down)", axes[0]["name"]]), static=True)
-        rec.log("map/image", rr.Image(_colormap(img, vmin, vmax)), static=True)
-        chaotic = np.where(np.isnan(img), 0.5, (img >= thr).astype(np.float64))
-        rec.log("map/classification", rr.Image((np.stack([chaotic, 0.2 + 0 * chaotic, 1 - chaotic], -1) * 255)
-                                               .round().astype(np.uint8)), static=True)
-        a0, a1 = axes
-        rec.log("map/axes", rr.TextDocument(
-            f"x: {a0['name']} from {a0['values'][0]:g} to {a0['values'][-1]:g} ({len(a0['values'])})\n"
-            f"y: {a1['name']} from {a1['values'][0]:g} (bottom) to {a1['values'][-1]:g} (top) ({len(a1['values'])})\n"
-            f"FLI colour range {vmin:.3g} .. {vmax:.3g} (viridis; grey: orbit not ok); "
-            f"classification: red chaotic (FLI >= {thr:g}), blue regular"), static=True)
-        views.append(rrb.Vertical(rrb.Spatial2DView(origin="map", name="FLI map",
-                                                    contents=["map/image"]),
-                                  rrb.TextDocumentView(origin="map/axes", name="axes"), row_shares=[4, 1]))
+        views.append(_log_map(rec, ds))
     if ds.sections:
         for o, pts in sorted(ds.sections.items()):
             if pts["r"].size == 0:
@@ -133,10 +131,13 @@ def build_recording(ds: Dataset, path) -> pathlib.Path:
     return path
 
 
-def export_rrd(mcap_path, rrd_path=None) -> pathlib.Path:
-    """Make the .rrd of a stored run (default: beside it, same name)."""
-    ds = read_dataset(mcap_path, tolerate_truncation=False)
+def export_rrd(mcap_path, rrd_path=None, *, overwrite: bool = False) -> pathlib.Path:
+    """Make the .rrd of a stored run (default: beside it, same name). Refused (``OutputError``):
+    onto the journal itself, over a file that is not one of our recordings (unless
+    ``overwrite``; never over a journal), into a missing or read-only folder."""
     rrd_path = pathlib.Path(rrd_path) if rrd_path else pathlib.Path(mcap_path).with_suffix(".rrd")
+    check_output(rrd_path, inputs=[mcap_path], overwrite=overwrite, ours=is_our_recording)
+    ds = read_dataset(mcap_path, tolerate_truncation=False)
     return build_recording(ds, rrd_path)
 
 

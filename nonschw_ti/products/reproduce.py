@@ -5,6 +5,7 @@ import pathlib
 import time
 
 from ..errors import NonschwError, did_you_mean
+from ..files import check_output, is_our_figure, is_our_recording
 from ..scan import load_spec, read_dataset, run_scan, shipped_specs_dir
 from .plots import export_figures
 from .recording import build_recording
@@ -15,6 +16,11 @@ def write_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=N
     (unless ``plots`` is False), written to ``out_dir`` (default: beside the MCAP)."""
     ds = read_dataset(mcap_path, tolerate_truncation=False)
     out_dir = pathlib.Path(out_dir) if out_dir is not None else pathlib.Path(mcap_path).parent
+    stem = pathlib.Path(mcap_path).stem
+    if rrd:  # products replace only products of ours (never the journal, never a foreign file)
+        check_output(out_dir / f"{stem}.rrd", inputs=[mcap_path], ours=is_our_recording, what="recording")
+    for suffix in (".png", ".pdf") if plots else ():
+        check_output(out_dir / f"{ds.name}{suffix}", inputs=[mcap_path], ours=is_our_figure, what="figure")
     out: dict = {}
     if rrd:
         out["rrd"] = str(build_recording(ds, out_dir / f"{pathlib.Path(mcap_path).stem}.rrd"))
@@ -49,6 +55,7 @@ def reproduce(which: str, *, preset: str | None = "quick", out_dir="figures", ar
             raise KeyboardInterrupt
         files = write_products(outcome.mcap, plots=plots)
         rows.append({"figure": spec.name, "orbits": outcome.orbits, "wall_s": time.perf_counter() - t0,
+                     "tiles_run": outcome.tiles_run,
                      "transitions": outcome.transitions, "status_counts": outcome.status_counts,
                      "mcap": str(outcome.mcap), **files})
     return rows

@@ -7,6 +7,7 @@ import pathlib
 
 import numpy as np
 
+from .. import xarray_io
 from ..errors import NonschwError
 from ..indicators import classify
 from . import journal
@@ -180,6 +181,12 @@ class Dataset:
     def classification(self) -> np.ndarray:
         """'chaotic' / 'regular' / 'n/a' per orbit (FLI >= threshold)."""
         return classify(self.arrays["fli"], self.threshold)
+
+    def to_xarray(self):
+        """The scan as an ``xarray.Dataset``: FLI scans on one dimension per axis, section and
+        orbit scans on an ``orbit`` dimension, NaN-padded section points and samples
+        (``nonschw_ti.xarray_io``; needs the ``xarray`` extra)."""
+        return xarray_io.dataset_to_xarray(self)
 
 
 def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:

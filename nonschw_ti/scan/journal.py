@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import os
-import struct
-import zlib
+import pathlib
 from typing import Iterable
 
 import numpy as np
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-from google.protobuf.message import DecodeError
 from mcap.exceptions import EndOfFile
 from mcap.reader import NonSeekingReader
 from mcap.writer import CompressionType, Writer
@@ -39,6 +38,8 @@ from mcap_protobuf.schema import register_schema
 
 from .._version import __version__
 from ..errors import NonschwError
+from . import records
+from .lock import is_locked
 
 PACKAGE = "nonschw_ti.v1"
 _F = descriptor_pb2.FieldDescriptorProto
@@ -94,6 +95,8 @@ SAMPLE_FIELDS = {"w": "w", "tau": "tau", "dJ": "dj", "r": "r", "theta": "theta",
 #: Fields of the per-orbit messages that say which orbit they belong to.
 ORBIT_KEYS = ("r0", "panel", "member", "status")
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: The library name a journal's MCAP header carries (with the package version).
+LIBRARY = "nonschw-ti"
 
 
 def _file_descriptor() -> descriptor_pb2.FileDescriptorProto:
@@ -152,8 +155,9 @@ class Journal:
 
     def __init__(self, fileobj):
         self._file = fileobj
-        self._writer = Writer(fileobj, chunk_size=1 << 40, compression=CompressionType.ZSTD, enable_crcs=True)
-        self._writer.start(profile="protobuf", library=f"nonschw-ti {__version__}")
+        self._writer = Writer(fileobj, chunk_size=1 << 40, compression=CompressionType.ZSTD, enable_crcs=True,
+                              enable_data_crcs=True)
+        self._writer.start(profile="protobuf", library=f"{LIBRARY} {__version__}")
         self._channels = {}
         for topic, name in TOPICS.items():
             schema_id = register_schema(self._writer, MESSAGES[name])
@@ -193,70 +197,71 @@ class JournalError(NonschwError):
     """A file that is not a readable scan journal (not MCAP, corrupted, foreign schema)."""
 
 
-def read_journal(path, *, tolerate_truncation: bool = True) -> JournalContents:
-    """Every message of an MCAP journal in file order, decoded.
+def _decode(path, data: bytes, until_end: bool) -> tuple[list, dict]:
+    """Decode every message of ``data`` (records already checked): [(topic, message, log_time)]
+    and the message count per channel id. ``until_end``: the bytes are a cut prefix, whose end
+    is the end of the last complete record."""
+    messages, per_channel = [], {}
+    reader = NonSeekingReader(io.BytesIO(data), validate_crcs=True, decoder_factories=[DecoderFactory()])
+    try:
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            if channel.topic not in TOPICS or not schema.name.startswith(PACKAGE + "."):
+                raise JournalError(f"{path}: not a nonschw-ti scan journal (topic {channel.topic!r})")
+            messages.append((channel.topic, decoded, message.log_time))
+            per_channel[channel.id] = per_channel.get(channel.id, 0) + 1
+    except JournalError:
+        raise
+    except EndOfFile:
+        if not until_end:
+            raise JournalError(f"{path}: corrupted MCAP data after {len(messages)} messages (EndOfFile)") from None
+    except Exception as exc:  # noqa: BLE001 - mcap raises struct.error, CRC, zstd and protobuf errors
+        raise JournalError(f"{path}: corrupted MCAP data after {len(messages)} messages "
+                           f"({type(exc).__name__})") from None
+    return messages, per_channel
 
-    A file cut short (a crash) yields the messages of every complete chunk before the cut and
-    ``truncated=True``; a file that is not MCAP or is corrupted inside raises ``JournalError``.
+
+def _check_against_summary(path, data: bytes, found: records.Walk, messages: list, per_channel: dict) -> None:
+    """A finished journal's data must be exactly what its summary says: message counts per
+    channel, the number of chunks and where each one lies."""
+    facts = records.summary_facts(data, found)
+    chunks = {(start, end - start) for op, start, end in found.records if op == records.CHUNK}
+    if (facts.message_count != len(messages) or facts.channel_message_counts != per_channel
+            or facts.chunk_count != len(chunks) or facts.chunks != chunks):
+        raise JournalError(f"{path}: corrupted journal: its data ({len(messages)} messages in {len(chunks)} chunks) "
+                           f"disagrees with its summary ({facts.message_count} in {facts.chunk_count})")
+
+
+def read_journal(path, *, tolerate_truncation: bool = True) -> JournalContents:
+    """Every message of an MCAP journal in file order, decoded, after the records are checked
+    (``scan.records``).
+
+    A file cut short by a crash yields the messages of every complete chunk before the cut and
+    ``truncated=True`` (with ``tolerate_truncation=False``: ``JournalError``); a file that is not
+    MCAP, not ours, or damaged anywhere (a cut is only a clean end of a prefix of valid records)
+    raises ``JournalError``. A finished journal is checked against its summary.
     """
     path = os.fspath(path)
     try:
-        fh = open(path, "rb")
+        with open(path, "rb") as fh:
+            data = fh.read()
     except OSError as exc:
         raise JournalError(f"{path}: cannot be opened ({exc.strerror})") from None
-    messages, truncated = [], False
-    with fh:
-        head = fh.read(8)
-        if head[:5] != MCAP_MAGIC[:5]:
-            raise JournalError(f"{path}: not an MCAP file")
-        fh.seek(0)
-        reader = NonSeekingReader(fh, validate_crcs=True, decoder_factories=[DecoderFactory()])
-        try:
-            for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
-                if channel.topic not in TOPICS or not schema.name.startswith(PACKAGE + "."):
-                    raise JournalError(f"{path}: not a nonschw-ti scan journal (topic {channel.topic!r})")
-                messages.append((channel.topic, decoded, message.log_time))
-        except JournalError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - mcap raises EndOfFile, struct.error, CRC, zstd errors...
-            # A read that failed because the bytes ran out is a cut-short file (a crash); a failure
-            # before the end of the file (bad CRC, undecodable chunk, bad record) is corruption.
-            size = os.fstat(fh.fileno()).st_size
-            at_end = isinstance(exc, EndOfFile) or fh.tell() >= size
-            fh.seek(max(0, size - 8))
-            finalised = size > 16 and fh.read(8) == MCAP_MAGIC  # a finished file ends with the magic
-            if not at_end or finalised or isinstance(exc, DecodeError):
-                kind = type(exc).__name__
-                raise JournalError(f"{path}: corrupted MCAP data after {len(messages)} messages ({kind})") from None
-            if not tolerate_truncation:
-                raise JournalError(f"{path}: the file is truncated (a run that crashed? try --resume)") from None
-            truncated = True
-        if not truncated:
-            _check_summary_crc(fh, path)
-    return JournalContents(messages, truncated)
-
-
-def _check_summary_crc(fh, path) -> None:
-    """A finished file's footer holds a CRC32 of the summary section (MCAP spec): check it, so
-    that damage after the data section is caught too."""
-    size = os.fstat(fh.fileno()).st_size
-    footer_at = size - 8 - 29  # footer record: opcode, length, summary_start, summary_offset_start, crc
-    if footer_at < 8:
-        return
-    fh.seek(footer_at)
-    rec = fh.read(29)
-    if rec[0] != 0x02:
-        raise JournalError(f"{path}: corrupted MCAP footer")
-    summary_start, _offset_start, crc = struct.unpack("<QQI", rec[9:29])
-    if crc == 0:
-        return
-    start = summary_start if summary_start else footer_at
-    if not (8 <= start <= footer_at):
-        raise JournalError(f"{path}: corrupted MCAP footer")
-    fh.seek(start)
-    body = fh.read(footer_at - start) + rec[:25]
-    if zlib.crc32(body) != crc:
-        raise JournalError(f"{path}: corrupted MCAP data (summary CRC mismatch)")
+    if data[:5] != MCAP_MAGIC[:5]:
+        raise JournalError(f"{path}: not an MCAP file")
+    try:
+        found = records.walk(data)
+    except records.RecordError as exc:
+        raise JournalError(f"{path}: corrupted journal: {exc}") from None
+    if found.library and not found.library.startswith(LIBRARY):
+        raise JournalError(f"{path}: an MCAP file written by {found.library!r}, not a nonschw-ti scan journal")
+    if found.cut and not tolerate_truncation:
+        if is_locked(pathlib.Path(path)):
+            raise JournalError(f"{path}: is being written by a running scan; wait for it to finish")
+        raise JournalError(f"{path}: the file is truncated (a run that crashed? try --resume)")
+    messages, per_channel = _decode(path, data[:found.data_end] if found.cut else data, until_end=found.cut)
+    if found.finished:
+        _check_against_summary(path, data, found, messages, per_channel)
+    return JournalContents(messages, truncated=found.cut)
 
 
 def data_digest(messages: Iterable) -> str:

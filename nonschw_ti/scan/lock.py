@@ -12,6 +12,10 @@ class LockedError(NonschwError):
     """The output is being written by another scan."""
 
 
+#: Outputs this process holds the lock of (its own reads of them are not "being written by another").
+_HELD: set = set()
+
+
 class OutputLock:
     """An exclusive lock on ``path.lock`` (released by the OS if the process dies); the lock file
     names the holder's pid."""
@@ -30,8 +34,10 @@ class OutputLock:
         self._fh.truncate()
         self._fh.write(f"pid {os.getpid()}")
         self._fh.flush()
+        _HELD.add(self.path.resolve())
 
     def release(self) -> None:
+        _HELD.discard(self.path.resolve())
         fcntl.flock(self._fh.fileno(), fcntl.LOCK_UN)
         self._fh.close()
         try:
@@ -44,3 +50,21 @@ class OutputLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def is_locked(path: pathlib.Path) -> bool:
+    """True while another scan holds the lock of output ``path`` (it is being written right now)."""
+    lock_path = path.with_name(path.name + ".lock")
+    if lock_path.resolve() in _HELD:
+        return False
+    try:
+        fh = open(lock_path, "r")
+    except OSError:
+        return False
+    with fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+    return False

@@ -33,7 +33,7 @@ from .dataset import read_dataset
 from .distributed import dask_client, run_tiles
 from .lock import OutputLock
 from .spec import ScanSpec, differing_keys, spec_from_meta
-from .tile import compute_tile, default_tile_size, tile_messages, tile_orbits
+from .tile import compute_tile, default_tile_size, preflight, tile_messages, tile_orbits
 
 
 class ScanError(NonschwError):
@@ -100,24 +100,36 @@ def recover(path: pathlib.Path, spec: ScanSpec) -> tuple[list, dict]:
 
 
 def complete_journal_of(path: pathlib.Path, spec: ScanSpec) -> bool:
-    """True if ``path`` is a finished journal of exactly this spec (so a rerun can reuse it)."""
-    try:
-        contents = journal.read_journal(path, tolerate_truncation=False)
-    except journal.JournalError:
-        return False
+    """True if ``path`` is a finished, complete journal of exactly this spec (so a rerun reuses it
+    as it is). Raises ``JournalError`` for a file that is damaged or not a journal."""
+    contents = journal.read_journal(path, tolerate_truncation=True)
     metas = [journal.message_arrays(m) for t, m, _ in contents.messages if t == "/scan/meta"]
-    return bool(metas) and metas[-1]["spec_digest"] == spec.digest() and bool(metas[-1]["complete"])
+    return (not contents.truncated and bool(metas) and metas[-1]["spec_digest"] == spec.digest()
+            and bool(metas[-1]["complete"]))
 
 
-def _existing_tiles(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool, log) -> tuple[list, dict]:
-    """(recovered tiles, old meta) of an existing output: resumed, reused when complete, or refused."""
-    if not path.exists() or (overwrite and not resume):
+def _reusable(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool, log) -> bool:
+    """True when ``path`` already holds this complete scan: it is reused and its bytes stay as they
+    are. A file that is not such a journal is refused unless ``resume`` or ``overwrite``."""
+    if overwrite or not path.exists():
+        return False
+    try:
+        reusable = complete_journal_of(path, spec)
+    except journal.JournalError:
+        if resume:
+            return False  # recover() reads what can be kept, or refuses a damaged file
+        raise
+    if reusable and log:
+        log(f"{path} already holds this complete scan; reusing it as it is (--overwrite recomputes)")
+    if not reusable and not resume:
+        raise ScanError(f"{path} exists; use --resume to continue it or --overwrite to replace it")
+    return reusable
+
+
+def _existing_tiles(path: pathlib.Path, spec: ScanSpec, resume: bool) -> tuple[list, dict]:
+    """(recovered tiles, old meta) of an existing output to continue (``resume``), else nothing."""
+    if not path.exists() or not resume:
         return [], None
-    if not resume:
-        if not complete_journal_of(path, spec):
-            raise ScanError(f"{path} exists; use --resume to continue it or --overwrite to replace it")
-        if log:
-            log(f"{path} already holds this complete scan; reusing it (--overwrite recomputes)")
     return recover(path, spec)
 
 
@@ -185,9 +197,13 @@ def _write_tile(out: journal.Journal, t: int, result: dict, spec: ScanSpec, wall
     out.commit()
 
 
-def _output_path(spec: ScanSpec, out_dir) -> pathlib.Path:
-    """out_dir/NAME.mcap, the folder checked (a file in the way, not writable) and created."""
-    path = check_folder(out_dir) / f"{spec.name}.mcap"
+def _output_path(spec: ScanSpec, out_dir, tile_size: int) -> pathlib.Path:
+    """out_dir/NAME.mcap, the folder checked (a file in the way, not writable) and, once the run
+    is known to fit (``preflight``), created."""
+    folder = check_folder(out_dir, create=False)
+    if not folder.exists():
+        preflight(spec, tile_size)
+    path = check_folder(folder) / f"{spec.name}.mcap"
     if path.exists() and not path.is_file():
         raise ScanError(f"--out {out_dir}: {path} is not a file")
     return path
@@ -228,14 +244,19 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
     Taichi thread count inside each task (default 1). The journal is written here only."""
     distributed = bool(scheduler or workers)
     threads = (1 if distributed else runtime.default_threads()) if threads is None else int(threads)
-    path = _output_path(spec, out_dir)
+    path = _output_path(spec, out_dir, int(tile_size or default_tile_size(spec, threads)))
     t_start = time.perf_counter()
     with OutputLock(path):
-        recovered, old_meta = _existing_tiles(path, spec, resume, overwrite, log)
+        if _reusable(path, spec, resume, overwrite, log):
+            n_tiles = len(read_dataset(path).tiles)
+            return _outcome(path, spec, t_start, tiles_run=0, tiles_recovered=n_tiles, interrupted=False,
+                            complete=True, kernel_s=0.0)
+        recovered, old_meta = _existing_tiles(path, spec, resume)
         tile_size = int(old_meta["tile_size"]) if old_meta else int(tile_size or default_tile_size(spec, threads))
         started = old_meta["started"] if old_meta else metadata.utc_now()
         if tile_size < 1:
             raise ScanError(f"tile size = {tile_size} must be >= 1")
+        preflight(spec, tile_size)
         if not distributed:
             runtime.ensure(arch, threads)
         n, done_tiles = spec.n_orbits, {t for t, _ in recovered}
@@ -248,15 +269,33 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                 tqdm(total=n, initial=n_done, unit="orbit", desc=spec.name, disable=not show_progress or None,
                      dynamic_ncols=True, smoothing=0.1) as bar:
             out = _open_journal(fh, path, tmp, metadata.meta_message(spec, **meta), recovered)
-            tiles_run, kernel_s = _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, arch=arch,
-                                             threads=threads, scheduler=scheduler, workers=workers)
+            try:
+                tiles_run, kernel_s = _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, arch=arch,
+                                                 threads=threads, scheduler=scheduler, workers=workers)
+            except BaseException:
+                if not recovered and _holds_no_tile(path):
+                    path.unlink()  # a failed first run leaves no journal of metadata alone
+                raise
             complete = len(done_tiles) + tiles_run == n_tiles
             out.write("/scan/meta", metadata.meta_message(
                 spec, **meta, finished=metadata.utc_now(), complete=complete,
                 state="complete" if complete else "interrupted"), n_tiles + 1)
             out.finish()
+    return _outcome(path, spec, t_start, tiles_run=tiles_run, tiles_recovered=len(done_tiles),
+                    interrupted=guard.flag, complete=complete, kernel_s=kernel_s)
+
+
+def _holds_no_tile(path: pathlib.Path) -> bool:
+    try:
+        contents = journal.read_journal(path, tolerate_truncation=True)
+    except journal.JournalError:
+        return False
+    return not any(t == "/scan/tile" for t, _, _ in contents.messages)
+
+
+def _outcome(path: pathlib.Path, spec: ScanSpec, t_start: float, **counts) -> ScanOutcome:
+    """What a run did, from the journal it leaves."""
     ds = read_dataset(path)
-    return ScanOutcome(mcap=path, orbits=n, status_counts=status_counts(ds.status[ds.present]),
+    return ScanOutcome(mcap=path, orbits=spec.n_orbits, status_counts=status_counts(ds.status[ds.present]),
                        transitions=scan_transitions(spec, ds.fli, ds.status), wall_s=time.perf_counter() - t_start,
-                       tiles_run=tiles_run, tiles_recovered=len(done_tiles), interrupted=guard.flag,
-                       complete=complete, kernel_s=kernel_s)
+                       **counts)

@@ -18,6 +18,7 @@ import hashlib
 import json
 import math
 import pathlib
+import re
 
 import numpy as np
 
@@ -34,6 +35,13 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
 AXIS_NAMES = PARAM_NAMES + ("r0", "pr0")
+#: The most orbits one scan may hold (a 10^4 x 10^4 map), and the longest spec text.
+MAX_ORBITS = 10**8
+MAX_SPEC_CHARS = 1_000_000
+#: The most steps an orbit can count (the kernels' step counters are 64-bit).
+MAX_STEPS = 2**62
+#: A spec's name: it names the output files.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]{1,100}")
 KINDS = ("fli", "section", "orbit")
 TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "presets")
 INTEGRATOR_KEYS = ("scheme", "step", "until", "until_tau", "alpha", "fused", "variants")
@@ -237,6 +245,8 @@ def _axis(path, i: int, table: dict, num_override=None) -> Axis:
         num = _integer(path, f"{where}.num", table["num"], 0)
         if num_override is not None:
             num = _integer(path, f"preset num for axis {name!r}", num_override, 0)
+        if num > MAX_ORBITS:
+            _fail(path, f"{where} ({name}): num = {num}; a scan has at most {MAX_ORBITS} orbits")
         if num < 1:
             _fail(path, f"{where} ({name}): num = {num} leaves the axis empty")
         values = tuple(float(v) for v in np.linspace(start, stop, num))
@@ -244,10 +254,14 @@ def _axis(path, i: int, table: dict, num_override=None) -> Axis:
 
 
 def _read_toml(path, text: str) -> dict:
+    if len(text) > MAX_SPEC_CHARS:
+        _fail(path, f"{len(text)} characters; a spec file holds at most {MAX_SPEC_CHARS}")
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         _fail(path, f"not valid TOML: {str(exc).splitlines()[0]}")
+    except RecursionError:
+        _fail(path, "not valid TOML here: arrays or tables nested too deeply")
     _check_keys(path, "", raw, TOP_KEYS)
     for key in ("name", "params", "integrator", "indicator"):
         if key not in raw:
@@ -258,15 +272,18 @@ def _read_toml(path, text: str) -> dict:
 def _header(path, raw: dict) -> tuple[str, str]:
     """name (a plain file name) and description."""
     name = _string(path, "name", raw["name"])
-    if not name or any(c in name for c in "/\\ ") or name.startswith("."):
-        _fail(path, f"name = {name!r} must be a plain file name")
+    if not NAME_PATTERN.fullmatch(name) or name.startswith("."):
+        _fail(path, f"name = {name!r} must be a plain file name (letters, digits, '.', '_', '-'; at most 100)")
     return name, _string(path, "description", raw.get("description", ""))
 
 
 def _preset_table(path, raw: dict, preset: str | None) -> tuple[dict, tuple]:
     """[presets.NAME]: the overrides of the chosen preset, and the names of all presets."""
     presets = raw.get("presets", {})
-    _check_keys(path, "presets", presets, tuple(presets))
+    if not isinstance(presets, dict):
+        _fail(path, "presets must be a table of [presets.NAME] tables")
+    for name, table in presets.items():
+        _check_keys(path, f"presets.{name}", table, PRESET_KEYS)
     if preset is None:
         return {}, tuple(presets)
     if preset not in presets:
@@ -310,9 +327,16 @@ def _integrator_table(path, integ: dict, over: dict) -> dict:
         _fail(path, f"integrator.fused = {fused!r} must be true or false")
     span = {key: (_number(path, f"integrator.{key}", over.get(key, integ.get(key)), positive=True) if has else None)
             for key, has in (("until", has_w), ("until_tau", has_tau))}
+    step = _number(path, "integrator.step", over.get("step", integ.get("step", 4.0)), nonzero=True)
+    _check_steps(path, span["until"] or span["until_tau"], step, "integrator")
     return {"scheme": _scheme(path, "integrator.scheme", over.get("scheme", integ.get("scheme", "S4"))),
-            "step": _number(path, "integrator.step", over.get("step", integ.get("step", 4.0)), nonzero=True),
-            **span, "alpha": alpha, "fused": fused}
+            "step": step, **span, "alpha": alpha, "fused": fused}
+
+
+def _check_steps(path, span: float, step: float, where: str) -> None:
+    """until (or until_tau) / |step| must be a number of steps the kernels can count."""
+    if span / abs(step) > MAX_STEPS:
+        _fail(path, f"{where}: {span:g} / step {step:g} = {span / abs(step):.3g} steps; at most {MAX_STEPS:.3g} (2^62)")
 
 
 def _indicator_table(path, ind: dict, over: dict) -> dict:
@@ -361,6 +385,9 @@ def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None) -> t
     names = [a.name for a in axes]
     if len(set(names)) != len(names):
         _fail(path, f"axis {names[0]!r} is scanned twice")
+    total = int(np.prod([a.num for a in axes], dtype=np.float64)) if axes else 1
+    if total > MAX_ORBITS:
+        _fail(path, f"the axes make {total} grid points; a scan has at most {MAX_ORBITS} orbits")
     return axes
 
 
@@ -400,8 +427,9 @@ def _section_table(path, raw: dict, over: dict, kind: str, axes: tuple, params: 
     return section_r0, capacity
 
 
-def parse_spec(text: str, path="<spec>", preset: str | None = None) -> ScanSpec:
-    """Parse and validate the TOML ``text`` of a scan spec, applying ``preset`` if given."""
+def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_presets: bool = True) -> ScanSpec:
+    """Parse and validate the TOML ``text`` of a scan spec, applying ``preset`` if given; every
+    other preset is validated too (``check_presets``), so a typo in an unused preset is caught."""
     raw = _read_toml(path, text)
     name, description = _header(path, raw)
     over, presets = _preset_table(path, raw, preset)
@@ -409,8 +437,19 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None) -> ScanSpec:
     integ = _integrator_table(path, raw["integrator"], over)
     ind = _indicator_table(path, raw["indicator"], over)
     variants = _variants(path, raw["integrator"], ind["kind"], integ["scheme"], integ["step"])
+    for j, v in enumerate(variants):
+        _check_steps(path, integ["until"] or integ["until_tau"], v.step, f"integrator.variants[{j}]")
     axes = _axes_table(path, raw, over, ind["kind"], preset)
     section_r0, capacity = _section_table(path, raw, over, ind["kind"], axes, params)
+    if check_presets:
+        for other in presets:
+            if other != preset:
+                try:
+                    parse_spec(text, path, other, check_presets=False)
+                except SpecError as exc:
+                    raise SpecError(str(exc).replace(f"{path}: ", f"{path}: with preset {other!r}: ", 1)) from None
+    if ind["kind"] == "section" and len(section_r0[0]) * (int(np.prod([a.num for a in axes])) if axes else 1) > MAX_ORBITS:
+        _fail(path, f"the sections make more than {MAX_ORBITS} orbits")
     return ScanSpec(name=name, description=description, params=params, variants=variants, axes=axes,
                     section_r0=section_r0, capacity=capacity, preset=preset, presets=presets, source=text,
                     **integ, **ind)

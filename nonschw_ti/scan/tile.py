@@ -10,7 +10,8 @@ import math
 
 import numpy as np
 
-from ..api import propagate
+from ..api import MAX_STEPS, check_buffers, propagate
+from ..errors import NonschwError
 from ..indicators import REGISTRY, Section
 from ..indicators.section import POINT_COLS
 from ..system import initial_states, min_time_factor
@@ -38,7 +39,20 @@ def steps_for(spec: ScanSpec, step: float, params=None) -> int | np.ndarray:
     if params is None:
         return math.ceil(spec.until_tau / abs(step))  # a size estimate for tiling
     g_min = min_time_factor(params, spec.alpha, 1e5)
-    return (np.ceil(spec.until_tau / (abs(step) * np.maximum(g_min, 1e-300))) + 2).astype(np.int64)
+    cap = np.ceil(spec.until_tau / (abs(step) * np.maximum(g_min, 1e-300))) + 2
+    if np.any(cap > MAX_STEPS):
+        raise NonschwError(f"until_tau = {spec.until_tau:g} at step {step:g} can take more than 2^62 steps "
+                           f"(d tau/dw reaches {float(np.min(g_min)):.3g}); use a larger step")
+    return cap.astype(np.int64)
+
+
+def preflight(spec: ScanSpec, tile_size: int) -> None:
+    """Refuse, before any journal is written, a tile whose buffers cannot fit in memory."""
+    for v in spec.variants or (None,):
+        step = spec.step if v is None else v.step
+        steps = np.array([steps_for(spec, step)], dtype=np.int64)
+        check_buffers(tile_size, spec.samples, steps, Section(capacity=spec.capacity) if spec.kind == "section" else None,
+                      spec.until_tau)
 
 
 def default_tile_size(spec: ScanSpec, threads: int) -> int:

@@ -1,38 +1,56 @@
-"""Small batches use every core (Taichi 1.7 CPU hands each thread blocks of 512 iterations)."""
-import time
+"""Small batches use every core (Taichi 1.7 CPU hands each thread blocks of 512 iterations).
+
+Checked by behaviour, not speed: the iteration-to-orbit mapping puts the orbits of a small batch
+in different blocks, and the operating system's per-thread CPU accounting shows more than one
+thread of the process working through a kernel of a few orbits.
+"""
+import os
 
 import numpy as np
 import pytest
 
 from nonschw_ti import integrate
 from nonschw_ti.engine import runtime
-from nonschw_ti.engine.batch import blocks_for as _n_blocks
+from nonschw_ti.engine.batch import BLOCK, blocks_for, orbit_of
 
 from conftest import FIG6A
 
 
 def test_block_mapping_covers_every_orbit_once():
     for n, threads in [(1, 2), (2, 2), (8, 2), (513, 2), (4096, 16), (5000, 1)]:
-        nb = _n_blocks(n, threads)
-        j = np.arange(512 * nb)
-        orbit = (j % 512) * nb + j // 512
-        assert np.array_equal(np.sort(orbit), np.arange(512 * nb))
-        blocks_used = np.unique(j[orbit < n] // 512)
+        nb = blocks_for(n, threads)
+        j = np.arange(BLOCK * nb)
+        orbit = orbit_of(j, nb)
+        assert np.array_equal(np.sort(orbit), np.arange(BLOCK * nb))
+        blocks_used = np.unique(j[orbit < n] // BLOCK)
         assert blocks_used.size >= min(n, threads)
 
 
-@pytest.mark.skipif(runtime.default_threads() < 2, reason="needs a machine with more than one core")
-def test_eight_heavy_orbits_use_more_than_one_core():
-    threads = runtime.default_threads()
-    assert runtime.describe()["threads"] == threads
+def _thread_ticks() -> dict[int, int]:
+    """{thread id: user + system clock ticks} of every thread of this process (Linux /proc)."""
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[int(tid)] = int(fields[11]) + int(fields[12])  # utime, stime (fields 14 and 15)
+    return out
+
+
+@pytest.mark.skipif(runtime.default_threads() < 2 or not os.path.isdir("/proc/self/task"),
+                    reason="needs Linux and more than one core")
+def test_eight_orbits_run_on_more_than_one_thread():
+    assert runtime.describe()["threads"] == runtime.default_threads()
     q = np.linspace(5e-4, 1.2e-3, 8)
-    integrate(FIG6A, r0=70.0, vary={"Q": q}, step=4.0, until=400.0)  # compile outside the timing
-    ratios = []
-    for _ in range(3):  # best of three: other processes on a shared machine can steal a core
-        c0, t0 = time.process_time(), time.perf_counter()
-        res = integrate(FIG6A, r0=70.0, vary={"Q": q}, step=4.0, until=1.6e6)
-        cpu, wall = time.process_time() - c0, time.perf_counter() - t0
-        assert (res.steps == 400_000).all()
-        ratios.append(cpu / wall)
-    # CPU time counts every thread of the process: one busy thread gives cpu/wall ~ 1
-    assert max(ratios) > 1.0 + 0.5 * (min(threads, 8) - 1) / (min(threads, 8)), ratios
+    integrate(FIG6A, r0=70.0, vary={"Q": q}, step=4.0, until=400.0)  # compile first
+    before = _thread_ticks()
+    res = integrate(FIG6A, r0=70.0, vary={"Q": q}, step=4.0, until=8e5)
+    after = _thread_ticks()
+    assert (res.steps == 200_000).all()
+    ticks = {tid: after[tid] - before.get(tid, 0) for tid in after}
+    total = sum(ticks.values())
+    # one worker thread would carry all of it (measured: [77] with threads=1, [38, 38] with 2)
+    sharing = [tid for tid, t in ticks.items() if t >= 0.2 * total]
+    assert total > 0 and len(sharing) >= 2, ticks

@@ -135,7 +135,8 @@ def test_map_plot_has_colorbar_labels_and_contour(runs):
     from nonschw_ti.products.plots import map_plot
 
     fig = map_plot(runs["map_tau"][0])
-    assert fig.axes[1].get_ylabel() == "FLI at tau = 100000, alpha = 1.5"
+    label = fig.axes[1].get_ylabel()  # the span, then the colour scale (colors.fli_scale)
+    assert label.startswith("FLI at tau = 100000, alpha = 1.5\n") and "clipped at 0 and 18" in label
 
     ds, _ = runs["map2d"]
     fig = map_plot(ds)
@@ -204,7 +205,10 @@ def test_reproduce_fig06a_quick_end_to_end(tmp_path):
         assert (tmp_path / f"fig06a{suffix}").stat().st_size > 1000
     assert rows[0]["orbits"] == read_dataset(tmp_path / "fig06a.mcap").n_orbits
     assert rows[0]["transitions"], "the quick fig06a scan brackets the order-chaos transition"
-    # running it again continues the complete journal instead of recomputing
+    # running it again reuses the complete journal: nothing is computed and its bytes stay as they are
+    before = (tmp_path / "fig06a.mcap").read_bytes()
     again = subprocess.run([sys.executable, "-m", "nonschw_ti", "reproduce", "fig06a", "--out", str(tmp_path),
                             "--json"], capture_output=True, text=True, env=env, timeout=600)
-    assert again.returncode == 0 and json.loads(again.stdout)[0]["wall_s"] < rows[0]["wall_s"]
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout)[0]["tiles_run"] == 0 and rows[0]["tiles_run"] >= 1
+    assert (tmp_path / "fig06a.mcap").read_bytes() == before

@@ -98,8 +98,11 @@ def test_section_spec_orbit_table():
 
 
 def test_alpha_and_until_tau():
-    text = GOOD.replace("until = 2e6", "until_tau = 2e6\nalpha = 1.5")
+    # (every preset is checked too: the quick preset must also give its span in proper time)
+    text = GOOD.replace("until = 2e6", "until_tau = 2e6\nalpha = 1.5").replace("until = 2e5", "until_tau = 2e5")
     spec = parse_spec(text)
+    with pytest.raises(SpecError, match="presets|exactly one of until"):
+        parse_spec(GOOD.replace("until = 2e6", "until_tau = 2e6\nalpha = 1.5"))
     assert spec.until is None and spec.until_tau == 2e6 and spec.alpha == 1.5
     assert spec.digest() != parse_spec(GOOD).digest()
     assert parse_spec(GOOD).resolved()["integrator"].keys() == {"scheme", "step", "until", "fused", "variants"}

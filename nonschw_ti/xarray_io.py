@@ -1,0 +1,346 @@
+"""Results and stored scans as ``xarray.Dataset`` objects, and netCDF / Zarr files of them.
+
+This module sits in the ``api`` layer: it converts ``api.OrbitResult`` (same layer) and
+``scan.Dataset`` (the layer above, which calls it) by their attributes, and imports neither.
+xarray is an optional extra (``pip install 'nonschw-ti[xarray]'``), imported on first use.
+
+Layout of the converted datasets:
+
+- **FLI scans** (``kind = "fli"``): one dimension per scan axis, named after it (``Q``, ``k0``,
+  ``r0``, ...), with the axis values as coordinates; every per-orbit column of the journal is a
+  data variable on that grid (C order, as ``Dataset.grid``); the scanned columns are the
+  coordinates and are not repeated.
+- **Section and orbit scans**, and ``OrbitResult``: an ``orbit`` dimension; the scanned columns,
+  ``panel`` and ``member`` are coordinates along it.
+- **Ragged data** (section points, samples): an orbit x point layout padded with NaN. Section
+  points are ``section_r``, ``section_p_r``, ... on (orbit, ``section_point``) and samples
+  ``sample_w``, ``sample_fli``, ... on (orbit, ``sample``) (FLI scans: the grid dimensions, then
+  ``sample``). ``section_count`` / ``sample_count`` say how many entries of each row are data;
+  the rest is padding. The padded layout was chosen over a CF contiguous ragged array because
+  plain xarray indexing and plotting work on it directly (``x.section_r.sel(orbit=1)``), the
+  runs are small (thousands of points per orbit at most) and the kernels' own buffers are
+  padded the same way.
+
+Every float is float64 exactly as computed or journalled; ``status`` holds the integer codes
+of ``system.Status`` with CF ``flag_values`` / ``flag_meanings`` (-1: the orbit's tile is not
+in the journal). Units follow G = c = M = 1 (lengths and times in units of M).
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import pathlib
+import shutil
+
+import numpy as np
+
+from ._version import __version__
+from .errors import NonschwError
+from .system import PARAM_NAMES, STATE_NAMES, Status
+
+#: The ``producer`` global attribute of every file written here (how our files are recognised).
+PRODUCER = "nonschw-ti"
+#: The status flag for an orbit that is not in the journal (its tile was never written).
+NOT_RUN = -1
+
+#: {variable: (long_name, units or None)} for the columns, section points and samples. The
+#: deformation is h(r) = k0 + k1/r + k2/r^2 + k3/r^3 (so k_n has units M^n); E and L are per
+#: unit rest mass, Q = qB per unit rest mass.
+VARIABLES = {
+    "fli": ("fast Lyapunov indicator", "1"),
+    "lyapunov": ("Lyapunov exponent per unit w", "1/M"),
+    "megno": ("mean MEGNO <Y>", "1"),
+    "sup_fli": ("largest FLI over the run", "1"),
+    "status": ("orbit status", None),
+    "steps": ("steps taken", None),
+    "w": ("final w (evolution parameter)", "M"),
+    "tau": ("final proper time", "M"),
+    "sigma": ("step in w", "M"),
+    "max_dj": ("largest |H + 1/2|", "1"),
+    "final_dj": ("final |H + 1/2|", "1"),
+    "crossings": ("section crossings found", None),
+    "r0": ("initial radius", "M"),
+    "pr0": ("initial radial momentum p_r", "1"),
+    "theta0": ("initial polar angle", "rad"),
+    "p_theta0": ("initial polar momentum p_theta", "M"),
+    "tau0": ("initial proper time", "M"),
+    "r": ("radius", "M"),
+    "theta": ("polar angle", "rad"),
+    "p_r": ("radial momentum", "1"),
+    "p_theta": ("polar momentum", "M"),
+    "dJ": ("|H + 1/2|", "1"),
+    "E": ("energy E = -p_t", "1"),
+    "L": ("angular momentum L = p_phi", "M"),
+    "Q": ("Q = qB", "1/M"),
+    "k0": ("deformation k0", "1"),
+    "k1": ("deformation k1", "M"),
+    "k2": ("deformation k2", "M2"),
+    "k3": ("deformation k3", "M3"),
+    "panel": ("panel (flat index into the axes grid, C order)", None),
+    "member": ("member of the panel (section orbit or integrator variant)", None),
+    "present": ("the orbit's tile is in the journal", None),
+    "step": ("step in w of the integrator variant", "M"),
+    "scheme": ("composition scheme", None),
+}
+#: {column: (long_name, units)} of a section point or a sample (a point along the orbit).
+POINT_VARIABLES = {
+    "w": ("w (evolution parameter)", "M"),
+    "tau": ("proper time", "M"),
+    "fli": ("fast Lyapunov indicator", "1"),
+    "megno": ("MEGNO", "1"),
+}
+#: The section point columns (``indicators.POINT_COLS``) and the sample columns (history rows).
+SECTION_COLUMNS = ("r", "p_r", "w", "tau", "dJ", "theta", "p_theta")
+SAMPLE_COLUMNS = ("w", "tau", "dJ", "r", "theta", "p_r", "p_theta", "fli", "megno")
+#: Per-orbit journal columns that are bookkeeping, not data, on an FLI grid.
+_GRID_BOOKKEEPING = ("panel", "member")
+
+
+def _require(module: str):
+    """The optional package ``module`` (xarray, h5netcdf, zarr), or a one-line NonschwError."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise NonschwError(f"{module} is not installed: pip install 'nonschw-ti[xarray]'") from None
+
+
+def _xr():
+    return _require("xarray")
+
+
+def _attrs(name: str, prefix: str = "", table: dict = VARIABLES) -> dict:
+    long_name, units = table.get(name) or VARIABLES.get(name, (name, None))
+    out = {"long_name": f"{prefix}{long_name}"}
+    if units is not None:
+        out["units"] = units
+    return out
+
+
+def status_attrs() -> dict:
+    """CF flag attributes of the status codes (``system.Status``; -1: not run)."""
+    codes = [NOT_RUN] + [int(s) for s in Status]
+    meanings = ["not_run"] + [s.label for s in Status]
+    return {**_attrs("status"), "flag_values": np.asarray(codes, dtype=np.int64), "flag_meanings": " ".join(meanings)}
+
+
+def _variable(xr, dims, values, name: str, prefix: str = "", table: dict = VARIABLES):
+    values = np.asarray(values)
+    if name == "status":
+        values = values.astype(np.int64)
+        return xr.Variable(dims, values, attrs={**status_attrs(), "long_name": prefix + "orbit status"})
+    return xr.Variable(dims, values, attrs=_attrs(name, prefix, table))
+
+
+def _padded(rows: list, keys: tuple, n: int) -> tuple[dict, np.ndarray]:
+    """{key: (n, width) NaN-padded float64} and the counts (n,) of ``rows`` (one dict or None per orbit)."""
+    counts = np.array([0 if r is None else int(np.asarray(r[keys[0]]).size) for r in rows], dtype=np.int64)
+    width = int(counts.max()) if counts.size else 0
+    out = {}
+    for key in keys:
+        a = np.full((n, width), np.nan)
+        for i, r in enumerate(rows):
+            if r is not None and counts[i]:
+                a[i, :counts[i]] = np.asarray(r[key], dtype=np.float64)
+        out[key] = a
+    return out, counts
+
+
+def _ragged_variables(xr, rows: list, keys: tuple, kind: str, lead_dims: tuple, lead_shape: tuple) -> dict:
+    """The padded variables ``{kind}_{key}`` on lead_dims + (point dim,), and ``{kind}_count``."""
+    n = len(rows)
+    padded, counts = _padded(rows, keys, n)
+    point_dim = "section_point" if kind == "section" else "sample"
+    out = {}
+    for key in keys:
+        data = padded[key].reshape(lead_shape + padded[key].shape[1:])
+        out[f"{kind}_{key}"] = _variable(xr, lead_dims + (point_dim,), data, key, prefix=f"{kind}: ",
+                                         table=POINT_VARIABLES)
+    noun = "section points stored" if kind == "section" else "samples stored"
+    out[f"{kind}_count"] = xr.Variable(lead_dims, counts.reshape(lead_shape),
+                                       attrs={"long_name": f"{noun} (entries of the row that are data; the rest is NaN padding)"})
+    return out
+
+
+def _meta_attrs(meta: dict) -> dict:
+    """The global attributes from a journal's /scan/meta (netCDF-safe types only)."""
+    out = {}
+    for key in ("name", "kind", "description", "preset", "spec_toml", "spec_digest", "spec_json", "package_version",
+                "taichi_version", "numpy_version", "python_version", "platform", "git_commit", "arch", "threads",
+                "tile_size", "n_tiles", "n_orbits", "started", "finished", "state", "resumed"):
+        if key in meta:
+            value = meta[key]
+            out[key] = value if isinstance(value, str) else int(value)
+    out["complete"] = int(bool(meta.get("complete")))
+    out["axis_names"] = " ".join(str(a) for a in meta.get("axis_names", []))
+    return out
+
+
+def _common_attrs(title: str) -> dict:
+    return {"producer": PRODUCER, "producer_version": __version__, "Conventions": "CF-1.10", "title": title}
+
+
+def dataset_to_xarray(ds):
+    """A stored scan (``scan.Dataset``) as an ``xarray.Dataset`` (layout: the module docstring)."""
+    xr = _xr()
+    from_journal = {"source": ds.path.name, "journal_digest": ds.digest, "threshold": float(ds.threshold),
+                    "truncated": int(bool(ds.truncated))}
+    attrs = {**_common_attrs(f"nonschw-ti {ds.kind} scan {ds.name}"), **_meta_attrs(ds.meta), **from_journal}
+    if ds.kind == "fli":
+        variables, coords = _fli_variables(xr, ds)
+    else:
+        variables, coords = _orbit_variables(xr, ds)
+    return xr.Dataset(variables, coords=coords, attrs=attrs)
+
+
+def _fli_variables(xr, ds) -> tuple[dict, dict]:
+    names = [a["name"] for a in ds.axes]
+    dims, shape = tuple(names), ds.grid_shape
+    coords = {a["name"]: xr.Variable((a["name"],), np.asarray(a["values"], dtype=np.float64), attrs=_attrs(a["name"]))
+              for a in ds.axes}
+    variables = {}
+    for key, values in ds.arrays.items():
+        if key in names or key in _GRID_BOOKKEEPING:
+            continue
+        variables[key] = _variable(xr, dims, np.asarray(values).reshape(shape), key)
+    variables["present"] = _variable(xr, dims, np.asarray(ds.present).reshape(shape), "present")
+    if ds.samples:
+        rows = [ds.samples.get(o) for o in range(ds.n_orbits)]
+        variables.update(_ragged_variables(xr, rows, SAMPLE_COLUMNS, "sample", dims, shape))
+    return variables, coords
+
+
+def _orbit_variables(xr, ds) -> tuple[dict, dict]:
+    names = [a["name"] for a in ds.axes]
+    dims = ("orbit",)
+    coords = {"orbit": xr.Variable(dims, np.arange(ds.n_orbits, dtype=np.int64), attrs={"long_name": "orbit index"})}
+    variables = {}
+    for key, values in ds.arrays.items():
+        target = coords if key in names or key in _GRID_BOOKKEEPING else variables
+        target[key] = _variable(xr, dims, values, key)
+    variables["present"] = _variable(xr, dims, ds.present, "present")
+    if ds.sections:
+        rows = [ds.sections.get(o) for o in range(ds.n_orbits)]
+        variables.update(_ragged_variables(xr, rows, SECTION_COLUMNS, "section", dims, (ds.n_orbits,)))
+    if ds.samples:
+        rows = [ds.samples.get(o) for o in range(ds.n_orbits)]
+        variables.update(_ragged_variables(xr, rows, SAMPLE_COLUMNS, "sample", dims, (ds.n_orbits,)))
+        variables["scheme"] = _variable(xr, dims, np.array([str(r["scheme"]) if r else "" for r in rows]), "scheme")
+        variables["step"] = _variable(xr, dims, np.array([float(r["step"]) if r else np.nan for r in rows]), "step")
+    return variables, coords
+
+
+def result_to_xarray(res):
+    """An ``api.OrbitResult`` as an ``xarray.Dataset`` on an ``orbit`` dimension: the parameters
+    E L Q k0..k3, the start (r0 theta0 pr0 p_theta0 tau0), the final state (r theta p_r p_theta
+    tau), status, steps, sigma, w, max_dj, final_dj, every indicator output, the samples
+    (``sample_*``, from ``history``) and the section points (``section_*``), NaN-padded."""
+    xr = _xr()
+    dims = ("orbit",)
+    n = res.n
+    variables = {name: _variable(xr, dims, res.params[:, j], name) for j, name in enumerate(PARAM_NAMES)}
+    for j, name in enumerate(("r0", "theta0", "pr0", "p_theta0", "tau0")):
+        variables[name] = _variable(xr, dims, res.initial[:, j], name)
+    for j, name in enumerate(STATE_NAMES):
+        variables[name] = _variable(xr, dims, res.state[:, j], name, prefix="final ", table=POINT_VARIABLES)
+    columns = {"status": res.status, "steps": res.steps, "sigma": res.sigma, "w": res.w, "max_dj": res.max_dJ,
+               "final_dj": res.final_dJ, **res.outputs}
+    for name, values in columns.items():
+        variables[name] = _variable(xr, dims, values, name)
+    if res.history is not None:
+        counts = np.asarray(res.history_count, dtype=np.int64)
+        rows = [{k: res.history[k][i, :counts[i]] for k in SAMPLE_COLUMNS} for i in range(n)]
+        variables.update(_ragged_variables(xr, rows, SAMPLE_COLUMNS, "sample", dims, (n,)))
+    if res.section is not None:
+        sec = res.section
+        rows = [sec.points(i) for i in range(n)]
+        variables.update(_ragged_variables(xr, rows, SECTION_COLUMNS, "section", dims, (n,)))
+        variables["crossings"] = _variable(xr, dims, np.asarray(sec.crossings, dtype=np.int64), "crossings")
+    attrs = {**_common_attrs("nonschw-ti orbits"), "scheme": res.scheme, "fused": int(bool(res.fused)),
+             "arch": res.arch, "threads": int(res.threads), "wall_s": float(res.wall_s),
+             "indicator": res.indicator or "", **({"d0": float(res.d0)} if res.d0 is not None else {})}
+    coords = {"orbit": xr.Variable(dims, np.arange(n, dtype=np.int64), attrs={"long_name": "orbit index"})}
+    return xr.Dataset(variables, coords=coords, attrs=attrs)
+
+
+# ---------------------------------------------------------------------------------------------
+# Files: netCDF (HDF5, through h5netcdf) and Zarr stores, each written beside its final place
+# and moved there at the end, so that a failed write leaves the old product untouched.
+
+
+def is_our_netcdf(path) -> bool:
+    """True if ``path`` is a netCDF file whose ``producer`` attribute is nonschw-ti."""
+    path = pathlib.Path(path)
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(8) != b"\x89HDF\r\n\x1a\n":
+                return False
+        xr = _xr()
+        with xr.open_dataset(path, engine="h5netcdf") as opened:
+            return opened.attrs.get("producer") == PRODUCER
+    except Exception:  # unreadable, not netCDF, no xarray: not ours
+        return False
+
+
+def _zarr_root_attrs(path: pathlib.Path) -> dict | None:
+    """The root attributes of a Zarr store (format 2 or 3), read as JSON; None if not a store."""
+    for name, pick in ((".zattrs", lambda d: d), ("zarr.json", lambda d: d.get("attributes", {}))):
+        meta = path / name
+        if meta.is_file():
+            try:
+                return pick(json.loads(meta.read_text()))
+            except (OSError, ValueError, AttributeError):
+                return {}
+    return None
+
+
+def is_zarr_store(path) -> bool:
+    path = pathlib.Path(path)
+    return path.is_dir() and _zarr_root_attrs(path) is not None
+
+
+def is_our_zarr(path) -> bool:
+    """True if ``path`` is a Zarr store whose ``producer`` attribute is nonschw-ti."""
+    path = pathlib.Path(path)
+    attrs = _zarr_root_attrs(path) if path.is_dir() else None
+    return bool(attrs) and attrs.get("producer") == PRODUCER
+
+
+def _temporary(path: pathlib.Path) -> pathlib.Path:
+    return path.with_name(f".{path.name}.part-{os.getpid()}")
+
+
+def _remove(path: pathlib.Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif path.exists() or path.is_symlink():
+        path.unlink()
+
+
+def write_netcdf(data, path) -> pathlib.Path:
+    """Write ``data`` (an ``xarray.Dataset``) as netCDF-4 to ``path`` (replaced at the end)."""
+    _require("h5netcdf")
+    path = pathlib.Path(path)
+    tmp = _temporary(path)
+    try:
+        data.to_netcdf(tmp, engine="h5netcdf", format="NETCDF4")
+        os.replace(tmp, path)
+    finally:
+        _remove(tmp)
+    return path
+
+
+def write_zarr(data, path) -> pathlib.Path:
+    """Write ``data`` as a Zarr store (format 2, consolidated metadata: readable by zarr 2 and 3)
+    at ``path``; an existing store or file there is replaced once the new one is complete."""
+    zarr = _require("zarr")
+    path = pathlib.Path(path)
+    tmp = _temporary(path)
+    options = {"zarr_format": 2} if int(zarr.__version__.split(".")[0]) >= 3 else {}
+    try:
+        data.to_zarr(tmp, mode="w", consolidated=True, **options)
+        _remove(path)
+        os.replace(tmp, path)
+    finally:
+        _remove(tmp)
+    return path

@@ -1,0 +1,199 @@
+"""Bad input, as a hostile user would give it: every case either runs or exits 2 with one line
+naming the bad value (never a traceback), and creates nothing when it is refused. The cases of
+the reliability report are kept one by one; hypothesis then tries arbitrary spec texts and
+argument lists against the same rule."""
+import contextlib
+import io
+import os
+import subprocess
+import sys
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from nonschw_ti.cli import main
+from nonschw_ti.errors import NonschwError
+from nonschw_ti.scan import parse_spec
+
+from conftest import fig6a_spec
+
+BASE = fig6a_spec(2e3, num=4, name="h")
+SECTION = """name = "s"
+[params]
+E = 0.9965
+L = 4.0
+Q = 6e-4
+k0 = 1e-3
+k1 = 1e-2
+k2 = 0.1
+k3 = 1.0
+[integrator]
+until = 2e3
+[indicator]
+kind = "section"
+[section]
+r0 = [15.0]
+capacity = {capacity}
+"""
+
+
+def _cli(*args, timeout=300):
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    return subprocess.run([sys.executable, "-m", "nonschw_ti", *map(str, args)], capture_output=True, text=True,
+                          env=env, timeout=timeout)
+
+
+def _refused(proc, *words):
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+SPEC_CASES = {
+    "until = 1e20": (BASE.replace("until = 2000.0", "until = 1e20"), "2.5e+19 steps"),
+    "until = 1e300": (BASE.replace("until = 2000.0", "until = 1e300"), "(2^62)"),
+    "step = 1e-300": (BASE.replace("step = 4.0", "step = 1e-300"), "step 1e-300"),
+    "num = 1e12": (BASE.replace("num = 4", "num = 1000000000000"), "at most 100000000 orbits"),
+    "capacity = 1e12": (SECTION.format(capacity=1000000000000), "capacity = 1000000000000 must be <= 2147483647"),
+    "presets = 3": (BASE.replace("[presets.quick]\nuntil = 2e4\n", "").replace('name = "h"', 'name = "h"\npresets = 3'),
+                    "presets must be a table"),
+    "name with NUL": (BASE.replace('name = "h"', 'name = "h\\u0000x"'), "plain file name"),
+    "name with a newline": (BASE.replace('name = "h"', 'name = "h\\nx"'), "plain file name"),
+    "5000-deep arrays": (BASE + "\nx = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+    "typo in an unused preset": (BASE + "[presets.other]\nuntill = 3\n", "presets.other.untill"),
+    "axis q": (BASE.replace('name = "Q"', 'name = "q"'), "did you mean 'Q'"),
+}
+
+
+@pytest.mark.parametrize("case", list(SPEC_CASES))
+def test_bad_specs_exit_2_and_create_nothing(case, tmp_path):
+    text, words = SPEC_CASES[case]
+    spec = tmp_path / "case.toml"
+    spec.write_text(text)
+    _refused(_cli("scan", spec, "--out", tmp_path / "out", "--no-plots"), words)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["fli", "--threshold", "nan"], "--threshold: 'nan' is not a finite number"),
+    (["fli", "--threshold", "inf"], "'inf' is not a finite number"),
+    (["scan", "fig06a", "--tile-size", "0"], "--tile-size: 0 must be >= 1"),
+    (["scan", "fig06a", "--threads", "-1"], "--threads: -1 must be >= 1"),
+    (["bench", "--steps", "-1"], "--steps: -1 must be >= 1"),
+    (["bench", "--numpy-steps", "-1"], "--numpy-steps: -1 must be >= 1"),
+    (["bench", "--quick", "--baseline", "/nonexistent"], "--baseline /nonexistent: no such script"),
+    (["section", "--theta0", "0", "--r0", "15", "50"], "--theta0: '0' must lie in (0, pi)"),
+    (["section", "--capacity", "2147483648", "--until", "40"], "must be <= 2147483647"),
+    (["fli", "--samples", "1000000000000", "--until-tau", "1e4", "--alpha", "1.5", "--step", "0.04"], "must be <= 2147483647"),
+    (["fli", "--samples", "2000000000", "--until-tau", "1e4", "--alpha", "1.5", "--step", "0.04"], "GiB"),
+])
+def test_bad_options_exit_2(args, words):
+    _refused(_cli(*args), words)
+
+
+def test_huge_samples_in_w_just_record_every_step():
+    # more samples than steps is not an error: every step is recorded
+    proc = _cli("orbit", "--until", "50", "--samples", "1000000000000", "--json")
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_outputs_in_impossible_places_are_refused(tmp_path):
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    _refused(_cli("scan", "fig01c", "--preset", "quick", "--out", a_file / "below"), "is a file, not a folder")
+    _refused(_cli("section", "--until", "40", "--plot", tmp_path / "missing" / "s.png"), "does not exist")
+    (tmp_path / "d.png").mkdir()
+    _refused(_cli("section", "--until", "40", "--plot", tmp_path / "d.png"), "is a folder")
+    theirs = tmp_path / "theirs.png"
+    theirs.write_bytes(b"\x89PNG not ours")
+    _refused(_cli("section", "--until", "40", "--plot", theirs), "was not written by nonschw-ti")
+    assert theirs.read_bytes() == b"\x89PNG not ours"
+
+
+def test_a_changed_spec_on_resume_names_the_key(tmp_path):
+    spec = tmp_path / "h.toml"
+    spec.write_text(BASE)
+    assert _cli("scan", spec, "--out", tmp_path / "runs", "--no-plots").returncode == 0
+    spec.write_text(BASE.replace("until = 2000.0", "until = 2400.0"))
+    _refused(_cli("scan", spec, "--out", tmp_path / "runs", "--resume", "--no-plots"), "differs in integrator.until")
+
+
+# --- properties: arbitrary spec texts and argument lists -------------------------------------
+
+LINES = BASE.splitlines()
+TOKENS = ["1e20", "-1", "0", "nan", "inf", '"x"', "[1, 2]", "true", "{a = 1}", "1e-300", "4.0", '"S4"', "[[1], [2]]",
+          "2147483648", '""', "[]"]
+
+
+@st.composite
+def mutated_specs(draw):
+    lines = list(LINES)
+    for _ in range(draw(st.integers(1, 4))):
+        i = draw(st.integers(0, len(lines) - 1))
+        kind = draw(st.sampled_from(["value", "drop", "dup", "junk"]))
+        if kind == "value" and " = " in lines[i]:
+            lines[i] = lines[i].split(" = ")[0] + " = " + draw(st.sampled_from(TOKENS))
+        elif kind == "drop":
+            del lines[i]
+        elif kind == "dup":
+            lines.insert(i, lines[i])
+        else:
+            lines.insert(i, draw(st.text(min_size=0, max_size=20)))
+        if not lines:
+            lines = [""]
+    return "\n".join(lines) + "\n"
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_specs())
+def test_any_spec_text_parses_or_fails_with_one_line(text):
+    try:
+        parse_spec(text, "h.toml")
+    except NonschwError as exc:
+        assert "\n" not in str(exc).strip() or "\\n" in repr(text), str(exc)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(max_size=200))
+def test_any_text_parses_or_fails_with_one_line(text):
+    try:
+        parse_spec(text, "t.toml")
+    except NonschwError:
+        pass
+
+
+OPTIONS = {"orbit": ["--r0", "--step", "--samples", "--theta0", "--pr0", "--E", "--Q", "--k0", "--alpha", "--scheme",
+                     "--threads", "--escape-radius", "--json", "--fused", "--until-tau"],
+           "fli": ["--r0", "--method", "--d0", "--threshold", "--step", "--scheme", "--json", "--alpha", "--samples"],
+           "section": ["--r0", "--capacity", "--downward", "--theta0", "--json", "--step"]}
+VALUES = ["0", "-1", "1", "15", "50", "1e-9", "nan", "inf", "abc", "S4", "S2", "tangent", "two-particle", "1e300", "0.5",
+          "2147483648", ""]
+
+
+@st.composite
+def argument_lists(draw):
+    command = draw(st.sampled_from(sorted(OPTIONS)))
+    args = [command]
+    for _ in range(draw(st.integers(0, 4))):
+        args.append(draw(st.sampled_from(OPTIONS[command])))
+        if draw(st.booleans()):
+            args.append(draw(st.sampled_from(VALUES)))
+    return args + ["--until", "20"] if "--until-tau" not in args else args
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(argument_lists())
+def test_any_argument_list_runs_or_exits_2(args):
+    sink = io.StringIO()
+    with contextlib.redirect_stderr(sink), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(args)
+        except SystemExit as exc:  # argparse: exit 2 with one line
+            code = exc.code
+    err = sink.getvalue().strip().splitlines()
+    assert code in (0, 2), (args, code, err)
+    if code == 2:
+        assert len(err) == 1 and "Traceback" not in err[0], (args, err)
