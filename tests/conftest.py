@@ -58,21 +58,18 @@ def recording_fingerprint(path) -> str:
     return json.dumps(read_recording(path), sort_keys=True, default=str)
 
 
+def params_toml(params: Params = FIG1, **starts: float) -> str:
+    """The [params] table of a spec: E, L, Q, k0..k3 of ``params`` and the starts given (r0, pr0)."""
+    values = {**{name: getattr(params, name) for name in system.PARAM_NAMES}, **starts}
+    return "[params]\n" + "".join(f"{k} = {v!r}\n" for k, v in values.items())
+
+
 #: A scan spec over Fig. 6a's orbits (two-particle FLI against Q at r0 = 70, E = 0.9915, L = 4),
 #: shared by the spec, journal and Dask tests; ``fig6a_spec`` fills in the blanks.
 FIG6A_SPEC = """
 name = "{name}"
 description = "Fig. 6a orbits, for the tests"
-[params]
-E = 0.9915
-L = 4.0
-Q = 8e-4
-k0 = 1e-4
-k1 = 1e-2
-k2 = 0.1
-k3 = 1.0
-r0 = 70.0
-[integrator]
+{params}[integrator]
 scheme = "S4"
 step = 4.0
 until = {until}
@@ -93,4 +90,5 @@ until = {quick_until}
 
 def fig6a_spec(until, *, name: str = "resume_test", num: int = 24, quick_until="2e4", quick_num: str = "") -> str:
     """The TOML text of ``FIG6A_SPEC`` with these values."""
-    return FIG6A_SPEC.format(name=name, until=until, num=num, quick_until=quick_until, quick_num=quick_num)
+    return FIG6A_SPEC.format(name=name, until=until, num=num, quick_until=quick_until, quick_num=quick_num,
+                             params=params_toml(FIG6A, r0=70.0))

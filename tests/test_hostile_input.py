@@ -16,19 +16,11 @@ from nonschw_ti.cli import main
 from nonschw_ti.errors import NonschwError
 from nonschw_ti.scan import parse_spec
 
-from conftest import fig6a_spec
+from conftest import FIG1, fig6a_spec, params_toml
 
 BASE = fig6a_spec(2e3, num=4, name="h")
 SECTION = """name = "s"
-[params]
-E = 0.9965
-L = 4.0
-Q = 6e-4
-k0 = 1e-3
-k1 = 1e-2
-k2 = 0.1
-k3 = 1.0
-[integrator]
+""" + params_toml(FIG1) + """[integrator]
 until = 2e3
 [indicator]
 kind = "section"

@@ -134,7 +134,8 @@ def walk(data: bytes) -> Walk:
     pos, records, library = len(MAGIC), [], ""
     while pos < limit:
         if pos + 9 > len(data):  # a cut inside a record's opcode or length
-            if data[pos] not in (HEADER, CHUNK, MESSAGE_INDEX, DATA_END) or finished_layout:
+            after_data_end = bool(records) and records[-1][0] == DATA_END and data[pos] in SUMMARY_OPCODES
+            if (data[pos] not in (HEADER, CHUNK, MESSAGE_INDEX, DATA_END) and not after_data_end) or finished_layout:
                 raise RecordError(f"bad record start at byte {pos}")
             return Walk(records, pos, finished=False, cut=True, library=library)
         op, (length,) = data[pos], struct.unpack_from("<Q", data, pos + 1)

@@ -9,9 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-xr = pytest.importorskip("xarray")
-pytest.importorskip("h5netcdf")
-pytest.importorskip("zarr")
+import xarray as xr  # the test extra installs xarray, h5netcdf and zarr: a missing one fails here
 
 from nonschw_ti import NonschwError, Params, Section, Status, integrate  # noqa: E402
 from nonschw_ti.cli import main  # noqa: E402
@@ -21,19 +19,12 @@ from nonschw_ti.products.recording import read_recording  # noqa: E402
 from nonschw_ti.scan import find_spec, load_spec, parse_spec, read_dataset, run_scan  # noqa: E402
 from nonschw_ti.xarray_io import PRODUCER, is_our_netcdf, is_our_zarr  # noqa: E402
 
+from conftest import FIG1, params_toml  # noqa: E402
+
 SECTION_SPEC = """
 name = "sections_x"
 description = "two section orbits in two panels, for the export tests"
-[params]
-E = 0.9965
-L = 4.0
-Q = 6e-4
-k0 = 1e-3
-k1 = 1e-2
-k2 = 0.1
-k3 = 1.0
-r0 = 15.0
-[integrator]
+""" + params_toml(FIG1, r0=15.0) + """[integrator]
 scheme = "S4"
 step = 4.0
 until = 1e5

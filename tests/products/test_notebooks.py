@@ -6,17 +6,17 @@ import time
 
 import pytest
 
-nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
-pytest.importorskip("ipykernel")
-
+import ipykernel  # noqa: F401  (the test extra installs nbformat, nbclient, ipykernel: a missing one fails)
+import nbclient
+import nbformat
 from jupyter_client.kernelspec import KernelSpecManager  # noqa: E402  (comes with nbclient)
 from jupyter_client.manager import KernelManager  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "examples").glob("*.ipynb"))
-#: Each notebook must finish within this (seconds) on the 2-core machines.
-LIMIT_S = 60.0
+#: A hang guard per cell (seconds), not a speed target: the notebooks take under 10 s each here
+#: (their timings are printed with -s); speed belongs in ``bench``, never in a test assertion.
+CELL_TIMEOUT_S = 600
 
 
 def test_the_examples_are_there():
@@ -39,10 +39,9 @@ def test_notebook_runs(path, kernel_specs, tmp_path):
     assert all(not cell.get("outputs") and cell.get("execution_count") is None
                for cell in nb.cells if cell.cell_type == "code"), f"{path.name} is stored with outputs"
     km = KernelManager(kernel_name="nonschw-ti-tests", kernel_spec_manager=kernel_specs)
-    client = nbclient.NotebookClient(nb, km=km, timeout=LIMIT_S, allow_errors=False,
+    client = nbclient.NotebookClient(nb, km=km, timeout=CELL_TIMEOUT_S, allow_errors=False,
                                      resources={"metadata": {"path": str(tmp_path)}})
     t0 = time.perf_counter()
     client.execute()  # raises CellExecutionError on the first failing cell
     wall = time.perf_counter() - t0
     print(f"{path.name}: {wall:.1f} s ({sys.executable})")
-    assert wall < LIMIT_S, f"{path.name} took {wall:.1f} s"
