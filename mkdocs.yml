@@ -33,6 +33,7 @@ nav:
       - Chaos indicators: indicators.md
       - Schemes: schemes.md
       - Beyond the paper: beyond.md
+      - Reproduction report: reproduction.md
   - Performance: performance.md
   - Tests: testing.md
   - Roadmap: roadmap.md

@@ -12,7 +12,7 @@ from __future__ import annotations
 from ..errors import NonschwError, did_you_mean
 from . import sup_fli, tangent_map, two_particle
 from .contract import PLAIN, HookContext, Hooks, Indicator
-from .reading import FLI_THRESHOLD, classify, transitions
+from .reading import FLI_THRESHOLD, classify, reading, transitions
 from .section import POINT_COLS, Section, SectionPoints
 
 #: Every indicator by name, carriers and observers.
@@ -45,4 +45,4 @@ def outputs_of(name: str | None) -> tuple[str, ...]:
 
 
 __all__ = ["FLI_THRESHOLD", "HookContext", "Hooks", "Indicator", "METHODS", "PLAIN", "POINT_COLS", "REGISTRY",
-           "Section", "SectionPoints", "carrier", "classify", "observers_for", "outputs_of", "transitions"]
+           "Section", "SectionPoints", "carrier", "classify", "observers_for", "outputs_of", "reading", "transitions"]

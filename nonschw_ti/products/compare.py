@@ -8,7 +8,7 @@ import numpy as np
 from ..errors import NonschwError
 from ..scan.dataset import Dataset, read_dataset
 
-QUANTITIES = ("fli", "lyapunov", "megno", "w", "tau", "max_dj", "final_dj", "steps", "crossings")
+QUANTITIES = ("fli", "sup_fli", "lyapunov", "megno", "w", "tau", "max_dj", "final_dj", "steps", "crossings")
 
 
 @dataclasses.dataclass

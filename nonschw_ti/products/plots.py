@@ -96,7 +96,7 @@ def _transitions(ds):
     if ds.kind != "fli" or len(ds.axes) != 1:
         return []
     axis = ds.axes[0]
-    return transitions(axis["name"], axis["values"], ds.fli, ds.status, ds.threshold)
+    return transitions(axis["name"], axis["values"], ds.fli, ds.status, ds.threshold, ds.sup_fli)
 
 
 def threshold_plot(ds, ax=None):

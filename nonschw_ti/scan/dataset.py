@@ -9,10 +9,12 @@ import numpy as np
 
 from .. import xarray_io
 from ..errors import NonschwError
-from ..indicators import classify
+from ..indicators import classify, reading
 from . import journal
 
-ORBIT_FIELDS = ("fli", "lyapunov", "megno", "status", "steps", "w", "tau", "max_dj", "final_dj", "crossings",
+#: Fields that journals of earlier versions lack (read as NaN there).
+OPTIONAL_FIELDS = ("sup_fli",)
+ORBIT_FIELDS = ("fli", "sup_fli", "lyapunov", "megno", "status", "steps", "w", "tau", "max_dj", "final_dj", "crossings",
                 "r0", "pr0", "E", "L", "Q", "k0", "k1", "k2", "k3", "panel", "member")
 
 
@@ -47,6 +49,11 @@ class Dataset:
     def fli(self) -> np.ndarray:
         """FLI per orbit (NaN where not ok or not present) (N,)."""
         return self.arrays["fli"]
+
+    @property
+    def sup_fli(self) -> np.ndarray:
+        """the largest FLI over the run (NaN in journals of 0.1) (N,)."""
+        return self.arrays["sup_fli"]
 
     @property
     def lyapunov(self) -> np.ndarray:
@@ -182,6 +189,11 @@ class Dataset:
         """'chaotic' / 'regular' / 'n/a' per orbit (FLI >= threshold)."""
         return classify(self.arrays["fli"], self.threshold)
 
+    def reading(self) -> np.ndarray:
+        """The robust reading per orbit: 'chaotic' / 'regular' / 'borderline' (the instantaneous
+        FLI and the sup-FLI on opposite sides of the threshold) / 'n/a' (``indicators.reading``)."""
+        return reading(self.arrays["fli"], self.arrays["sup_fli"], self.threshold)
+
     def to_xarray(self):
         """The scan as an ``xarray.Dataset``: FLI scans on one dimension per axis, section and
         orbit scans on an ``orbit`` dimension, NaN-padded section points and samples
@@ -211,7 +223,8 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
             if o.size and (o.min() < 0 or o.max() >= n):
                 raise journal.JournalError(f"{path}: tile {d['tile']} names orbits outside 0..{n - 1}")
             for k in ORBIT_FIELDS:
-                arrays[k][o] = d[k]
+                if d[k].size or o.size == 0 or k not in OPTIONAL_FIELDS:
+                    arrays[k][o] = d[k]  # (a field added later is empty in older journals: it stays NaN)
             present[o] = True
             tiles.add(int(d["tile"]))
         elif topic == "/section/points":

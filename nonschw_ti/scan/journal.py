@@ -67,6 +67,7 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
         ("fli", "double", True), ("lyapunov", "double", True), ("megno", "double", True),
         ("status", "int32", True), ("steps", "int64", True), ("w", "double", True), ("tau", "double", True),
         ("max_dj", "double", True), ("final_dj", "double", True), ("crossings", "int64", True),
+        ("sup_fli", "double", True),  # since 0.2; absent (empty) in journals of 0.1
     ],
     "SectionPoints": [
         ("tile", "int64", False), ("orbit", "int64", False), ("panel", "int64", False), ("member", "int64", False),
@@ -135,10 +136,12 @@ def new_message(schema: str, /, **fields):
 
 
 def message_arrays(msg) -> dict:
-    """A decoded message as a dict: repeated fields as numpy arrays (float64 / int64)."""
+    """A decoded message as a dict: repeated fields as numpy arrays (float64 / int64). A field that
+    the journal's own (older) schema lacks reads as empty."""
     out = {}
+    known = {f.name for f in msg.DESCRIPTOR.fields}
     for fname, ftype, repeated in SCHEMAS[type(msg).DESCRIPTOR.name]:
-        value = getattr(msg, fname)
+        value = getattr(msg, fname) if fname in known else ([] if repeated else None)
         if repeated and ftype == "double":
             out[fname] = np.array(value, dtype=np.float64)
         elif repeated and ftype in ("int64", "int32"):

@@ -60,11 +60,12 @@ class ScanOutcome:
                 "interrupted": self.interrupted, "complete": self.complete, "kernel_s": round(self.kernel_s, 3)}
 
 
-def scan_transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray) -> list:
-    """The transitions of a 1-D FLI scan (``indicators.transitions``); [] for other scans."""
+def scan_transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray, sup_fli: np.ndarray | None = None) -> list:
+    """The transitions of a 1-D FLI scan (``indicators.transitions``, borderline points set
+    apart); [] for other scans."""
     if spec.kind != "fli" or len(spec.axes) != 1:
         return []
-    return transitions(spec.axes[0].name, spec.axes[0].values, fli, status, spec.threshold)
+    return transitions(spec.axes[0].name, spec.axes[0].values, fli, status, spec.threshold, sup_fli)
 
 
 def _foreign_spec_message(path, meta: dict, spec: ScanSpec) -> str:
@@ -297,5 +298,5 @@ def _outcome(path: pathlib.Path, spec: ScanSpec, t_start: float, **counts) -> Sc
     """What a run did, from the journal it leaves."""
     ds = read_dataset(path)
     return ScanOutcome(mcap=path, orbits=spec.n_orbits, status_counts=status_counts(ds.status[ds.present]),
-                       transitions=scan_transitions(spec, ds.fli, ds.status), wall_s=time.perf_counter() - t_start,
+                       transitions=scan_transitions(spec, ds.fli, ds.status, ds.sup_fli), wall_s=time.perf_counter() - t_start,
                        **counts)

@@ -43,7 +43,10 @@ MAX_STEPS = 2**62
 #: A spec's name: it names the output files.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]{1,100}")
 KINDS = ("fli", "section", "orbit")
-TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "presets")
+TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "presets", "claims")
+CLAIM_KEYS = ("figure", "text", "axis", "value", "side", "state")
+SIDES = ("above", "below")
+STATES = ("chaotic", "regular")
 INTEGRATOR_KEYS = ("scheme", "step", "until", "until_tau", "alpha", "fused", "variants")
 INDICATOR_KEYS = ("kind", "method", "d0", "threshold", "samples")
 AXIS_KEYS = ("name", "start", "stop", "num", "values")
@@ -64,6 +67,19 @@ class Axis:
     @property
     def num(self) -> int:
         return len(self.values)
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """A statement of the paper about a 1-D scan: "when <axis> is <side> <value>, the orbits are
+    <state>" (e.g. Fig. 6a: Q above 8.5e-4, chaotic), with the caption's words in ``text``."""
+
+    figure: str
+    text: str
+    axis: str
+    value: float
+    side: str
+    state: str
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +113,7 @@ class ScanSpec:
     source: str
     alpha: float = 0.0
     until_tau: float | None = None
+    claims: tuple = ()  # Claim rows; not part of the digest (they judge results, they do not make them)
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -427,6 +444,33 @@ def _section_table(path, raw: dict, over: dict, kind: str, axes: tuple, params: 
     return section_r0, capacity
 
 
+def _claims_table(path, raw: dict, kind: str, axes: tuple) -> tuple:
+    """[[claims]]: the paper's statements about a 1-D FLI scan, each strictly inside the scanned
+    range (so the scan brackets it)."""
+    rows = raw.get("claims", [])
+    if not isinstance(rows, list):
+        _fail(path, "claims must be an array of tables ([[claims]])")
+    if rows and (kind != "fli" or len(axes) != 1):
+        _fail(path, "[[claims]] are for 1-D FLI scans")
+    out = []
+    for i, row in enumerate(rows):
+        where = f"claims[{i}]"
+        _check_keys(path, where, row, CLAIM_KEYS)
+        for key in CLAIM_KEYS:
+            if key not in row:
+                _fail(path, f"{where}.{key} is missing")
+        claim = Claim(figure=_string(path, f"{where}.figure", row["figure"]), text=_string(path, f"{where}.text", row["text"]),
+                      axis=_string(path, f"{where}.axis", row["axis"], (axes[0].name,)),
+                      value=_number(path, f"{where}.value", row["value"]),
+                      side=_string(path, f"{where}.side", row["side"], SIDES),
+                      state=_string(path, f"{where}.state", row["state"], STATES))
+        lo, hi = min(axes[0].values), max(axes[0].values)
+        if not lo < claim.value < hi:
+            _fail(path, f"{where}.value = {claim.value!r} lies outside the scanned {claim.axis} in [{lo:g}, {hi:g}]")
+        out.append(claim)
+    return tuple(out)
+
+
 def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_presets: bool = True) -> ScanSpec:
     """Parse and validate the TOML ``text`` of a scan spec, applying ``preset`` if given; every
     other preset is validated too (``check_presets``), so a typo in an unused preset is caught."""
@@ -441,6 +485,7 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
         _check_steps(path, integ["until"] or integ["until_tau"], v.step, f"integrator.variants[{j}]")
     axes = _axes_table(path, raw, over, ind["kind"], preset)
     section_r0, capacity = _section_table(path, raw, over, ind["kind"], axes, params)
+    claims = _claims_table(path, raw, ind["kind"], axes)
     if check_presets:
         for other in presets:
             if other != preset:
@@ -452,7 +497,7 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
         _fail(path, f"the sections make more than {MAX_ORBITS} orbits")
     return ScanSpec(name=name, description=description, params=params, variants=variants, axes=axes,
                     section_r0=section_r0, capacity=capacity, preset=preset, presets=presets, source=text,
-                    **integ, **ind)
+                    claims=claims, **integ, **ind)
 
 
 def spec_from_meta(meta: dict) -> ScanSpec:

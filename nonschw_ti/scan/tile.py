@@ -21,7 +21,7 @@ from .spec import ScanSpec
 #: Default orbit-steps of work per tile (a few seconds on one core).
 TILE_WORK = 2e7
 #: The per-orbit indicator outputs a tile stores: those of the registered indicators that the
-#: ScanTile message has a field for (fli, lyapunov, megno).
+#: ScanTile message has a field for (fli, lyapunov, megno, sup_fli).
 STORED_OUTPUTS = tuple(dict.fromkeys(o for row in REGISTRY.values() for o in row.outputs
                                      if o in {f for f, _, _ in journal.SCHEMAS["ScanTile"]}))
 
@@ -131,7 +131,7 @@ def _tile_record(spec: ScanSpec, tile: int, result: dict):
             "k3": p[:, 6], "r0": result["r0"], "pr0": result["pr0"]}
     names = [a.name for a in spec.axes]
     axis_vals = {f"axis{j}": cols[names[j]] if j < len(names) else [] for j in range(2)}
-    per_orbit = ("fli", "lyapunov", "megno", "status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
+    per_orbit = STORED_OUTPUTS + ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
     return journal.new_message("ScanTile", tile=tile, orbit=result["orbit"], panel=result["panel"],
                                member=result["member"], **cols, **axis_vals, **{k: result[k] for k in per_orbit})
 

@@ -183,7 +183,15 @@ def test_a_first_run_that_fails_leaves_no_journal(tmp_path, monkeypatch):
 
 def test_journals_of_version_0_1_still_read(tmp_path):
     # their DataEnd CRC is 0 ("not computed"); the summary check still applies
-    data_dir = __import__("pathlib").Path(__file__).resolve().parents[1] / "data"
-    for path in sorted(data_dir.glob("*.mcap")):
-        ds = read_dataset(path, tolerate_truncation=False)
-        assert ds.complete and np.all(ds.present)
+    # (tests/data/v0.1/fig06a.mcap: the fig06a quick journal as version 0.1 wrote it)
+    path = __import__("pathlib").Path(__file__).resolve().parents[1] / "data" / "v0.1" / "fig06a.mcap"
+    data = path.read_bytes()
+    assert records.walk(data).finished
+    ds = read_dataset(path, tolerate_truncation=False)
+    assert ds.complete and np.all(ds.present) and np.isnan(ds.sup_fli).all() and np.isfinite(ds.fli).all()
+    flipped = bytearray(data)
+    flipped[len(data) // 3] ^= 0xFF  # without a data CRC, the chunk CRCs and the summary still catch damage
+    p = tmp_path / "old.mcap"
+    p.write_bytes(bytes(flipped))
+    with pytest.raises(JournalError):
+        journal.read_journal(p)
