@@ -24,7 +24,7 @@ from .files import is_our_recording, is_recording
 from .indicators import METHODS, POINT_COLS, Section, classify
 from .integrators.schemes import SCHEMES
 from .integrators.sundman import alpha_problem
-from .products import compare, export, plots, recording, reproduce
+from .products import claims, compare, export, plots, recording, reproduce
 from .scan import find_spec, load_spec, run_scan
 from .scan.journal import read_journal
 from .system import PARAM_NAMES, Params, Status, require_allowed
@@ -300,6 +300,24 @@ def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
 
 def cmd_view(args) -> int:
     targets = _view_targets(pathlib.Path(args.run))
+    if args.web:
+        viewer = recording.WebViewer(targets, port=args.port, bind=args.bind)
+        try:
+            with viewer:
+                print(f"serving {', '.join(map(str, targets))} in rerun's web viewer (Ctrl-C stops it); open",
+                      flush=True)
+                print(f"  {viewer.url}", flush=True)
+                if args.bind in ("127.0.0.1", "localhost"):
+                    ports = (viewer.port, viewer.grpc_port)
+                    print("from another machine, forward both ports first: ssh "
+                          + " ".join(f"-L {p}:localhost:{p}" for p in ports) + " THIS_HOST", flush=True)
+                else:
+                    print("from another machine, put this machine's name in place of localhost (twice)", flush=True)
+                code = viewer.wait()
+        except KeyboardInterrupt:
+            print("nonschw-ti view: interrupted; the web viewer is stopped", file=sys.stderr)
+            return 130
+        raise NonschwError(f"rerun's web viewer stopped by itself (exit code {code})")
     viewer = shutil.which("rerun")
     command = [viewer or "rerun", *map(str, targets)]
     has_screen = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform == "darwin"
@@ -309,6 +327,23 @@ def cmd_view(args) -> int:
     else:
         print("no screen here to open the viewer on; open the recording with:")
         print("  " + " ".join(command))
+    return 0
+
+
+def cmd_claims(args) -> int:
+    log = (lambda msg: print(f"nonschw-ti claims: {msg}", file=sys.stderr))
+    rows, datasets = claims.run_claims(args.preset, args.out, threads=args.threads, show_progress=not args.json,
+                                       log=log)
+    page = claims.write_page(rows, datasets, args.docs) if args.docs else None
+    if args.json:
+        print(json.dumps({"claims": rows, "rule": claims.RULE, "page": str(page) if page else None}))
+        return 0
+    for r in rows:
+        found = ", ".join(f"{a:.4g}..{b:.4g}" for a, b in zip(r["found"][::2], r["found"][1::2])) or "none"
+        print(f"Fig. {r['figure']:4} {r['axis']} {r['side']} {r['paper_value']:g} -> {r['to']}: "
+              f"{r['verdict']} (transitions near: {found})")
+    if page:
+        print(f"page written to {page}")
     return 0
 
 
@@ -440,10 +475,26 @@ def _export_rrd_parser(sub) -> None:
 
 
 def _view_parser(sub) -> None:
-    p = sub.add_parser("view", help="open a run in the rerun viewer (or print the command to)")
+    p = sub.add_parser("view", help="open a run in the rerun viewer, serve it to a browser (--web) or print the command")
     p.add_argument("run", help="a run folder, .mcap or .rrd")
     p.add_argument("--print-only", action="store_true", help="only print the viewer command")
+    p.add_argument("--web", action="store_true",
+                   help="serve rerun's web viewer (no screen needed) and print its URL; Ctrl-C stops it")
+    p.add_argument("--port", type=int, default=9090,
+                   help="with --web: the web page's port (default 9090); the recordings use the next port")
+    p.add_argument("--bind", default="127.0.0.1",
+                   help="with --web: the address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)")
     p.set_defaults(func=cmd_view)
+
+
+def _claims_parser(sub) -> None:
+    p = sub.add_parser("claims", help="judge every caption claim of the paper on the shipped specs' scans")
+    p.add_argument("--preset", choices=("quick", "full"), default="quick", help="quick (default) or full")
+    p.add_argument("--out", default="runs", help="where the journals are (reused) or written (default ./runs)")
+    p.add_argument("--docs", default="docs", help="write DOCS/reproduction.md and its figures ('' to skip)")
+    p.add_argument("--threads", type=_count, default=None, help="CPU threads (default: all cores)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_claims)
 
 
 def _reproduce_parser(sub) -> None:
@@ -485,7 +536,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"nonschw-ti {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for add in (_orbit_parser, _fli_parser, _section_parser, _scan_parser, _export_parser, _export_rrd_parser,
-                _view_parser, _reproduce_parser, _compare_parser, _bench_parser):
+                _view_parser, _reproduce_parser, _claims_parser, _compare_parser, _bench_parser):
         add(sub)
     return parser
 

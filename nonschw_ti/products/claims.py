@@ -20,7 +20,7 @@ import pathlib
 
 import numpy as np
 
-from ..files import check_output
+from ..files import check_folder, check_output
 from ..indicators import transitions
 from ..scan import Dataset, load_spec, read_dataset, run_scan, shipped_specs_dir
 from . import plots
@@ -97,7 +97,7 @@ def claim_figure(ds: Dataset, row: dict):
 
 def write_page(rows: list[dict], datasets: dict, docs_dir="docs") -> pathlib.Path:
     """docs/reproduction.md (the table and one figure per claim, in docs/reproduction/)."""
-    docs_dir = pathlib.Path(docs_dir)
+    docs_dir = check_folder(docs_dir, what="--docs")
     page = docs_dir / "reproduction.md"
     check_output(page, ours=lambda p: MARKER in p.read_text(errors="replace")[:400], what="page")
     (docs_dir / "reproduction").mkdir(exist_ok=True)

@@ -1,5 +1,11 @@
-"""rerun recordings (.rrd) of stored scans: maps, 1-D scans, sections replayed on a ``w``
-timeline, Delta J / tau / FLI curves, a blueprint and the run's metadata.
+"""rerun recordings (.rrd) of stored scans, drawn to be read like the paper's figures: sections
+(r, p_r) with both axes filling the view, one view per panel; 1-D scans as FLI (and MEGNO) against
+the scanned value with the threshold and the transitions; maps with labelled axes and a colour
+bar; Delta J / tau / FLI curves against w; a blueprint and the run's metadata.
+
+rerun's 2-D views draw both axes on one scale and without ticks, so every 2-D plot here is a
+``Transform3D`` scale on the plot's entity (the data keep their own values: hovering a point
+shows r and p_r) and a frame with tick labels logged beside the data (``_log_frame``).
 
 Everything is logged with ``send_columns`` or as static data, so a recording holds no
 wall-clock timeline and the same dataset always gives the same recording (``export_rrd`` of a
@@ -8,16 +14,39 @@ stored MCAP equals what ``scan`` wrote). Timelines: ``grid`` (index along a 1-D 
 """
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
+import os
 import pathlib
+import re
+import shutil
+import signal
+import socket
+import threading
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.parse
 
 import numpy as np
 
+from ..errors import NonschwError
 from ..files import check_output, is_our_recording
+from ..indicators import transitions
 from ..scan.dataset import Dataset, read_dataset
 from .colors import fli_scale
+from .plots import AXIS_LABELS, _panel_titles, _span_label
 
 APP_ID = "nonschw-ti"
+#: One colour per orbit of a panel: matplotlib's default cycle, as in ``plots.sections_plot``.
+PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+           (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+INK, GREY, WHITE = (0, 0, 0), (150, 150, 150), (255, 255, 255)
+REGULAR, CHAOTIC, TRANSITION, MEGNO = (31, 119, 180), (214, 39, 40), (44, 160, 44), (120, 60, 160)
+#: The size of a plot's frame in the view, in scene units (width, height) of 1-D scans.
+SCAN_SIZE = (1000.0, 600.0)
 
 
 def _rr():
@@ -51,27 +80,350 @@ def _label(ds: Dataset, orbit: int, store: dict) -> str:
     return f"panel{int(d['panel'])}/r0_{d['r0']:g}"
 
 
+def _legend_text(ds: Dataset, d: dict) -> str:
+    return f"{d['scheme']}, sigma = {d['step']:g}" if ds.kind == "orbit" else f"r0 = {d['r0']:g}"
+
+
+# ---------------------------------------------------------------------------------------------
+# Plot frames: nice limits and ticks, a frame with tick labels, a legend, the view's bounds.
+
+
+def nice(x: float, *, up: bool = False) -> float:
+    """1, 2 or 5 times a power of ten: the nearest to ``x`` (in log), or the smallest >= x (``up``)."""
+    e = math.floor(math.log10(x))
+    f = x / 10.0 ** e
+    m = next(m for m in (1, 2, 5, 10) if m >= f * (1 - 1e-9)) if up else min((1, 2, 5, 10),
+                                                                             key=lambda m: abs(math.log(m / f)))
+    return m * 10.0 ** e
+
+
+def limits(lo: float, hi: float, n: int = 5) -> tuple[float, float, list[float]]:
+    """Nice limits enclosing [lo, hi] and the ticks between them (about ``n`` steps)."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        lo, hi = 0.0, 1.0
+    if hi <= lo:
+        d = abs(lo) * 0.1 or 1.0
+        lo, hi = lo - d, hi + d
+    step = nice((hi - lo) / n, up=True)
+    k0, k1 = math.floor(lo / step + 1e-9), math.ceil(hi / step - 1e-9)
+    ticks = [float(f"{k * step:.12g}") for k in range(k0, k1 + 1)]
+    return ticks[0], ticks[-1], ticks
+
+
+def fmt(v: float) -> str:
+    """A tick label: 0.0006, 1.2e-5, 200 (no -0, no e-05)."""
+    text = f"{float(f'{v:.6g}'):g}".replace("e-0", "e-").replace("e+0", "e").replace("e+", "e")
+    return "0" if text in ("-0", "0") else text
+
+
+@dataclasses.dataclass(frozen=True)
+class Frame:
+    """A plot's frame in data coordinates, drawn in a 2-D view scaled by (sx, sy) (y upwards)."""
+
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+    sx: float
+    sy: float
+    xticks: tuple
+    yticks: tuple
+
+    @classmethod
+    def around(cls, x, y, size=SCAN_SIZE, *, sx=None, sy=None) -> "Frame":
+        x0, x1, xt = limits(float(np.min(x)), float(np.max(x)))
+        y0, y1, yt = limits(float(np.min(y)), float(np.max(y)))
+        return cls(x0, x1, y0, y1, sx or size[0] / (x1 - x0), sy or size[1] / (y1 - y0), tuple(xt), tuple(yt))
+
+    @property
+    def size(self) -> float:
+        """The frame's larger side in scene units (offsets are fractions of it)."""
+        return max((self.x1 - self.x0) * self.sx, (self.y1 - self.y0) * self.sy)
+
+    def dx(self, f: float) -> float:
+        return f * self.size / self.sx
+
+    def dy(self, f: float) -> float:
+        return f * self.size / self.sy
+
+    def bounds(self, rrb, *, left=0.13, right=0.04, bottom=0.12, top=0.06):
+        """The view's visual bounds (scene coordinates: y is -sy * data y)."""
+        s = self.size
+        return rrb.VisualBounds2D(x_range=[self.x0 * self.sx - left * s, self.x1 * self.sx + right * s],
+                                  y_range=[-self.y1 * self.sy - top * s, -self.y0 * self.sy + bottom * s])
+
+
+def _log_frame(rec, path: str, fr: Frame, xlabel: str, ylabel: str) -> None:
+    """At ``path``: the transform (sx, -sy); ``path/frame``, the box and its tick marks;
+    ``path/labels``, the tick labels and the axis names."""
+    rr, _ = _rr()
+    rec.log(path, rr.Transform3D(scale=[fr.sx, -fr.sy, 1.0]), static=True)
+    box = [[fr.x0, fr.y0], [fr.x1, fr.y0], [fr.x1, fr.y1], [fr.x0, fr.y1], [fr.x0, fr.y0]]
+    marks = ([[[x, fr.y0], [x, fr.y0 + fr.dy(0.015)]] for x in fr.xticks]
+             + [[[fr.x0, y], [fr.x0 + fr.dx(0.015), y]] for y in fr.yticks])
+    rec.log(f"{path}/frame", rr.LineStrips2D([box, *marks], radii=-0.75, colors=[INK]), static=True)
+    pos = ([[x, fr.y0 - fr.dy(0.012)] for x in fr.xticks]
+           + [[fr.x0 - fr.dx(0.055), y + fr.dy(0.018)] for y in fr.yticks]
+           + [[0.5 * (fr.x0 + fr.x1), fr.y0 - fr.dy(0.065)], [fr.x0, fr.y1 + fr.dy(0.05)]])
+    labels = [fmt(x) for x in fr.xticks] + [fmt(y) for y in fr.yticks] + [xlabel, ylabel]
+    rec.log(f"{path}/labels", rr.Points2D(pos, radii=0.0, colors=[INK], labels=labels, show_labels=True),
+            static=True)
+
+
+def _log_legend(rec, path: str, fr: Frame, entries: list[tuple[str, tuple]]) -> None:
+    """``path/legend``: a coloured dot and its label per entry, in a column right of the frame."""
+    rr, _ = _rr()
+    if not entries:
+        return
+    pos = [[fr.x1 + fr.dx(0.1), fr.y1 - fr.dy(0.03 + 0.07 * i)] for i in range(len(entries))]
+    rec.log(f"{path}/legend", rr.Points2D(pos, radii=-4.0, colors=[c for _, c in entries],
+                                          labels=[t for t, _ in entries], show_labels=True), static=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# The four kinds of view.
+
+
+def _every_w(rrb):
+    """The visible time range of sections: from the start to the cursor (points accumulate)."""
+    return rrb.VisibleTimeRange("w", start=rrb.TimeRangeBoundary.infinite(),
+                                end=rrb.TimeRangeBoundary.cursor_relative())
+
+
+def section_scale(ds: Dataset) -> tuple[Frame, float]:
+    """The frame of every section panel of ``ds`` (shared, as in ``plots.sections_plot``) and the
+    scale s of p_r: a 1-2-5 number that makes s times the p_r span about the r span."""
+    pts = [p for p in ds.sections.values() if p["r"].size]
+    r = np.concatenate([p["r"] for p in pts]) if pts else np.array([0.0, 1.0])
+    p_r = np.concatenate([p["p_r"] for p in pts]) if pts else np.array([-1.0, 1.0])
+    fr = Frame.around(r, p_r, sx=1.0, sy=1.0)
+    s = nice((fr.x1 - fr.x0) / (fr.y1 - fr.y0))
+    return dataclasses.replace(fr, sy=s), s
+
+
+def _log_sections(rec, ds: Dataset) -> list:
+    """``sections/panelP/r0_R``: each orbit's points (r, p_r) on ``w``, one colour per orbit; per
+    panel a frame (r, s p_r) with its legend, and one 2-D view."""
+    rr, rrb = _rr()
+    titles = _panel_titles(ds)
+    fr, s = section_scale(ds)
+    by_panel: dict = {}
+    for o, pts in sorted(ds.sections.items()):
+        by_panel.setdefault(int(pts["panel"]), []).append(o)
+    views = []
+    for panel, orbits in sorted(by_panel.items()):
+        base = f"sections/panel{panel}"
+        _log_frame(rec, base, fr, "r [M]", "p_r")
+        entries = []
+        for i, o in enumerate(orbits):
+            pts, colour = ds.sections[o], PALETTE[i % len(PALETTE)]
+            path = f"sections/{_label(ds, o, ds.sections)}"
+            if pts["r"].size:
+                rec.send_columns(path, indexes=[rr.TimeColumn("w", sequence=_sequence(pts["w"]))],
+                                 columns=rr.Points2D.columns(positions=np.stack([pts["r"], pts["p_r"]], axis=-1),
+                                                             radii=np.full(pts["r"].size, -1.5)))
+                rec.log(path, rr.Points2D.from_fields(colors=[colour]), static=True)
+            entries.append((_legend_text(ds, pts) + ("" if pts["r"].size else " (no crossing)"), colour))
+        _log_legend(rec, base, fr, entries)
+        title = titles[panel] if panel < len(titles) else f"panel {panel}"
+        views.append(rrb.Spatial2DView(origin="sections", contents=[f"{base}/**"], background=WHITE,
+                                       name=f"({chr(97 + panel % 26)}) {title}: section (r, {s:g} p_r)",
+                                       visual_bounds=fr.bounds(rrb, right=0.22), time_ranges=[_every_w(rrb)]))
+    return views
+
+
+def _log_points_plot(rec, base: str, x, y, classes, *, xlabel: str, ylabel: str, lines=()) -> Frame:
+    """A scatter plot at ``base``: a grey line through the points in the order of x, the points
+    coloured by class (``classes``: [(entity, legend, mask, colour)]; points without a value sit on
+    the first line), horizontal ``lines`` ([(entity, legend, y, colour)]) and a legend."""
+    rr, _ = _rr()
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    ok = np.isfinite(y)
+    fr = Frame.around(x, np.concatenate([y[ok], [v for *_, v, _ in lines]]) if ok.any() or lines else [0.0, 1.0])
+    _log_frame(rec, base, fr, xlabel, ylabel)
+    order = np.argsort(x, kind="stable")
+    runs = np.split(order, np.flatnonzero(~ok[order]))  # the line breaks where a value is missing
+    strips = [np.stack([x[r[ok[r]]], y[r[ok[r]]]], -1) for r in runs if ok[r].sum() > 1]
+    if strips:
+        rec.log(f"{base}/line", rr.LineStrips2D(strips, radii=-0.6, colors=[GREY]), static=True)
+    placed = np.where(ok, y, lines[0][2] if lines else fr.y0)
+    for key, _, mask, colour in classes:
+        if mask.any():
+            rec.log(f"{base}/{key}", rr.Points2D(np.stack([x[mask], placed[mask]], -1), radii=-3.5, colors=[colour]),
+                    static=True)
+    for key, _, v, colour in lines:
+        rec.log(f"{base}/{key}", rr.LineStrips2D([[[fr.x0, v], [fr.x1, v]]], radii=-0.9, colors=[colour]), static=True)
+    _log_legend(rec, base, fr, [(t, c) for _, t, m, c in classes if m.any()] + [(t, c) for _, t, _, c in lines])
+    return fr
+
+
+def _log_scan(rec, ds: Dataset) -> list:
+    """A 1-D FLI scan: the exact values as scalars on ``grid`` (``scan/fli``, ``scan/threshold``,
+    ``scan/<axis>``) and the plot ``scan/plot`` (FLI against the scanned value, threshold,
+    transitions), with ``scan/megno`` where MEGNO is stored."""
+    rr, rrb = _rr()
+    ax, thr, fli = ds.axes[0], ds.threshold, ds.fli
+    x = np.asarray(ax["values"], dtype=np.float64)
+    idx = np.arange(x.size)
+    for name, values in {"fli": fli, "threshold": np.full(idx.size, thr), ax["name"]: x}.items():
+        rec.send_columns(f"scan/{name}", indexes=[rr.TimeColumn("grid", sequence=idx)],
+                         columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+    rec.log("scan/axis", rr.TextDocument(
+        f"grid index i -> {ax['name']} = values[i], {x[0]:g} .. {x[-1]:g} ({x.size} points); "
+        f"FLI >= {thr:g}: chaotic"), static=True)
+    ok = np.isfinite(fli)
+    xlabel = AXIS_LABELS.get(ax["name"], ax["name"])
+    classes = [("regular", "regular", ok & (fli < thr), REGULAR), ("chaotic", "chaotic", ok & (fli >= thr), CHAOTIC),
+               ("no_fli", "no FLI (not ok)", ~ok, INK)]
+    fr = _log_points_plot(rec, "scan/plot", x, fli, classes, xlabel=xlabel, ylabel=f"FLI at {_span_label(ds)}",
+                          lines=[("threshold", f"threshold {thr:g}", thr, INK)])
+    found = transitions(ax["name"], x, fli, ds.status, thr)
+    if found:
+        mids = [0.5 * (t["between"][0] + t["between"][1]) for t in found]
+        rec.log("scan/plot/transitions", rr.LineStrips2D([[[m, fr.y0], [m, fr.y1]] for m in mids], radii=-0.9,
+                                                        colors=[TRANSITION]), static=True)
+        rec.log("scan/plot/transition_labels", rr.Points2D(
+            [[m, fr.y1 - fr.dy(0.03 + 0.05 * (i % 3))] for i, m in enumerate(mids)], radii=0.0, colors=[INK],
+            labels=[f"{ax['name']} = {m:.4g} -> {t['to']}" for m, t in zip(mids, found)], show_labels=True),
+            static=True)
+    name = f"FLI vs {ax['name']} (threshold {thr:g}, {len(found)} transition{'s' * (len(found) != 1)})"
+    views = [rrb.Spatial2DView(origin="scan", contents=["scan/plot/**"], name=name, background=WHITE,
+                               visual_bounds=fr.bounds(rrb, right=0.2))]
+    megno = ds.megno
+    if np.isfinite(megno).any():
+        fm = _log_points_plot(rec, "scan/megno", x, megno, [("megno", "MEGNO", np.isfinite(megno), MEGNO)],
+                              xlabel=xlabel, ylabel="mean MEGNO", lines=[("two", "2: regular", 2.0, GREY)])
+        views.append(rrb.Spatial2DView(origin="scan", contents=["scan/megno/**"], name=f"MEGNO vs {ax['name']}",
+                                       background=WHITE, visual_bounds=fm.bounds(rrb, right=0.2)))
+    return views
+
+
+def _map_position(values, n: int, v, *, flip: bool = False) -> np.ndarray:
+    """The image coordinate (pixel centres at i + 1/2) of the axis values ``v``."""
+    a, b = float(values[0]), float(values[-1])
+    f = (np.asarray(v, dtype=np.float64) - a) / (b - a) if b != a else np.full(np.shape(v), 0.5)
+    return ((1 - f) if flip else f) * (n - 1) + 0.5
+
+
+def threshold_edges(chaotic: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """The cell edges between a chaotic and a regular cell of an image, (k, 2, 2) in pixel
+    coordinates (x right, y down): the threshold contour of a map, drawn cell by cell."""
+    diff_x = (chaotic[:, 1:] != chaotic[:, :-1]) & known[:, 1:] & known[:, :-1]
+    diff_y = (chaotic[1:, :] != chaotic[:-1, :]) & known[1:, :] & known[:-1, :]
+    iy, ix = np.nonzero(diff_x)  # vertical edge at x = ix + 1 from y = iy to iy + 1
+    vx = np.stack([np.stack([ix + 1, iy], -1), np.stack([ix + 1, iy + 1], -1)], 1)
+    iy, ix = np.nonzero(diff_y)  # horizontal edge at y = iy + 1
+    hy = np.stack([np.stack([ix, iy + 1], -1), np.stack([ix + 1, iy + 1], -1)], 1)
+    return np.concatenate([vx, hy]).astype(np.float64).reshape(-1, 2, 2)
+
+
+def _log_map_frame(rec, ds: Dataset, n0: int, n1: int, sy: float, scale) -> None:
+    """``map/frame`` and ``map/labels``: the image's edges with ticks at axis values, and the colour
+    bar ``map/colorbar`` with its labels (scene coordinates: the image is n0 wide, n1 * sy high)."""
+    rr, _ = _rr()
+    a0, a1 = ds.axes
+    h = n1 * sy
+    fr = Frame(0.0, float(n0), 0.0, h, 1.0, 1.0, (), ())
+    t0, t1 = ([t for t in limits(min(a["values"]), max(a["values"]))[2] if _within(t, a["values"])]
+              for a in (a0, a1))
+    x = _map_position(a0["values"], n0, t0)
+    y = _map_position(a1["values"], n1, t1, flip=True) * sy
+    d = fr.dx(0.015)
+    strips = [[[0, 0], [n0, 0], [n0, h], [0, h], [0, 0]]] + [[[v, h], [v, h + d]] for v in x] \
+        + [[[0, v], [-d, v]] for v in y]
+    rec.log("map/frame", rr.LineStrips2D(strips, radii=-0.75, colors=[INK]), static=True)
+    cb = (n0 * 1.06, n0 * 0.05)  # the colour bar's left edge and width
+    rec.log("map/colorbar", rr.Image(scale.rgb(np.linspace(scale.vmax, scale.vmin, 256))[:, None, :]), static=True)
+    rec.log("map/colorbar", rr.Transform3D(translation=[cb[0], 0.0, 0.0], scale=[cb[1], h / 256, 1.0]), static=True)
+    at = [h * (scale.vmax - v) / (scale.vmax - scale.vmin) for v in (scale.vmax, scale.centre, scale.vmin)]
+    pos = ([[v, h + fr.dx(0.03)] for v in x] + [[-fr.dx(0.07), v - fr.dx(0.012)] for v in y]
+           + [[n0 / 2, h + fr.dx(0.09)], [-fr.dx(0.07), -fr.dx(0.06)]]
+           + [[cb[0] + cb[1] + fr.dx(0.09), v - fr.dx(0.012)] for v in at]
+           + [[cb[0] + cb[1] + fr.dx(0.09), h + fr.dx(0.03)]])
+    labels = ([fmt(v) for v in t0] + [fmt(v) for v in t1]
+              + [AXIS_LABELS.get(a0["name"], a0["name"]), AXIS_LABELS.get(a1["name"], a1["name"])]
+              + [f">= {scale.vmax:g}", f"{scale.centre:g} threshold", f"<= {scale.vmin:g}", "grey: no FLI"])
+    rec.log("map/labels", rr.Points2D(pos, radii=0.0, colors=[INK], labels=labels, show_labels=True), static=True)
+
+
+def _within(t: float, values) -> bool:
+    lo, hi = sorted((float(values[0]), float(values[-1])))
+    return lo - 1e-9 * (hi - lo) <= t <= hi + 1e-9 * (hi - lo)
+
+
 def _log_map(rec, ds: Dataset):
-    """Log a 2-D FLI map (``map/fli``, ``map/image`` on the scale of ``colors.fli_scale``,
-    ``map/classification``, ``map/axes``) and return its view."""
+    """Log a 2-D FLI map (``map/fli``, ``map/image`` on the scale of ``colors.fli_scale`` with a
+    colour bar, labelled edges and the threshold contour ``map/contour``, ``map/classification``,
+    ``map/axes``) and return its view."""
     rr, rrb = _rr()
     thr, (a0, a1) = ds.threshold, ds.axes
     img = ds.grid("fli").T[::-1]  # (n0, n1) -> axis 0 along x, axis 1 along y (upwards)
+    n1, n0 = img.shape
+    sy = n0 / n1  # pixels drawn n0 / n1 times as high as wide: the map is square
     fin = img[np.isfinite(img)]
     scale = fli_scale(thr)  # the same scale as plots.map_plot
     rec.log("map/fli", rr.Tensor(img, dim_names=[f"{a1['name']} (down)", a0["name"]]), static=True)
     rec.log("map/image", rr.Image(scale.rgb(img)), static=True)
+    rec.log("map/image", rr.Transform3D(scale=[1.0, sy, 1.0]), static=True)
     chaotic = np.where(np.isnan(img), 0.5, (img >= thr).astype(np.float64))
     rec.log("map/classification", rr.Image((np.stack([chaotic, 0.2 + 0 * chaotic, 1 - chaotic], -1) * 255)
                                            .round().astype(np.uint8)), static=True)
+    edges = threshold_edges(img >= thr, np.isfinite(img)) * [1.0, sy]
+    if edges.size:
+        rec.log("map/contour", rr.LineStrips2D(edges, radii=-0.9, colors=[INK]), static=True)
+    _log_map_frame(rec, ds, n0, n1, sy, scale)
     values = f"{fin.min():.3g} .. {fin.max():.3g}" if fin.size else "none"
     rec.log("map/axes", rr.TextDocument(
         f"x: {a0['name']} from {a0['values'][0]:g} to {a0['values'][-1]:g} ({len(a0['values'])})\n"
         f"y: {a1['name']} from {a1['values'][0]:g} (bottom) to {a1['values'][-1]:g} (top) ({len(a1['values'])})\n"
         f"FLI colour range {scale.description}; grey: orbit not ok; FLI values {values}\n"
+        f"black line: the threshold {thr:g} between neighbouring cells\n"
         f"classification: red chaotic (FLI >= {thr:g}), blue regular"), static=True)
-    return rrb.Vertical(rrb.Spatial2DView(origin="map", name="FLI map", contents=["map/image"]),
-                        rrb.TextDocumentView(origin="map/axes", name="axes"), row_shares=[4, 1])
+    name = f"FLI map at {_span_label(ds)} ({scale.vmin:g} .. {scale.vmax:g}, white at {thr:g})"
+    contents = ["map/image", "map/contour", "map/frame", "map/labels", "map/colorbar"]
+    view = rrb.Spatial2DView(origin="map", name=name, contents=contents, background=WHITE,
+                             visual_bounds=rrb.VisualBounds2D(x_range=[-0.17 * n0, 1.33 * n0],
+                                                              y_range=[-0.08 * n0, 1.16 * n0]))
+    return rrb.Vertical(view, rrb.TextDocumentView(origin="map/axes", name="axes"), row_shares=[5, 1])
+
+
+def _log_curves(rec, ds: Dataset) -> list:
+    """``curves/dJ|tau|fli/panelP/...``: the samples as scalars on ``w``, named and coloured per
+    orbit; ``curves/log10_dJ/...`` the same Delta J in log10 (the view shows that one: the schemes
+    differ by orders of magnitude). One time-series view each, over the whole run."""
+    rr, rrb = _rr()
+    titles = _panel_titles(ds)
+    shown, w_max = set(), 0
+    for i, (o, smp) in enumerate(sorted(ds.samples.items())):
+        label = _label(ds, o, ds.samples)
+        panel = int(smp["panel"])
+        title = titles[panel] if panel < len(titles) else f"panel {panel}"
+        name = _legend_text(ds, smp) if ds.kind == "orbit" else \
+            title if "r0 =" in title else f"{title}, r0 = {smp['r0']:g}"
+        seq = [rr.TimeColumn("w", sequence=_sequence(smp["w"]))]
+        w_max = max(w_max, int(_sequence(smp["w"]).max(initial=0)))
+        dj = np.asarray(smp["dJ"], dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            columns = {"dJ": dj, "log10_dJ": np.where(dj > 0, np.log10(dj), np.nan), "tau": smp["tau"],
+                       "fli": smp["fli"]}
+        for key, values in columns.items():
+            values = np.asarray(values, dtype=np.float64)
+            if np.isfinite(values).any():
+                rec.send_columns(f"curves/{key}/{label}", indexes=seq, columns=rr.Scalars.columns(scalars=values))
+                rec.log(f"curves/{key}/{label}", rr.SeriesLines(names=name, colors=[PALETTE[i % len(PALETTE)]],
+                                                                 widths=2.0), static=True)
+                shown.add(key)
+    if "fli" in shown:
+        rec.send_columns("curves/fli/threshold", indexes=[rr.TimeColumn("w", sequence=[0, w_max])],
+                         columns=rr.Scalars.columns(scalars=[ds.threshold, ds.threshold]))
+        rec.log("curves/fli/threshold", rr.SeriesLines(names=f"threshold {ds.threshold:g}", colors=[INK]),
+                static=True)
+    whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seq=0),
+                                                  end=rrb.TimeRangeBoundary.absolute(seq=max(w_max, 1))))
+    return [rrb.TimeSeriesView(origin=f"curves/{key}", name=title, axis_x=whole) for key, title in
+            (("log10_dJ", "log10 Delta J = log10 |H + 1/2| vs w"), ("tau", "tau (proper time) vs w"),
+             ("fli", "FLI vs w"))
+            if key in shown]
 
 
 def build_recording(ds: Dataset, path) -> pathlib.Path:
@@ -81,54 +433,29 @@ def build_recording(ds: Dataset, path) -> pathlib.Path:
     rec = rr.RecordingStream(APP_ID, recording_id=f"{ds.name}-{ds.meta['spec_digest'][:16]}",
                              make_default=False, make_thread_default=False)
     rec.save(str(path))
-    views = []
     rec.log("meta", rr.TextDocument(metadata_markdown(ds), media_type=rr.MediaType.MARKDOWN), static=True)
-    axes = ds.axes
-    thr = ds.threshold
-    if ds.kind == "fli" and len(axes) == 1:
-        ax = axes[0]
-        idx = np.arange(len(ax["values"]))
-        cols = {"fli": ds.fli, "threshold": np.full(idx.size, thr), ax["name"]: np.asarray(ax["values"])}
-        for name, values in cols.items():
-            rec.send_columns(f"scan/{name}", indexes=[rr.TimeColumn("grid", sequence=idx)],
-                             columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
-        rec.log("scan/threshold", rr.SeriesLines(colors=[0, 0, 0], names="threshold"), static=True)
-        rec.log("scan/fli", rr.SeriesPoints(colors=[200, 40, 40], names="FLI", marker_sizes=3.0), static=True)
-        rec.log("scan/axis", rr.TextDocument(
-            f"grid index i -> {ax['name']} = values[i], {ax['values'][0]:g} .. {ax['values'][-1]:g} "
-            f"({len(ax['values'])} points); FLI >= {thr:g}: chaotic"), static=True)
-        views.append(rrb.TimeSeriesView(origin="scan", name=f"FLI vs {ax['name']}",
-                                        contents=["scan/fli", "scan/threshold"]))
-    elif ds.kind == "fli" and len(axes) == 2:
+    views = []
+    if ds.kind == "fli" and len(ds.axes) == 1:
+        views.append(_column(rrb, _log_scan(rec, ds)))
+    elif ds.kind == "fli" and len(ds.axes) == 2:
         views.append(_log_map(rec, ds))
     if ds.sections:
-        for o, pts in sorted(ds.sections.items()):
-            if pts["r"].size == 0:
-                continue
-            rec.send_columns(f"sections/{_label(ds, o, ds.sections)}", indexes=[rr.TimeColumn("w", sequence=_sequence(pts["w"]))],
-                             columns=rr.Points2D.columns(positions=np.stack([pts["r"], pts["p_r"]], axis=-1),
-                                                         radii=np.full(pts["r"].size, -1.5)))
-        every = rrb.VisibleTimeRange("w", start=rrb.TimeRangeBoundary.infinite(),
-                                     end=rrb.TimeRangeBoundary.cursor_relative())
-        views.append(rrb.Spatial2DView(origin="sections", name="sections (r, p_r)", time_ranges=[every]))
+        views += _log_sections(rec, ds)
     if ds.samples:
-        for o, smp in sorted(ds.samples.items()):
-            label = _label(ds, o, ds.samples)
-            seq = [rr.TimeColumn("w", sequence=_sequence(smp["w"]))]
-            for name, key in (("dJ", "dJ"), ("tau", "tau"), ("fli", "fli")):
-                values = np.asarray(smp[key], dtype=np.float64)
-                if np.isfinite(values).any():
-                    rec.send_columns(f"curves/{name}/{label}", indexes=seq, columns=rr.Scalars.columns(scalars=values))
-        curve_views = [rrb.TimeSeriesView(origin=f"curves/{name}", name=title) for name, title in
-                       (("dJ", "|H + 1/2| vs w"), ("tau", "tau vs w"), ("fli", "FLI vs w"))
-                       if any(np.isfinite(np.asarray(s[name if name != "dJ" else "dJ"])).any()
-                              for s in ds.samples.values())]
-        views.append(rrb.Vertical(*curve_views))
-    views.append(rrb.TextDocumentView(origin="meta", name="metadata"))
-    rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(*views), collapse_panels=True), make_active=True)
+        views.append(_column(rrb, _log_curves(rec, ds)))
+    views = [v for v in views if v is not None]
+    layout = rrb.Horizontal(*views, rrb.TextDocumentView(origin="meta", name="metadata"),
+                            column_shares=[2.0] * len(views) + [1.0])
+    parts = [layout] if ds.sections or ds.samples or len(ds.axes) == 1 else [layout, rrb.TimePanel(state="hidden")]
+    rec.send_blueprint(rrb.Blueprint(*parts, collapse_panels=True), make_active=True)
     rec.flush()
     rec.disconnect()
     return path
+
+
+def _column(rrb, views: list):
+    """One view, or several stacked; None for none."""
+    return None if not views else views[0] if len(views) == 1 else rrb.Vertical(*views)
 
 
 def export_rrd(mcap_path, rrd_path=None, *, overwrite: bool = False) -> pathlib.Path:
@@ -160,3 +487,113 @@ def read_recording(path) -> dict:
 def recording_fingerprint(path) -> str:
     """A stable JSON dump of ``read_recording`` (to compare two recordings)."""
     return json.dumps(read_recording(path), sort_keys=True, default=str)
+
+
+# ---------------------------------------------------------------------------------------------
+# Serving recordings in rerun's web viewer (``nonschw-ti view --web``, the browser test).
+
+
+def rerun_program() -> str:
+    """The ``rerun`` program: on the PATH, or beside this Python (a virtual environment's bin)."""
+    found = shutil.which("rerun") or shutil.which("rerun", path=str(pathlib.Path(sys.executable).parent))
+    if not found:
+        raise NonschwError("the rerun program (rerun-sdk's command line) is neither on the PATH nor beside "
+                           f"{sys.executable}")
+    return found
+
+
+def _port_free(host: str, port: int) -> bool:
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+class WebViewer:
+    """rerun's web viewer serving recordings, a context manager around
+    ``rerun --serve-web FILE.rrd ... --web-viewer-port PORT --port PORT+1 --bind BIND``: the web
+    page on ``port``, the recordings (rerun's gRPC proxy) on ``port + 1``; no browser is opened.
+    Entering waits until both ports listen; leaving terminates the rerun process."""
+
+    def __init__(self, paths, port: int = 9090, bind: str = "127.0.0.1", *, start_timeout: float = 30.0):
+        if not 1 <= port <= 65534:
+            raise NonschwError(f"--port {port}: choose a port from 1 to 65534 (the recordings use the next one)")
+        self.paths = [pathlib.Path(p) for p in paths]
+        self.port, self.grpc_port, self.bind = port, port + 1, bind
+        self.start_timeout = start_timeout
+        self.proc = None
+
+    @property
+    def command(self) -> list[str]:
+        return [rerun_program(), "--serve-web", *map(str, self.paths), "--web-viewer-port", str(self.port),
+                "--port", str(self.grpc_port), "--bind", self.bind]
+
+    @property
+    def url(self) -> str:
+        """The page to open (on this machine, or wherever both ports are forwarded to)."""
+        proxy = urllib.parse.quote(f"rerun+http://localhost:{self.grpc_port}/proxy", safe="")
+        return f"http://localhost:{self.port}/?url={proxy}"
+
+    def __enter__(self) -> "WebViewer":
+        for port in (self.port, self.grpc_port):
+            if not _port_free(self.bind, port):
+                raise NonschwError(f"port {port} on {self.bind} is in use; choose other ports with --port")
+        self._log = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
+                                     start_new_session=True)  # Ctrl-C reaches us, and we stop rerun
+        deadline = time.monotonic() + self.start_timeout
+        while not (_listening(self.port) and _listening(self.grpc_port)):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                self._log.seek(0)
+                text = re.sub(r"\x1b\[[0-9;]*m", "", self._log.read().decode(errors="replace"))
+                self._log.close()
+                last = [ln.split(": ", 1)[-1] for ln in text.splitlines() if ln.strip()]
+                raise NonschwError(f"rerun's web viewer did not start: {last[-1][-200:] if last else 'no output'}")
+            time.sleep(0.1)
+        return self
+
+    def wait(self) -> int:
+        """Until the rerun process ends; Ctrl-C (and, in the main thread, SIGTERM) raise
+        KeyboardInterrupt, and leaving the context then stops rerun."""
+        if threading.current_thread() is not threading.main_thread():
+            return self.proc.wait()
+        previous = signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            return self.proc.wait()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+
+    def stop(self) -> None:
+        """Terminate rerun: its whole process group (the ``rerun`` of a virtual environment is a
+        Python launcher that starts the real program as its child), then wait for the ports to close."""
+        if self.proc is None or self.proc.poll() is not None and not _listening(self.port):
+            return
+        for sig, patience in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+            deadline = time.monotonic() + patience
+            while time.monotonic() < deadline and (self.proc.poll() is None or _listening(self.port)
+                                                   or _listening(self.grpc_port)):
+                time.sleep(0.1)
+            if self.proc.poll() is not None and not _listening(self.port):
+                break
+        self.proc.wait()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+        self._log.close()

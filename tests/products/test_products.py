@@ -10,21 +10,12 @@ import pytest
 from nonschw_ti.products.recording import export_rrd, read_recording
 from nonschw_ti.scan import parse_spec, read_dataset, run_scan
 
-from conftest import recording_fingerprint
+from conftest import FIG1, params_toml, recording_fingerprint
 
 BASE = """
 name = "{name}"
 description = "test"
-[params]
-E = 0.9965
-L = 4.0
-Q = 6e-4
-k0 = 1e-3
-k1 = 1e-2
-k2 = 0.1
-k3 = 1.0
-r0 = 15.0
-[integrator]
+""" + params_toml(FIG1, r0=15.0) + """[integrator]
 scheme = "S4"
 step = 4.0
 until = {until}
