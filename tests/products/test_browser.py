@@ -2,7 +2,7 @@
 curves) served with rerun's web viewer (``view --web``'s ``WebViewer``), rendered by headless
 Chromium (playwright) and checked on the screenshot's pixels.
 
-Every check polls: the page is screenshot every second or so until the check passes (or 90 s
+Every check polls: the page is screenshot every second or so until the check passes (or 300 s, a hang guard for busy machines
 pass), so a fast machine is not held up. The last screenshot of each recording is kept as an
 artefact in ``$TMPDIR/nonschw-ti-browser/`` (outside the repository). The browser tests are
 skipped, with one reason, where playwright or Chromium (/usr/bin/chromium) is missing (``.ci/run``
@@ -26,6 +26,8 @@ from nonschw_ti.indicators import transitions
 from nonschw_ti.products.recording import PALETTE, WebViewer, build_recording, export_rrd
 from nonschw_ti.scan import find_spec, load_spec, parse_spec, read_dataset, run_scan
 
+from conftest import FIG1, params_toml
+
 CHROMIUM = pathlib.Path(os.environ.get("NONSCHW_CHROMIUM", "/usr/bin/chromium"))
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox", "--headless", "--disable-gpu",
@@ -38,16 +40,7 @@ ARTEFACTS = pathlib.Path(tempfile.gettempdir()) / "nonschw-ti-browser"
 BASE = """
 name = "{name}"
 description = "browser test"
-[params]
-E = 0.9965
-L = 4.0
-Q = 6e-4
-k0 = 1e-3
-k1 = 1e-2
-k2 = 0.1
-k3 = 1.0
-r0 = 15.0
-[integrator]
+""" + params_toml(FIG1, r0=15.0) + """[integrator]
 scheme = "S4"
 step = 4.0
 until = {until}
@@ -220,7 +213,7 @@ def _curves_problem(img, ds) -> str:
 CHECKS = {"sections": _section_problem, "scan1d": _scan_problem, "map": _map_problem, "orbit": _curves_problem}
 
 
-def _show(browser, rrd, check, ds, name, timeout=90.0) -> tuple[float, str]:
+def _show(browser, rrd, check, ds, name, timeout=300.0) -> tuple[float, str]:
     """Serve ``rrd``, load it and poll screenshots until ``check`` passes; (seconds, problem)."""
     ARTEFACTS.mkdir(exist_ok=True)
     with WebViewer([rrd], port=_free_port_pair()) as viewer:

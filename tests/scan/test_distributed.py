@@ -59,7 +59,7 @@ def test_killed_worker_is_retried_and_the_scan_completes_identically(cluster, lo
 
     def killer():
         t0 = time.time()
-        while time.time() - t0 < 120:
+        while time.time() - t0 < 600:  # a hang guard, not a speed limit
             try:
                 n = sum(1 for t, _, _ in storage.read_journal(path).messages if t == "/scan/tile")
             except Exception:
@@ -78,7 +78,7 @@ def test_killed_worker_is_retried_and_the_scan_completes_identically(cluster, lo
     assert out.complete and out.tiles_run == 8
     assert read_dataset(path).digest == local_run.digest
     # the nanny has replaced the killed worker
-    deadline = time.time() + 60
+    deadline = time.time() + 300  # a hang guard, not a speed limit
     while len(_worker_pids(cluster.scheduler_address)) < 2 and time.time() < deadline:
         time.sleep(0.5)
     assert pids[0] not in _worker_pids(cluster.scheduler_address).values()

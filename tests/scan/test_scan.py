@@ -50,7 +50,7 @@ def reference(tmp_path_factory):
     return read_dataset(out.mcap)
 
 
-def _wait_for_tiles(path, n, proc, timeout=120):
+def _wait_for_tiles(path, n, proc, timeout=600):  # a hang guard, not a speed limit
     t0 = time.time()
     while _tiles_in(path) < n:
         assert proc.poll() is None, proc.communicate()
