@@ -19,7 +19,7 @@ import numpy as np
 
 from . import indicators, xarray_io
 from .engine import batch, history, runtime
-from .engine.kernel import KernelConfig, accumulator_layout, orbit_kernel
+from .engine.kernel import KernelConfig, accumulator_layout, accumulator_start, orbit_kernel
 from .errors import NonschwError, did_you_mean
 from .indicators import section as section_event
 from .indicators.reading import FLI_THRESHOLD
@@ -236,7 +236,7 @@ def _check_options(indicator, d0, escape_radius, dj_stride, samples) -> None:
 
 
 def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarray]:
-    """The carrier's companion states (N, 5) and the zeroed accumulators (N, width); orbits whose
+    """The carrier's companion states (N, 5) and the accumulators at their start (N, width); orbits whose
     companion cannot start (a forbidden neighbour) get status FORBIDDEN. Dummies without one."""
     layout, width = accumulator_layout(indicator)
     carrier = layout[0][0]
@@ -251,7 +251,7 @@ def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarra
             vec = np.asarray(aux, dtype=np.float64)[:, :4]
             aux = np.zeros((n, 5))
             aux[:, :4] = vec
-    return np.ascontiguousarray(np.array(aux, dtype=np.float64).reshape(n, 5)), np.zeros((n, width))
+    return np.ascontiguousarray(np.array(aux, dtype=np.float64).reshape(n, 5)), accumulator_start(indicator, n)
 
 
 def _indicator_outputs(indicator, acc, steps, sigma, ok) -> dict:
@@ -338,7 +338,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     kernel = orbit_kernel(KernelConfig(scheme=scheme, fused=bool(fused), indicator=indicator,
                                        section=section is not None, history=samples is not None,
                                        spread=desc["arch"] == "cpu", alpha=alpha, alpha_path=bool(alpha_path),
-                                       lanes=lanes))
+                                       lanes=lanes, stop_at_fli=stop_at_fli is not None))
 
     def launch(n_launch: int, order: np.ndarray) -> None:
         n_blocks = batch.blocks_for(-(-order.size // lanes), desc["threads"])

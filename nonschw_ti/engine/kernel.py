@@ -13,9 +13,10 @@ until its own target step count, proper time or FLI threshold:
     for each step:  code = carrier.advance        (step every lane's orbit and companion; classify)
                     |H + 1/2| every dj_stride steps, at recorded rows and at the launch's end
                     code = carrier.update         (renormalise, accumulate)
-                    observers
+                    per-step observers (if any: they read the carrier's fli)
                     a lane whose step failed, or that is done, keeps its last good state (selects)
                     lane by lane: section event, history row, a stop that ends the orbit
+    at the launch's end: settling observers read the carrier's peak (the sup-FLI)
 
 Kernels only compute and write status codes; ``nonschw_ti.api`` turns codes into results and
 errors. A lane count never changes a result (tests/engine/test_lanes.py).
@@ -67,13 +68,14 @@ class KernelConfig:
     alpha: float = 0.0
     alpha_path: bool = False
     lanes: int = 1
+    stop_at_fli: bool = False
 
     @property
     def key(self) -> tuple:
         observers = tuple(row.name for row in indicators.observers_for(indicators.carrier(self.indicator)))
         return (self.scheme.name, self.scheme.stages, bool(self.fused), self.indicator, observers,
                 bool(self.section), bool(self.history), bool(self.spread), float(self.alpha), self.generic,
-                int(self.lanes))
+                int(self.lanes), bool(self.stop_at_fli))
 
     @property
     def generic(self) -> bool:
@@ -98,6 +100,17 @@ def accumulator_layout(indicator: str | None) -> tuple[list, int]:
         rows.append((row, offset))
         offset += len(row.columns)
     return rows, offset
+
+
+def accumulator_start(indicator: str | None, n: int):
+    """The accumulators of n orbits at the start: (n, width) of every column's initial value."""
+    import numpy as np
+
+    rows, width = accumulator_layout(indicator)
+    start = np.zeros(width)
+    for row, offset in rows:
+        start[offset:offset + len(row.columns)] = row.start_values
+    return np.tile(start, (n, 1))
 
 
 def lane_tools(W: int):
@@ -245,12 +258,26 @@ def make_orbit_runner(config: KernelConfig):
     layout, width = accumulator_layout(config.indicator)
     carrier = layout[0][0]
     hooks = [row.make_hooks(HookContext(step, step_tangent, offset)) for row, offset in layout]
-    ch, observers = hooks[0], tuple(hooks[1:])
+    ch = hooks[0]
+    per_step = tuple(h for h in hooks[1:] if h.observe is not None)  # these read fli(acc) every step
+    settling = tuple(h for h in hooks[1:] if h.settle is not None)  # these read peak(acc) per launch
+    with_stop = bool(config.stop_at_fli) and carrier.has_fli
     has_aux, n_acc = carrier.start is not None, max(1, width)
     due, write_row = history.make_hooks(ch, carrier.has_fli, carrier.has_megno)
     events = make_events(L, W, n_acc, section_event.make_hooks(step), write_row, config.section, config.history)
     rows_due, store = make_due(L, W, due), make_store(L, W, has_aux, width)
-    with_events, with_history, has_fli = config.section or config.history, config.history, carrier.has_fli
+    with_events, with_history = config.section or config.history, config.history
+
+    @ti.func
+    def restore(keep, y: ti.template(), ya: ti.template(), a: ti.template(), prev: ti.template(),
+                prev_aux: ti.template(), prev_acc: ti.template()):
+        """The lanes that did not keep this step go back to their last good state."""
+        for c in ti.static(range(5)):
+            y[c] = ti.select(keep != 0, y[c], prev[c])
+        for c in ti.static(range(AUX_WIDTH)):
+            ya[c] = ti.select(keep != 0, ya[c], prev_aux[c])
+        for c in ti.static(range(n_acc)):
+            a[c] = ti.select(keep != 0, a[c], prev_acc[c])
 
     @ti.func
     def run(g: ti.i32, order: ti.template(), n_active: ti.i32, state: ti.template(), params: ti.template(),
@@ -296,15 +323,16 @@ def make_orbit_runner(config: KernelConfig):
                 dj = ti.select(need != 0, h, dj)
                 code_s = ti.select((need != 0) & ~(h < ti.math.inf), 5, code_s)
             code_s = ti.select(code_s == 0, ch.update(y, ya, a, k_new, d0), code_s)
-            for j in ti.static(range(len(observers))):
-                observers[j].observe(a, ch.fli(a), k_new)
+            if ti.static(len(per_step) > 0):
+                now = ch.fli(a)
+                for j in ti.static(range(len(per_step))):
+                    per_step[j].observe(a, now, k_new)
             keep = act & ti.select(code_s == 0, 1, 0)
-            for c in ti.static(range(5)):
-                y[c] = ti.select(keep != 0, y[c], prev[c])
-            for c in ti.static(range(AUX_WIDTH)):
-                ya[c] = ti.select(keep != 0, ya[c], prev_aux[c])
-            for c in ti.static(range(n_acc)):
-                a[c] = ti.select(keep != 0, a[c], prev_acc[c])
+            if ti.static(has_aux):
+                if L.anyof(1 - keep):  # rare; measured: +4-7 % with a companion, -9 % without (plain)
+                    restore(keep, y, ya, a, prev, prev_aux, prev_acc)
+            else:
+                restore(keep, y, ya, a, prev, prev_aux, prev_acc)
             code = ti.select((act != 0) & (code_s != 0), code_s, code)
             mx = ti.select((keep != 0) & (dj >= 0.0), ti.max(mx, dj), mx)
             if ti.static(with_events):
@@ -312,13 +340,17 @@ def make_orbit_runner(config: KernelConfig):
                        sec_iter, hist, hist_count)
             k = ti.select(keep != 0, k_new, k)
             stop = reached
-            if ti.static(has_fli):
+            if ti.static(with_stop):
                 stop = stop | ti.select(ch.fli(a) >= stop_fli, 1, 0)
             stop = keep & stop
             for l in ti.static(range(W)):
                 if L.lane(stop, l) != 0:
                     target[idx[l]] = L.lane(k, l)  # (a padding lane never keeps a step: stop is 0 there)
             live = live & (1 - (act & ti.select(code_s != 0, 1, 0))) & (1 - stop)
+        if ti.static(len(settling) > 0):
+            top = ch.peak(a)
+            for j in ti.static(range(len(settling))):
+                settling[j].settle(a, top)
         store(idx, valid, y, ya, a, k, code, mx, p, state, aux, acc, steps, status, max_dj, final_dj)
     return run
 

@@ -5,19 +5,31 @@ It is either
 
 - a **carrier**, which decides how an orbit is stepped and what rides along with it (nothing,
   a neighbour orbit, a deviation vector): at most one per run, chosen by ``indicator=``; or
-- an **observer**, which reads the carrier's current FLI after every accepted step (e.g. the
-  sup-FLI); every registered observer whose ``requires`` the carrier provides runs with it.
+- an **observer**, which reads the carrier's FLI (e.g. the sup-FLI); every registered
+  observer whose ``requires`` the carrier provides runs with it.
 
 Per orbit, the kernel keeps an ``aux`` state of 5 floats (the carrier's companion) and an
-accumulator vector; each indicator owns the ``columns`` of it that start at its ``offset``.
-The hooks are ``ti.func``s built by ``make_hooks(ctx)`` for a ``HookContext``:
+accumulator vector; each indicator owns the ``columns`` of it that start at its ``offset``
+(starting at ``initial``, default 0). The hooks are ``ti.func``s built by ``make_hooks(ctx)``
+for a ``HookContext``:
 
 carrier   advance(y, aux, p, s, escape_radius) -> status code   step the orbit (and companion)
           update(y, aux, acc, k, d0) -> status code            after a step that passed the
                                                                checks; may only fail (non-finite)
                                                                before it changes anything
-          fli(acc) -> f64, megno(acc, k) -> f64                 the current readings (history)
-observer  observe(acc, fli, k)                                  after every accepted step
+          fli(acc) -> f64, megno(acc, k) -> f64                 the current readings (history,
+                                                               stop_at_fli, per-step observers)
+          peak(acc) -> f64                                     the largest FLI so far (FLI(0) = 0
+                                                               included)
+observer  settle(acc, peak)                                     at the end of every launch, with
+                                                               the carrier's peak(acc)
+          observe(acc, fli, k)                                  after every accepted step, with
+                                                               the carrier's fli(acc)
+
+The readings are taken only where they are used: a carrier may keep cheap per-step quantities
+(the two-particle distance ratio) and take the logarithm in ``fli``/``peak``. A per-step
+``observe`` makes the kernel read ``fli`` after every step (a logarithm per step for the
+two-particle FLI); an observer that only needs the running maximum uses ``settle``.
 
 Hooks are written without branches on values (``ti.select``, ``lanemath``'s functions instead of
 libm calls): the kernel calls them with every value either an f64 or a ti.Vector of W orbits
@@ -58,8 +70,10 @@ class Hooks:
     advance: Callable | None = None
     update: Callable | None = None
     fli: Callable | None = None
+    peak: Callable | None = None
     megno: Callable | None = None
     observe: Callable | None = None
+    settle: Callable | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,6 +84,7 @@ class Indicator:
         name: the registry name ("two-particle", "tangent", "sup-fli", ...).
         role: "carrier" or "observer".
         columns: its accumulator columns, in order.
+        initial: the columns' values at the start (default: all 0).
         outputs: the per-orbit results it produces (``OrbitResult`` fields: fli, lyapunov, megno, sup_fli).
         make_hooks: ``make_hooks(ctx: HookContext) -> Hooks``.
         finish: ``finish(acc: dict[column, (N,)], steps (N,), sigma (N,), ok (N,)) -> {output: (N,)}``.
@@ -86,12 +101,21 @@ class Indicator:
     finish: Callable
     start: Callable | None = None
     requires: tuple[str, ...] = ()
+    initial: tuple[float, ...] = ()
     summary: str = ""
     citation: str = ""
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
             raise ValueError(f"indicator {self.name}: role {self.role!r} not in {ROLES}")
+        if self.initial and len(self.initial) != len(self.columns):
+            raise ValueError(f"indicator {self.name}: {len(self.initial)} initial values for "
+                             f"{len(self.columns)} columns")
+
+    @property
+    def start_values(self) -> tuple[float, ...]:
+        """The columns' values at the start."""
+        return tuple(self.initial) if self.initial else (0.0,) * len(self.columns)
 
     @property
     def has_fli(self) -> bool:

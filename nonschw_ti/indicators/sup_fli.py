@@ -5,7 +5,9 @@
 
 The paper's reading is the FLI at one instant, and for a regular orbit that value swings with
 the orbit's phase (Fig. 1's regular orbit reads 2.6 at w = 2e6 but -0.04 at 1e6); the supremum
-does not. An observer: it runs with either FLI method and reads its FLI after every step.
+does not. An observer: it runs with either FLI method and settles, at the end of every launch,
+on the carrier's ``peak`` (the largest FLI so far, which each carrier keeps without a logarithm
+per step).
 """
 
 import numpy as np
@@ -18,10 +20,10 @@ def make_hooks(ctx: HookContext) -> Hooks:
     col = ctx.offset
 
     @ti.func
-    def observe(acc: ti.template(), fli, k):
-        acc[col] = ti.max(acc[col], fli)
+    def settle(acc: ti.template(), peak):
+        acc[col] = ti.max(acc[col], peak)
 
-    return Hooks(observe=observe)
+    return Hooks(settle=settle)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:

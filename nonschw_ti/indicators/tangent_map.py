@@ -51,7 +51,7 @@ def start(state, params, d0):
 
 
 def make_hooks(ctx: HookContext) -> Hooks:
-    lg, s1, sy, fl = (ctx.offset + j for j in range(4))  # log_growth, megno_s1, megno_sum_y, fli
+    lg, s1, sy, fl, pk = (ctx.offset + j for j in range(5))  # log_growth, megno_s1, megno_sum_y, fli, fli_peak
 
     @ti.func
     def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
@@ -74,6 +74,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
         acc[s1] = ti.select(bad, acc[s1], acc[s1] + kf * dl)
         acc[sy] = ti.select(bad, acc[sy], acc[sy] + 2.0 * acc[s1] / kf)
         acc[fl] = ti.select(bad, acc[fl], acc[lg] / LN10)
+        acc[pk] = ti.max(acc[pk], acc[fl])  # (unchanged where bad: the largest FLI so far)
         return ti.select(bad, 5, 0)
 
     @ti.func
@@ -81,10 +82,14 @@ def make_hooks(ctx: HookContext) -> Hooks:
         return acc[fl]
 
     @ti.func
+    def peak(acc: ti.template()):
+        return acc[pk]
+
+    @ti.func
     def megno(acc: ti.template(), k):
         return acc[sy] / ti.cast(k, ti.f64)
 
-    return Hooks(advance=advance, update=update, fli=fli, megno=megno)
+    return Hooks(advance=advance, update=update, fli=fli, peak=peak, megno=megno)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:
@@ -95,7 +100,7 @@ def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> d
 
 
 INDICATOR = Indicator(
-    name="tangent", role="carrier", columns=("log_growth", "megno_s1", "megno_sum_y", "fli"),
+    name="tangent", role="carrier", columns=("log_growth", "megno_s1", "megno_sum_y", "fli", "fli_peak"),
     outputs=("fli", "lyapunov", "megno"), make_hooks=make_hooks, finish=finish, start=start,
     summary="FLI, lambda and MEGNO from the exact tangent map of the scheme (no d0)",
     citation="Froeschle, Lega & Gonczi, Celest. Mech. 67 (1997) 41; Cincotta, Giordano & Simo, Physica D 182 (2003) 151")

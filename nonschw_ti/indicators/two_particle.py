@@ -15,7 +15,7 @@ import numpy as np
 
 from .._taichi import ti
 from ..integrators.flows import classify_step
-from ..integrators.lanemath import full_like, log_pos
+from ..integrators.lanemath import full_like, log_pos, log_pos_np
 from ..system import p_theta_squared
 from .contract import HookContext, Hooks, Indicator, masked
 
@@ -49,8 +49,18 @@ def distance4(a: ti.template(), b: ti.template()):
 
 def make_hooks(ctx: HookContext) -> Hooks:
     """Branch-free hooks (every value may be W lanes): the pull-back is a select, the logarithm
-    ``lanemath.log_pos`` (no libm call)."""
-    lg, fl = ctx.offset, ctx.offset + 1  # columns: log_growth, fli
+    ``lanemath.log_pos`` (no libm call). Per step the carrier keeps the distance ratio d/d0 and
+    its largest value since the last pull-back, and the FLI is read only where it is used (the
+    history, ``stop_at_fli``, the end of the run; the sup-FLI once per launch):
+
+        FLI(w)    = log_growth + log10(ratio)
+        supFLI(w) = log_growth + log10(ratio_peak)
+
+    The second is the largest FLI of the run exactly: log10 is monotone (checked for log_pos,
+    tests/indicators/test_contract.py), every pull-back adds log10(d/d0) >= log10(0.1/d0) > 0 to
+    log_growth, and within a stretch between pull-backs the ratio is below 0.1/d0 until the
+    pull-back's own step, so no earlier stretch reaches the current log_growth."""
+    lg, rt, pk = ctx.offset, ctx.offset + 1, ctx.offset + 2  # columns: log_growth, ratio, ratio_peak
 
     @ti.func
     def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
@@ -64,31 +74,37 @@ def make_hooks(ctx: HookContext) -> Hooks:
         d = distance4(y, aux)
         bad = ~(d < ti.math.inf) | (d == 0.0)
         pulled = (d >= PULL_BACK) & ~bad
-        growth = log_pos(d / d0) / LN10
-        acc[lg] = ti.select(pulled, acc[lg] + growth, acc[lg])
+        ratio = d / d0
+        acc[lg] = ti.select(pulled, acc[lg] + log_pos(ratio) / LN10, acc[lg])
         for c in ti.static(range(4)):
             aux[c] = ti.select(pulled, y[c] + (aux[c] - y[c]) * (d0 / d), aux[c])
-        # after a pull-back d = d0 and log10(d/d0) = 0 exactly: the FLI is the accumulated sum
-        acc[fl] = ti.select(bad, acc[fl], ti.select(pulled, acc[lg], acc[lg] + growth))
+        # after a pull-back d = d0: ratio 1, log10(1) = 0 exactly, and the FLI is log_growth
+        acc[rt] = ti.select(bad, acc[rt], ti.select(pulled, 1.0, ratio))
+        acc[pk] = ti.select(bad, acc[pk], ti.select(pulled, 1.0, ti.max(acc[pk], ratio)))
         return ti.select(bad, 5, 0)
 
     @ti.func
     def fli(acc: ti.template()):
-        return acc[fl]
+        return acc[lg] + log_pos(acc[rt]) / LN10
 
-    return Hooks(advance=advance, update=update, fli=fli)
+    @ti.func
+    def peak(acc: ti.template()):
+        return acc[lg] + log_pos(acc[pk]) / LN10
+
+    return Hooks(advance=advance, update=update, fli=fli, peak=peak)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:
     w = steps * sigma
     with np.errstate(all="ignore"):
-        fli = masked(acc["fli"], ok)
-        lyapunov = masked(acc["fli"] * math.log(10.0) / np.abs(w), ok & (w != 0))
+        value = acc["log_growth"] + log_pos_np(acc["ratio"]) / LN10  # = the kernel's fli(acc), bit for bit
+        fli = masked(value, ok)
+        lyapunov = masked(value * LN10 / np.abs(w), ok & (w != 0))
     return {"fli": fli, "lyapunov": lyapunov}
 
 
 INDICATOR = Indicator(
-    name="two-particle", role="carrier", columns=("log_growth", "fli"), outputs=("fli", "lyapunov"),
+    name="two-particle", role="carrier", columns=("log_growth", "ratio", "ratio_peak"), initial=(0.0, 1.0, 1.0), outputs=("fli", "lyapunov"),
     make_hooks=make_hooks, finish=finish, start=neighbour_states,
     summary="FLI from a neighbour orbit at distance d0, pulled back at d >= 0.1 (the paper's method)",
     citation="Zhang, Zhou, Liu & Wu, Universe 8 (2022)")

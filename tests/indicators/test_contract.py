@@ -36,6 +36,24 @@ def test_sup_fli_is_the_largest_fli_of_the_run(method):
     assert np.all(res.sup_fli >= res.fli)
 
 
+def test_log_pos_is_monotone_over_the_two_particle_ratios():
+    # the two-particle carrier's sup-FLI is log_growth + log10(largest ratio since the last
+    # pull-back), which equals the maximum of the per-step FLIs only if x -> log_pos(x) / ln 10 never
+    # decreases: checked on sorted random ratios over [1, 10^7.5] (d0 = 1e-8 pulls back at 10^7) and
+    # on runs of consecutive floats where the reduction changes branch (powers of 2 and sqrt(2) 2^e)
+    from nonschw_ti.integrators.lanemath import log_pos_np
+    from nonschw_ti.indicators.two_particle import LN10
+
+    rng = np.random.default_rng(20221)
+    x = np.sort(10.0 ** rng.uniform(0.0, 7.5, 2_000_000))
+    assert np.all(np.diff(log_pos_np(x) / LN10) >= 0.0)
+    for e in range(0, 26):
+        for c in (2.0 ** e, np.sqrt(2.0) * 2.0 ** e):
+            run = c + np.arange(-20_000, 20_000) * np.spacing(c)
+            assert np.all(np.diff(log_pos_np(run) / LN10) >= 0.0), c
+    assert log_pos_np(1.0) == 0.0  # after a pull-back the FLI is exactly the accumulated growth
+
+
 def test_sup_fli_reads_a_regular_orbit_steadily():
     # Fig. 1's regular orbit: the instantaneous FLI swings with the phase (-0.08 at w = 1e6,
     # 2.58 at 2e6 in REFERENCE_VALUES, an independent C implementation); the sup does not fall
