@@ -30,6 +30,10 @@ from .scan import find_spec, load_spec, run_scan
 from .scan.journal import read_journal
 from .system import PARAM_NAMES, Params, Status, require_allowed
 
+#: --lanes help: the default comes from the runtime (halved for batches with fewer orbits per thread).
+LANES_HELP = (f"orbits per CPU thread, carried as SIMD lanes (default {runtime.DEFAULT_LANES}, fewer when a thread "
+              "has fewer orbits; results do not depend on it)")
+
 
 def _finite(text: str) -> float:
     """A finite number (nan and inf are refused where any number is read)."""
@@ -88,7 +92,7 @@ def _add_integrator(p: argparse.ArgumentParser, *, step: float, until: float) ->
     g.add_argument("--arch", default="cpu", help="Taichi backend: cpu (default) or cuda")
     g.add_argument("--threads", type=_count, default=None, help="CPU threads (default: all cores)")
     g.add_argument("--lanes", type=int, default=None, choices=(1, 2, 4, 8),
-                   help="orbits per CPU thread, carried as SIMD lanes (default 4; results do not depend on it)")
+                   help=LANES_HELP)
 
 
 def _params_from(args) -> Params:
@@ -467,7 +471,7 @@ def _scan_parser(sub) -> None:
     p.add_argument("--threads", type=_count, default=None,
                    help="CPU threads (default: all cores; with Dask: Taichi threads per worker, default 1)")
     p.add_argument("--lanes", type=int, default=None, choices=(1, 2, 4, 8),
-                   help="orbits per CPU thread, carried as SIMD lanes (default 4; results do not depend on it)")
+                   help=LANES_HELP)
     p.add_argument("--tile-size", type=_count, default=None, help="orbits per tile (default: about 2e7 orbit-steps)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run the tiles on this Dask cluster (workers with one thread each)")

@@ -39,3 +39,28 @@ def test_cuda_kernel_agrees_with_the_cpu(indicator):
     assert np.max(np.abs(gpu.state - cpu.state) / np.maximum(np.abs(cpu.state), 1e-300)) <= 1e-10
     if indicator:
         assert np.max(np.abs(gpu.fli - cpu.fli)) <= 1e-6
+
+
+@pytest.mark.parametrize("indicator", [None, "two-particle", "tangent"])
+def test_the_cuda_layout_runs_on_the_cpu_bit_for_bit(monkeypatch, indicator):
+    # what --arch cuda compiles (one orbit per thread, lanes = 1, range(n) without the CPU's block
+    # spreading), built and run on the CPU here, where no GPU is lent: the same bits as the CPU
+    # layout at 8 lanes. It checks the kernel logic of the CUDA path, not the CUDA backend itself.
+    from nonschw_ti import api
+
+    y, p, st = fig6a_batch(20)
+    cpu = propagate(y, p, SIGMA, 300, status=st, indicator=indicator, lanes=8)
+    built = []
+    real = api.KernelConfig
+
+    def cuda_layout(**kw):
+        built.append(kw)
+        return real(**{**kw, "spread": False})
+
+    monkeypatch.setattr(api, "KernelConfig", cuda_layout)
+    flat = propagate(y, p, SIGMA, 300, status=st, indicator=indicator, lanes=1)
+    assert built and built[-1]["lanes"] == 1
+    np.testing.assert_array_equal(flat.status, cpu.status)
+    np.testing.assert_array_equal(flat.state, cpu.state)
+    for name, value in cpu.outputs.items():
+        np.testing.assert_array_equal(flat.outputs[name], value, err_msg=name)
