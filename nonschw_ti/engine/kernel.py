@@ -248,6 +248,21 @@ def make_store(L, W: int, has_aux: bool, width: int):
     return store
 
 
+def make_restore(n_acc: int):
+    """``restore(...)``: the lanes that did not keep this step go back to their last good state."""
+
+    @ti.func
+    def restore(keep, y: ti.template(), ya: ti.template(), a: ti.template(), prev: ti.template(),
+                prev_aux: ti.template(), prev_acc: ti.template()):
+        for c in ti.static(range(5)):
+            y[c] = ti.select(keep != 0, y[c], prev[c])
+        for c in ti.static(range(AUX_WIDTH)):
+            ya[c] = ti.select(keep != 0, ya[c], prev_aux[c])
+        for c in ti.static(range(n_acc)):
+            a[c] = ti.select(keep != 0, a[c], prev_acc[c])
+    return restore
+
+
 def make_orbit_runner(config: KernelConfig):
     """A ti.func advancing group g of W = config.lanes orbits through one launch (the loop of the
     module doc, with every orbit a lane: a lane that fails, finishes or reaches its target keeps
@@ -265,19 +280,8 @@ def make_orbit_runner(config: KernelConfig):
     has_aux, n_acc = carrier.start is not None, max(1, width)
     due, write_row = history.make_hooks(ch, carrier.has_fli, carrier.has_megno)
     events = make_events(L, W, n_acc, section_event.make_hooks(step), write_row, config.section, config.history)
-    rows_due, store = make_due(L, W, due), make_store(L, W, has_aux, width)
+    rows_due, store, restore = make_due(L, W, due), make_store(L, W, has_aux, width), make_restore(n_acc)
     with_events, with_history = config.section or config.history, config.history
-
-    @ti.func
-    def restore(keep, y: ti.template(), ya: ti.template(), a: ti.template(), prev: ti.template(),
-                prev_aux: ti.template(), prev_acc: ti.template()):
-        """The lanes that did not keep this step go back to their last good state."""
-        for c in ti.static(range(5)):
-            y[c] = ti.select(keep != 0, y[c], prev[c])
-        for c in ti.static(range(AUX_WIDTH)):
-            ya[c] = ti.select(keep != 0, ya[c], prev_aux[c])
-        for c in ti.static(range(n_acc)):
-            a[c] = ti.select(keep != 0, a[c], prev_acc[c])
 
     @ti.func
     def run(g: ti.i32, order: ti.template(), n_active: ti.i32, state: ti.template(), params: ti.template(),
