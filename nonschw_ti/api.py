@@ -452,8 +452,7 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
     return propagate(state, p, step, n_steps, scheme=scheme, fused=fused, indicator=indicator, d0=d0,
                      section=section, samples=samples, escape_radius=escape_radius, dj_stride=dj_stride,
                      status=status, arch=arch, threads=threads, progress=progress, alpha=alpha,
-                     until_tau=until_tau,
-                     lanes=lanes, stop_at_fli=stop_at_fli)
+                     until_tau=until_tau, lanes=lanes, stop_at_fli=stop_at_fli)
 
 
 def fast_lyapunov_indicator(params: Params, r0, *, method: str = "two-particle", d0: float = 1e-8,

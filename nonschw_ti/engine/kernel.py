@@ -30,6 +30,8 @@ among the threads.
 
 import dataclasses
 
+import numpy as np
+
 from .. import indicators
 from .._taichi import ti
 from ..indicators import section as section_event
@@ -104,8 +106,6 @@ def accumulator_layout(indicator: str | None) -> tuple[list, int]:
 
 def accumulator_start(indicator: str | None, n: int):
     """The accumulators of n orbits at the start: (n, width) of every column's initial value."""
-    import numpy as np
-
     rows, width = accumulator_layout(indicator)
     start = np.zeros(width)
     for row, offset in rows:

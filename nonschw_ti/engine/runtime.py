@@ -28,7 +28,7 @@ def default_threads() -> int:
 #: The lane counts a CPU kernel may be compiled for (orbits per thread, as ti.Vector lanes).
 LANES = (1, 2, 4, 8)
 #: The default on the CPU, from ``nonschw-ti bench``'s lane sweep on a 2-core AMD EPYC (AVX2):
-#: one thread, 64 orbits, S4 two-particle FLI 0.87e6 / 2.3e6 / 3.0e6 / 3.7e6 orbit-steps/s at
+#: one thread, 64 orbits, S4 two-particle FLI 0.88e6 / 2.1e6 / 3.4e6 / 4.3e6 orbit-steps/s at
 #: W = 1 / 2 / 4 / 8 (8 lanes are two AVX2 registers per value, which hides latency).
 DEFAULT_LANES = 8
 

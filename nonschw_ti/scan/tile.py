@@ -14,7 +14,7 @@ from ..api import MAX_STEPS, check_buffers, propagate
 from ..errors import NonschwError
 from ..indicators import REGISTRY, Section
 from ..indicators.section import POINT_COLS
-from ..system import initial_states, min_time_factor
+from ..system import h, initial_states, min_time_factor
 from . import journal
 from .spec import ScanSpec
 
@@ -62,8 +62,7 @@ def typical_steps(spec: ScanSpec, step: float) -> int:
     if spec.until is not None:
         return steps_for(spec, step)
     r0 = spec.params["r0"] if np.isfinite(spec.params["r0"]) else 10.0
-    k0, k1, k2, k3 = (spec.params[k] for k in ("k0", "k1", "k2", "k3"))
-    g0 = (1.0 + k0 + k1 / r0 + k2 / r0**2 + k3 / r0**3) * r0**spec.alpha
+    g0 = (1.0 + h(r0, *(spec.params[k] for k in ("k0", "k1", "k2", "k3")))) * r0**spec.alpha
     return math.ceil(spec.until_tau / (abs(step) * max(g0, 1e-300)))
 
 
