@@ -21,6 +21,38 @@ def quiet_stdout():
 with quiet_stdout():
     import taichi as ti  # noqa: E402
 
+
+def _brief_source_positions() -> bool:
+    """Make Taichi's front end note a node's position as one short line.
+
+    Before it builds each AST node of a kernel, Taichi 1.7 formats the node's source position as
+    a message with the source lines and a caret line wrapped by ``textwrap`` (only ever shown if
+    compiling that node fails): measured, half of the front end's time (2.2 of 4.4 s for the
+    fig06a kernel). The brief form keeps the file, line and function; inside an exception
+    handler (Taichi's error path) the full message is formatted as before. Returns whether the
+    patch applied (Taichi's internals as of 1.7; another layout is left alone)."""
+    import sys
+
+    try:
+        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    except ImportError:  # pragma: no cover - another Taichi layout
+        return False
+    full = getattr(ASTTransformerContext, "get_pos_info", None)
+    if full is None or getattr(full, "_nonschw_brief", False):
+        return full is not None
+
+    def get_pos_info(self, node):
+        if sys.exc_info()[0] is not None:
+            return full(self, node)
+        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}:\n'
+
+    get_pos_info._nonschw_brief = True
+    ASTTransformerContext.get_pos_info = get_pos_info
+    return True
+
+
+BRIEF_POSITIONS = _brief_source_positions()
+
 #: Taichi's version as "major.minor.patch".
 TAICHI_VERSION = ".".join(map(str, ti.__version__))
 

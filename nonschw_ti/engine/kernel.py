@@ -90,8 +90,9 @@ def composed_steps(config: KernelConfig):
         plain, tangent = alpha_flows(float(config.alpha), False), alpha_flows(float(config.alpha), True)
     else:
         plain, tangent = PAPER, PAPER_TANGENT
-    return (make_step(plain, config.scheme.stages, config.fused),
-            make_step(tangent, config.scheme.stages, config.fused))
+    unroll = indicators.carrier(config.indicator).steps_per_step == 1
+    return (make_step(plain, config.scheme.stages, config.fused, unroll),
+            make_step(tangent, config.scheme.stages, config.fused, unroll))
 
 
 def accumulator_layout(indicator: str | None) -> tuple[list, int]:
@@ -141,6 +142,22 @@ def lane_tools(W: int):
             return x[l]
 
     @ti.func
+    def pick(x, l):
+        """Lane l of a lane value, l known at run time only."""
+        out = lane(x, 0)
+        for j in ti.static(range(1, W)):
+            out = ti.select(l == j, x[j], out)
+        return out
+
+    @ti.func
+    def pick_list(xs: ti.template(), l):
+        """Item l of a list of W values, l known at run time only."""
+        out = xs[0]
+        for j in ti.static(range(1, W)):
+            out = ti.select(l == j, xs[j], out)
+        return out
+
+    @ti.func
     def anyof(m):
         """Whether any lane of the 0/1 mask m is set."""
         out = 0
@@ -178,30 +195,27 @@ def lane_tools(W: int):
         else:
             return ti.Vector([ti.cast(v, ti.i32) for _ in ti.static(range(W))])
 
-    return dataclasses.make_dataclass("LaneTools", ["gather", "gather1", "lane", "anyof", "maxof", "ints", "firsts"])(
-        gather, gather1, lane, anyof, maxof, ints, firsts)
+    return dataclasses.make_dataclass(
+        "LaneTools", ["gather", "gather1", "lane", "pick", "pick_list", "anyof", "maxof", "ints", "firsts"])(
+        gather, gather1, lane, pick, pick_list, anyof, maxof, ints, firsts)
 
 
 def make_events(L, W: int, n_acc: int, record_section, write_row, with_section: bool, with_history: bool):
-    """``events(...)``: the rare per-orbit work after an accepted step, lane by lane: the
-    section crossing (refined on the lane's own scalar state) and the history row."""
+    """``events(...)``: the rare per-orbit work after an accepted step: the section crossings (all
+    lanes refined together, ``section.make_hooks``) and the history rows (lane by lane)."""
 
     @ti.func
     def events(idx: ti.template(), keep, record, prev: ti.template(), y: ti.template(), p: ti.template(), s, k,
                k_new, dj, a: ti.template(), sec: ti.template(), sec_count: ti.template(), theta_s: ti.f64,
                direction: ti.f64, sec_tol: ti.f64, sec_iter: ti.i32, hist: ti.template(), hist_count: ti.template()):
-        for l in ti.static(range(W)):
-            if L.lane(keep, l) != 0:
-                pl = [L.lane(p[c], l) for c in ti.static(range(7))]
-                yl = [L.lane(y[c], l) for c in ti.static(range(5))]
-                if ti.static(with_section):
-                    prl = [L.lane(prev[c], l) for c in ti.static(range(5))]
-                    record_section(idx[l], prl, yl, pl, L.lane(s, l), L.lane(k, l), sec, sec_count, theta_s,
-                                   direction, sec_tol, sec_iter)
-                if ti.static(with_history):
-                    if L.lane(record, l) != 0:
-                        al = [L.lane(a[c], l) for c in ti.static(range(n_acc))]
-                        write_row(idx[l], hist, hist_count, L.lane(k_new, l), L.lane(s, l), yl, L.lane(dj, l), al)
+        if ti.static(with_section):
+            record_section(idx, keep, prev, y, p, s, k, sec, sec_count, theta_s, direction, sec_tol, sec_iter)
+        if ti.static(with_history):
+            for l in ti.static(range(W)):
+                if L.lane(keep & record, l) != 0:
+                    yl = [L.lane(y[c], l) for c in ti.static(range(5))]
+                    al = [L.lane(a[c], l) for c in ti.static(range(n_acc))]
+                    write_row(idx[l], hist, hist_count, L.lane(k_new, l), L.lane(s, l), yl, L.lane(dj, l), al)
     return events
 
 
@@ -279,7 +293,7 @@ def make_orbit_runner(config: KernelConfig):
     with_stop = bool(config.stop_at_fli) and carrier.has_fli
     has_aux, n_acc = carrier.start is not None, max(1, width)
     due, write_row = history.make_hooks(ch, carrier.has_fli, carrier.has_megno)
-    events = make_events(L, W, n_acc, section_event.make_hooks(step), write_row, config.section, config.history)
+    events = make_events(L, W, n_acc, section_event.make_hooks(step, L, W), write_row, config.section, config.history)
     rows_due, store, restore = make_due(L, W, due), make_store(L, W, has_aux, width), make_restore(n_acc)
     with_events, with_history = config.section or config.history, config.history
 

@@ -90,6 +90,7 @@ class Indicator:
         finish: ``finish(acc: dict[column, (N,)], steps (N,), sigma (N,), ok (N,)) -> {output: (N,)}``.
         start: carriers with a companion: ``start(state (N, 5), params (N, 7), d0) -> (aux (N, 5), ok (N,))``.
         requires: observers: the carrier outputs they read (e.g. ("fli",)).
+        steps_per_step: carriers: scheme steps per orbit step (2: the orbit and a neighbour orbit).
         summary: one line for docs and ``--help``; citation: where the definition comes from.
     """
 
@@ -102,6 +103,7 @@ class Indicator:
     start: Callable | None = None
     requires: tuple[str, ...] = ()
     initial: tuple[float, ...] = ()
+    steps_per_step: int = 1
     summary: str = ""
     citation: str = ""
 

@@ -77,10 +77,16 @@ class SectionPoints:
         return {name: self.data[i, :m, c].copy() for c, name in enumerate(POINT_COLS)}
 
 
-def make_hooks(step):
-    """``record(i, prev, y, p, s, k, sec, sec_count, theta_s, direction, tol, max_iter)``: after an
-    accepted step from ``prev`` to ``y`` (the k-th to the (k+1)-th), store the refined crossing of
-    orbit i if the step crossed the plane in ``direction`` (past the capacity: only counted)."""
+def make_hooks(step, L, W: int):
+    """``record(idx, keep, prev, y, p, s, k, sec, sec_count, theta_s, direction, tol, max_iter)``:
+    after the accepted steps (lanes with ``keep``) from ``prev`` to ``y`` (the k-th to the
+    (k+1)-th), store the refined crossing of each lane's orbit idx[l] that crossed the plane in
+    ``direction`` (past the capacity: only counted). ``L`` is the kernel's lane tools for W lanes.
+
+    The lanes that crossed are refined one after the other by a run-time loop over the lanes, on
+    each lane's own scalar state: the kernel holds one scalar copy of the step for the refinement
+    whatever W is (unrolled lanes would hold W copies), and a refinement costs what it costs for
+    one orbit alone."""
 
     @ti.func
     def refine(z: ti.template(), y0: ti.template(), p: ti.template(), s: ti.f64, theta_s: ti.f64,
@@ -116,7 +122,7 @@ def make_hooks(step):
         return e
 
     @ti.func
-    def record(i: ti.i32, prev: ti.template(), y: ti.template(), p: ti.template(), s: ti.f64, k: ti.i64,
+    def record_one(i: ti.i32, prev: ti.template(), y: ti.template(), p: ti.template(), s: ti.f64, k: ti.i64,
                sec: ti.template(), sec_count: ti.template(), theta_s: ti.f64, direction: ti.f64, tol: ti.f64,
                max_iter: ti.i32):
         ga = direction * (prev[1] - theta_s)
@@ -134,6 +140,22 @@ def make_hooks(step):
                 sec[i, m, 5] = z[1]
                 sec[i, m, 6] = z[3]
             sec_count[i] = m + 1
+
+    @ti.func
+    def record(idx: ti.template(), keep, prev: ti.template(), y: ti.template(), p: ti.template(), s, k,
+               sec: ti.template(), sec_count: ti.template(), theta_s: ti.f64, direction: ti.f64, tol: ti.f64,
+               max_iter: ti.i32):
+        ga = direction * (prev[1] - theta_s)
+        gb = direction * (y[1] - theta_s)
+        crossed = keep & ti.select((ga < 0.0) & (gb >= 0.0), 1, 0)
+        if L.anyof(crossed):
+            for l in range(W):  # (a run-time loop: one copy of the lane's refinement)
+                if L.pick(crossed, l) != 0:
+                    prl = [L.pick(prev[c], l) for c in ti.static(range(5))]
+                    yl = [L.pick(y[c], l) for c in ti.static(range(5))]
+                    pl = [L.pick(p[c], l) for c in ti.static(range(7))]
+                    record_one(L.pick_list(idx, l), prl, yl, pl, L.pick(s, l), L.pick(k, l), sec, sec_count, theta_s,
+                               direction, tol, max_iter)
 
     return record
 

@@ -99,6 +99,7 @@ def make_core(flows: FlowSet):
 #: lanes); longer ones loop over their stage table (S8-KahanLi at four lanes: 2.4 s to compile
 #: instead of about 2 minutes, and faster too: the unrolled code outgrows the instruction cache).
 UNROLL_STAGES = 3
+SELECT_STAGES = 3
 
 
 def stage_table(program: tuple) -> tuple[tuple, tuple, tuple]:
@@ -116,7 +117,7 @@ def stage_table(program: tuple) -> tuple[tuple, tuple, tuple]:
     return lead, kinds, tuple(tuple(op[-1] for op in ops) for ops in stages)
 
 
-def make_step(flows: FlowSet, stages: tuple[float, ...], fused: bool):
+def make_step(flows: FlowSet, stages: tuple[float, ...], fused: bool, unroll: bool = True):
     """``step(y, v, p, s) -> bracket``: one step of the composition over ``flows``: the stages
     unrolled (at most UNROLL_STAGES) or as a run-time loop over ``stage_table``'s weights; either
     way the same operations in the same order as the schedule, so the same bits as
@@ -141,10 +142,18 @@ def make_step(flows: FlowSet, stages: tuple[float, ...], fused: bool):
         bmin = full_like(y[0], ti.math.inf)
         for k in ti.static(range(len(lead))):
             bmin = apply(ti.static(lead[k][:-1]), y, v, p, ti.static(lead[k][-1]) * s, bmin)
-        if ti.static(n_stages <= UNROLL_STAGES):
+        if ti.static(unroll and n_stages <= UNROLL_STAGES):
             for i in ti.static(range(n_stages)):
                 for k in ti.static(range(n_ops)):
                     bmin = apply(ti.static(kinds[k]), y, v, p, ti.static(weights[i][k]) * s, bmin)
+        elif ti.static(n_stages <= SELECT_STAGES):
+            for i in range(n_stages):
+                for k in ti.static(range(n_ops)):
+                    w = ti.static(weights[0][k]) * s
+                    for j in ti.static(range(1, n_stages)):
+                        if ti.static(weights[j][k] != weights[0][k]):
+                            w = ti.select(i == j, ti.static(weights[j][k]) * s, w)
+                    bmin = apply(ti.static(kinds[k]), y, v, p, w, bmin)
         else:
             table = ti.Matrix(weights, dt=ti.f64)
             for i in range(n_stages):
