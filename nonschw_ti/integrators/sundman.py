@@ -51,8 +51,53 @@ def _as_fraction(q: float):
     return f if abs(float(f) - q) < 1e-15 and f.denominator in _ROOTS else None
 
 
+@ti.func
+def _root1(x):
+    return x
+
+
+@ti.func
+def _root2(x):
+    return ti.sqrt(x)
+
+
+@ti.func
+def _root3(x):
+    c3, _ok = cbrt_pos(x)
+    return c3
+
+
+@ti.func
+def _root4(x):
+    return ti.sqrt(ti.sqrt(x))
+
+
+@ti.func
+def _root6(x):
+    c3, _ok = cbrt_pos(x)
+    return ti.sqrt(c3)
+
+
+@ti.func
+def _root12(x):
+    c3, _ok = cbrt_pos(x)
+    return ti.sqrt(ti.sqrt(c3))
+
+
+#: x^(1/d) for the denominators of ``_ROOTS``, each its own small ti.func (chosen in Python, so
+#: that a kernel's code holds only the root it uses).
+_ROOT_OF = {1: _root1, 2: _root2, 3: _root3, 4: _root4, 6: _root6, 12: _root12}
+
+
+@ti.func
+def _one(x):
+    return full_like(x, 1.0)
+
+
 def spow(q: float):
-    """A ti.func computing x^q for x > 0 and a compile-time exponent q (see the module doc)."""
+    """A ti.func computing x^q for x > 0 and a compile-time exponent q (see the module doc):
+    x^(m/d) = root^|m| (then 1/that for m < 0) with root = x^(1/d), the product taken as
+    root * root * ... (the same bits as 1 * root * root ...)."""
     frac = _as_fraction(float(q))
     if frac is None:
         qq = float(q)
@@ -62,24 +107,15 @@ def spow(q: float):
             return ti.pow(x, qq)
         return general
     m, d = frac.numerator, frac.denominator
+    if m == 0:
+        return _one
+    root_of, n = _ROOT_OF[d], abs(m)
 
     @ti.func
     def rational(x):
-        root = x
-        if ti.static(d == 2):
-            root = ti.sqrt(x)
-        elif ti.static(d == 3):
-            root, _ok = cbrt_pos(x)
-        elif ti.static(d == 4):
-            root = ti.sqrt(ti.sqrt(x))
-        elif ti.static(d == 6):
-            c3, _ok = cbrt_pos(x)
-            root = ti.sqrt(c3)
-        elif ti.static(d == 12):
-            c3, _ok = cbrt_pos(x)
-            root = ti.sqrt(ti.sqrt(c3))
-        out = full_like(root, 1.0)
-        for _ in ti.static(range(abs(m))):
+        root = root_of(x)
+        out = root
+        for _ in ti.static(range(n - 1)):
             out = out * root
         if ti.static(m < 0):
             out = 1.0 / out
