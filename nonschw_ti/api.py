@@ -340,12 +340,25 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
                                        spread=desc["arch"] == "cpu", alpha=alpha, alpha_path=bool(alpha_path),
                                        lanes=lanes, stop_at_fli=stop_at_fli is not None))
 
+    per_orbit = {"state": y, "params": p, "sigma": s, "target": target, "steps": steps, "status": st,
+                 "max_dj": max_dj, "final_dj": final_dj, "aux": aux_arr, "acc": acc, "tau_end": tau_end}
+
     def launch(n_launch: int, order: np.ndarray) -> None:
-        n_blocks = batch.blocks_for(-(-order.size // lanes), desc["threads"])
-        kernel(order, int(order.size), y, p, s, target, steps, st, max_dj, final_dj, aux_arr, acc, float(d0),
+        # the live orbits by groups of W lanes; the padding repeats the last one with no steps to do
+        rows = batch.pad_order(order, lanes)
+        g = {name: batch.group(a[rows] if a.shape[0] == n else a, lanes) for name, a in per_orbit.items()}
+        padded_target = target[rows]
+        padded_target[order.size:] = steps[rows[order.size:]]
+        g["target"] = batch.group(padded_target, lanes)
+        n_groups = rows.size // lanes
+        kernel(batch.group(rows, lanes), n_groups, g["state"], g["params"], g["sigma"], g["target"], g["steps"],
+               g["status"], g["max_dj"], g["final_dj"], g["aux"], g["acc"], float(d0),
                sec["sec"], sec["sec_count"], sec["theta_s"], sec["direction"], sec["tol"], sec["max_iter"],
-               hist["hist"], hist["hist_count"], hist["stride"], hist["dtau"], tau_end, n_launch, int(dj_stride),
-               float(escape_radius), float(stop_fli), n_blocks)
+               hist["hist"], hist["hist_count"], hist["stride"], hist["dtau"], g["tau_end"], n_launch, int(dj_stride),
+               float(escape_radius), float(stop_fli), batch.blocks_for(n_groups, desc["threads"]))
+        for name in ("state", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc"):
+            if per_orbit[name].shape[0] == n:
+                batch.unpack(per_orbit[name], order, g[name])
 
     t0 = time.perf_counter()
     batch.run_launches(launch, st, steps, target, desc["threads"], 1 if indicator is None else 2,

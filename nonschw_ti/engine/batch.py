@@ -44,6 +44,29 @@ def launch_steps(n_live: int, threads: int, work_per_step: int) -> int:
     return int(min(MAX_LAUNCH_STEPS, max(1000, LAUNCH_WORK * threads // (n_live * work_per_step))))
 
 
+def pad_order(order: np.ndarray, lanes: int) -> np.ndarray:
+    """``order`` padded to whole groups of ``lanes`` by repeating its last orbit."""
+    n_pad = -(-order.size // lanes) * lanes - order.size
+    return np.concatenate([order, np.full(n_pad, order[-1], order.dtype)]) if n_pad else order
+
+
+def group(x: np.ndarray, lanes: int) -> np.ndarray:
+    """Rows x (n, ...) (n a multiple of ``lanes``) by groups of ``lanes`` orbits, as the kernels
+    read them: (n / lanes, ..., lanes), the lanes last (one W-vector per group and component);
+    x itself for one lane. A 1-row x that is not per orbit (a dummy) becomes (1, ..., lanes)."""
+    if lanes == 1:
+        return np.ascontiguousarray(x)
+    if x.shape[0] % lanes:
+        return np.zeros((1, *x.shape[1:], lanes), x.dtype)
+    return np.ascontiguousarray(np.moveaxis(x.reshape(x.shape[0] // lanes, lanes, *x.shape[1:]), 1, -1))
+
+
+def unpack(values: np.ndarray, order: np.ndarray, grouped: np.ndarray) -> None:
+    """values[order] <- the first len(order) orbits of ``group``'s layout (the padding is dropped)."""
+    x = grouped if grouped.ndim == values.ndim else np.moveaxis(grouped, -1, 1).reshape(-1, *values.shape[1:])
+    values[order] = x[:order.size]
+
+
 def run_launches(launch: Callable[[int, np.ndarray], None], status: np.ndarray, steps: np.ndarray,
                  target: np.ndarray, threads: int, work_per_step: int, report: Callable[[], None] | None = None) -> None:
     """Call ``launch(n_launch, order)`` until no orbit is live (status ok and steps < target; the

@@ -14,13 +14,13 @@ def make_hooks(carrier_hooks, has_fli: bool, has_megno: bool):
     """(due, write): whether step k is recorded, and the ti.func writing its row."""
 
     @ti.func
-    def due(i: ti.i32, y: ti.template(), k: ti.i64, reached: ti.i32, target: ti.template(),
+    def due(i: ti.i32, y: ti.template(), k: ti.i64, reached: ti.i32, target: ti.i64,
             hist_count: ti.template(), stride: ti.i64, dtau: ti.f64) -> ti.i32:
         record = 0
         if dtau > 0.0:
             if y[4] >= ti.cast(hist_count[i], ti.f64) * dtau or reached != 0:
                 record = 1
-        elif k % stride == 0 or k == target[i]:
+        elif k % stride == 0 or k == target:
             record = 1
         return record
 

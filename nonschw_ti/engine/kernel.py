@@ -47,11 +47,8 @@ from .batch import BLOCK
 _cache: dict = {}
 runtime.on_reset(_cache.clear)
 
-f64nd1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
-f64nd2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 f64nd3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32nd1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
-i64nd1 = ti.types.ndarray(dtype=ti.i64, ndim=1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,24 +111,18 @@ def accumulator_start(indicator: str | None, n: int):
     return np.tile(start, (n, 1))
 
 
+def lane_types(W: int) -> dict:
+    """The kernel's ndarray types for W lanes: each orbit quantity is stored by groups of W
+    orbits, one W-vector per group (W = 1: plain scalars), so that a group's lanes are read and
+    written as one vector value (``batch.pack``)."""
+    def nd(dtype, ndim):
+        return ti.types.ndarray(dtype=dtype if W == 1 else ti.types.vector(W, dtype), ndim=ndim)
+    return {"f1": nd(ti.f64, 1), "f2": nd(ti.f64, 2), "i1": nd(ti.i32, 1), "l1": nd(ti.i64, 1)}
+
+
 def lane_tools(W: int):
     """Static helpers for a group of W orbits carried as the lanes of ti.Vectors (W = 1: plain
     f64 scalars, so that the one-lane kernel is the scalar kernel)."""
-
-    @ti.func
-    def gather(arr: ti.template(), idx: ti.template(), c: ti.template()):
-        """arr[idx[l], c] of every lane."""
-        if ti.static(W == 1):
-            return arr[idx[0], c]
-        else:
-            return ti.Vector([arr[idx[l], c] for l in ti.static(range(W))])
-
-    @ti.func
-    def gather1(arr: ti.template(), idx: ti.template()):
-        if ti.static(W == 1):
-            return arr[idx[0]]
-        else:
-            return ti.Vector([arr[idx[l]] for l in ti.static(range(W))])
 
     @ti.func
     def lane(x, l: ti.template()):
@@ -147,14 +138,6 @@ def lane_tools(W: int):
         out = lane(x, 0)
         for j in ti.static(range(1, W)):
             out = ti.select(l == j, x[j], out)
-        return out
-
-    @ti.func
-    def pick_list(xs: ti.template(), l):
-        """Item l of a list of W values, l known at run time only."""
-        out = xs[0]
-        for j in ti.static(range(1, W)):
-            out = ti.select(l == j, xs[j], out)
         return out
 
     @ti.func
@@ -177,17 +160,6 @@ def lane_tools(W: int):
         return out
 
     @ti.func
-    def firsts(n):
-        """1 in the lanes l < n, 0 in the others (the padding of a group that is not full)."""
-        out = ints(0)
-        if ti.static(W == 1):
-            out = ti.select(0 < n, 1, 0)
-        else:
-            for l in ti.static(range(W)):
-                out[l] = ti.select(l < n, 1, 0)
-        return out
-
-    @ti.func
     def ints(v):
         """An i32 lane value filled with v."""
         if ti.static(W == 1):
@@ -195,17 +167,16 @@ def lane_tools(W: int):
         else:
             return ti.Vector([ti.cast(v, ti.i32) for _ in ti.static(range(W))])
 
-    return dataclasses.make_dataclass(
-        "LaneTools", ["gather", "gather1", "lane", "pick", "pick_list", "anyof", "maxof", "ints", "firsts"])(
-        gather, gather1, lane, pick, pick_list, anyof, maxof, ints, firsts)
+    return dataclasses.make_dataclass("LaneTools", ["lane", "pick", "anyof", "maxof", "ints"])(
+        lane, pick, anyof, maxof, ints)
 
 
 def make_events(L, W: int, n_acc: int, record_section, write_row, with_section: bool, with_history: bool):
-    """``events(...)``: the rare per-orbit work after an accepted step: the section crossings (all
-    lanes refined together, ``section.make_hooks``) and the history rows (lane by lane)."""
+    """``events(...)``: the rare per-orbit work after an accepted step: the section crossings (lane
+    after lane in a run-time loop, ``section.make_hooks``) and the history rows (lane by lane)."""
 
     @ti.func
-    def events(idx: ti.template(), keep, record, prev: ti.template(), y: ti.template(), p: ti.template(), s, k,
+    def events(idx, keep, record, prev: ti.template(), y: ti.template(), p: ti.template(), s, k,
                k_new, dj, a: ti.template(), sec: ti.template(), sec_count: ti.template(), theta_s: ti.f64,
                direction: ti.f64, sec_tol: ti.f64, sec_iter: ti.i32, hist: ti.template(), hist_count: ti.template()):
         if ti.static(with_section):
@@ -215,7 +186,7 @@ def make_events(L, W: int, n_acc: int, record_section, write_row, with_section: 
                 if L.lane(keep & record, l) != 0:
                     yl = [L.lane(y[c], l) for c in ti.static(range(5))]
                     al = [L.lane(a[c], l) for c in ti.static(range(n_acc))]
-                    write_row(idx[l], hist, hist_count, L.lane(k_new, l), L.lane(s, l), yl, L.lane(dj, l), al)
+                    write_row(L.lane(idx, l), hist, hist_count, L.lane(k_new, l), L.lane(s, l), yl, L.lane(dj, l), al)
     return events
 
 
@@ -223,12 +194,13 @@ def make_due(L, W: int, due):
     """``rows_due(...)``: per lane, whether this step writes a history row (0/1 lanes)."""
 
     @ti.func
-    def rows_due(idx: ti.template(), y: ti.template(), k_new, reached, target: ti.template(),
-                 hist_count: ti.template(), hist_stride: ti.i64, hist_dtau: ti.f64):
+    def rows_due(idx, y: ti.template(), k_new, reached, tgt, hist_count: ti.template(), hist_stride: ti.i64,
+                 hist_dtau: ti.f64):
         record = L.ints(0)
         for l in ti.static(range(W)):
             yl = [L.lane(y[c], l) for c in ti.static(range(5))]
-            rl = due(idx[l], yl, L.lane(k_new, l), L.lane(reached, l), target, hist_count, hist_stride, hist_dtau)
+            rl = due(L.lane(idx, l), yl, L.lane(k_new, l), L.lane(reached, l), L.lane(tgt, l), hist_count,
+                     hist_stride, hist_dtau)
             if ti.static(W == 1):
                 record = rl
             else:
@@ -237,28 +209,25 @@ def make_due(L, W: int, due):
     return rows_due
 
 
-def make_store(L, W: int, has_aux: bool, width: int):
-    """``store(...)``: write the lanes that hold an orbit (not the padding) back to their rows."""
+def make_store(has_aux: bool, width: int):
+    """``store(...)``: write group g's lanes back (the padding lanes too: ``batch.unpack`` skips them)."""
 
     @ti.func
-    def store(idx: ti.template(), valid, y: ti.template(), ya: ti.template(), a: ti.template(), k, code, mx, p: ti.template(),
+    def store(g, y: ti.template(), ya: ti.template(), a: ti.template(), k, code, mx, tgt, p: ti.template(),
               state: ti.template(), aux: ti.template(), acc: ti.template(), steps: ti.template(),
-              status: ti.template(), max_dj: ti.template(), final_dj: ti.template()):
-        fdj = ti.abs(hamiltonian(y, p) + 0.5)
-        for l in ti.static(range(W)):
-            if L.lane(valid, l) != 0:
-                i = idx[l]
-                for c in ti.static(range(5)):
-                    state[i, c] = L.lane(y[c], l)
-                if ti.static(has_aux):
-                    for c in ti.static(range(AUX_WIDTH)):
-                        aux[i, c] = L.lane(ya[c], l)
-                for c in ti.static(range(width)):
-                    acc[i, c] = L.lane(a[c], l)
-                steps[i] = L.lane(k, l)
-                status[i] = L.lane(code, l)
-                max_dj[i] = L.lane(mx, l)
-                final_dj[i] = L.lane(fdj, l)
+              status: ti.template(), max_dj: ti.template(), final_dj: ti.template(), target: ti.template()):
+        for c in ti.static(range(5)):
+            state[g, c] = y[c]
+        if ti.static(has_aux):
+            for c in ti.static(range(AUX_WIDTH)):
+                aux[g, c] = ya[c]
+        for c in ti.static(range(width)):
+            acc[g, c] = a[c]
+        steps[g] = k
+        status[g] = code
+        max_dj[g] = mx
+        final_dj[g] = ti.abs(hamiltonian(y, p) + 0.5)
+        target[g] = tgt
     return store
 
 
@@ -294,33 +263,31 @@ def make_orbit_runner(config: KernelConfig):
     has_aux, n_acc = carrier.start is not None, max(1, width)
     due, write_row = history.make_hooks(ch, carrier.has_fli, carrier.has_megno)
     events = make_events(L, W, n_acc, section_event.make_hooks(step, L, W), write_row, config.section, config.history)
-    rows_due, store, restore = make_due(L, W, due), make_store(L, W, has_aux, width), make_restore(n_acc)
+    rows_due, store, restore = make_due(L, W, due), make_store(has_aux, width), make_restore(n_acc)
     with_events, with_history = config.section or config.history, config.history
 
     @ti.func
-    def run(g: ti.i32, order: ti.template(), n_active: ti.i32, state: ti.template(), params: ti.template(),
-            sigma: ti.template(), target: ti.template(), steps: ti.template(), status: ti.template(),
-            max_dj: ti.template(), final_dj: ti.template(), aux: ti.template(), acc: ti.template(), d0: ti.f64,
-            sec: ti.template(), sec_count: ti.template(), theta_s: ti.f64, direction: ti.f64, sec_tol: ti.f64,
-            sec_iter: ti.i32, hist: ti.template(), hist_count: ti.template(), hist_stride: ti.i64,
-            hist_dtau: ti.f64, tau_end: ti.template(), n_launch: ti.i32, dj_stride: ti.i32, escape_radius: ti.f64,
-            stop_fli: ti.f64):
-        # the lanes' orbits; padding lanes (past n_active) repeat the last orbit and are never written
-        idx = [order[ti.min(g * W + l, n_active - 1)] for l in ti.static(range(W))]
-        valid = L.firsts(n_active - g * W)
-        y = [L.gather(state, idx, c) for c in ti.static(range(5))]
-        p = [L.gather(params, idx, c) for c in ti.static(range(7))]
+    def run(g: ti.i32, orbit: ti.template(), state: ti.template(), params: ti.template(), sigma: ti.template(),
+            target: ti.template(), steps: ti.template(), status: ti.template(), max_dj: ti.template(),
+            final_dj: ti.template(), aux: ti.template(), acc: ti.template(), d0: ti.f64, sec: ti.template(),
+            sec_count: ti.template(), theta_s: ti.f64, direction: ti.f64, sec_tol: ti.f64, sec_iter: ti.i32,
+            hist: ti.template(), hist_count: ti.template(), hist_stride: ti.i64, hist_dtau: ti.f64,
+            tau_end: ti.template(), n_launch: ti.i32, dj_stride: ti.i32, escape_radius: ti.f64, stop_fli: ti.f64):
+        # group g's lanes, one vector per quantity (padding lanes have no steps to do: never written back)
+        idx = orbit[g]
+        y = [state[g, c] for c in ti.static(range(5))]
+        p = [params[g, c] for c in ti.static(range(7))]
         ya = [y[c] * 0.0 for c in ti.static(range(AUX_WIDTH))]  # the carrier's companion
         a = [y[0] * 0.0 for _ in ti.static(range(n_acc))]  # the indicators' accumulators
         if ti.static(has_aux):
             for c in ti.static(range(AUX_WIDTH)):
-                ya[c] = L.gather(aux, idx, c)
+                ya[c] = aux[g, c]
         for c in ti.static(range(width)):
-            a[c] = L.gather(acc, idx, c)
-        s, k, mx, t_end = L.gather1(sigma, idx), L.gather1(steps, idx), L.gather1(max_dj, idx), L.gather1(tau_end, idx)
-        todo = ti.min(ti.cast(n_launch, ti.i64), L.gather1(target, idx) - k)
-        code = L.ints(0)
-        live = valid & ti.select(todo > 0, 1, 0)
+            a[c] = acc[g, c]
+        s, k, mx, t_end, tgt = sigma[g], steps[g], max_dj[g], tau_end[g], target[g]
+        todo = ti.min(ti.cast(n_launch, ti.i64), tgt - k)
+        code = status[g]
+        live = ti.select(todo > 0, 1, 0)
         for t in range(ti.cast(L.maxof(todo), ti.i32)):
             act = live & ti.select(t < todo, 1, 0)
             if not L.anyof(act):
@@ -332,7 +299,7 @@ def make_orbit_runner(config: KernelConfig):
             reached = ti.select(y[4] >= t_end, 1, 0)  # the reference orbit's proper time ends the run
             record = L.ints(0)
             if ti.static(with_history):
-                record = rows_due(idx, y, k_new, reached, target, hist_count, hist_stride, hist_dtau)
+                record = rows_due(idx, y, k_new, reached, tgt, hist_count, hist_stride, hist_dtau)
             need = act & ti.select(code_s == 0, 1, 0) & (record | reached | ti.select((t + 1) % dj_stride == 0, 1, 0)
                                                           | ti.select(t + 1 == todo, 1, 0))
             dj = y[0] * 0.0 - 1.0
@@ -361,33 +328,35 @@ def make_orbit_runner(config: KernelConfig):
             if ti.static(with_stop):
                 stop = stop | ti.select(ch.fli(a) >= stop_fli, 1, 0)
             stop = keep & stop
-            for l in ti.static(range(W)):
-                if L.lane(stop, l) != 0:
-                    target[idx[l]] = L.lane(k, l)  # (a padding lane never keeps a step: stop is 0 there)
+            tgt = ti.select(stop != 0, k, tgt)  # (a padding lane never keeps a step: stop is 0 there)
             live = live & (1 - (act & ti.select(code_s != 0, 1, 0))) & (1 - stop)
         if ti.static(len(settling) > 0):
             top = ch.peak(a)
             for j in ti.static(range(len(settling))):
                 settling[j].settle(a, top)
-        store(idx, valid, y, ya, a, k, code, mx, p, state, aux, acc, steps, status, max_dj, final_dj)
+        store(g, y, ya, a, k, code, mx, tgt, p, state, aux, acc, steps, status, max_dj, final_dj, target)
     return run
 
 
 def orbit_kernel(config: KernelConfig):
-    """The batch kernel for ``config`` (compiled on first use, cached until Taichi is reset)."""
+    """The batch kernel for ``config`` (compiled on first use, cached until Taichi is reset).
+
+    Its orbit arrays are by groups of W lanes (``lane_types``, ``batch.pack``): ``orbit`` (the
+    orbits' rows, for the per-orbit section and history buffers), state, params, sigma, target,
+    steps, status, max_dj, final_dj, aux, acc and tau_end."""
     if config.key in _cache:
         return _cache[config.key]
     run = make_orbit_runner(config)
-    spread, W = config.spread, int(config.lanes)
+    spread = config.spread
+    nd = lane_types(int(config.lanes))
+    f1, f2, i1, l1 = nd["f1"], nd["f2"], nd["i1"], nd["l1"]
 
     @ti.kernel
-    def advance(order: i32nd1, n_active: ti.i32, state: f64nd2, params: f64nd2, sigma: f64nd1, target: i64nd1,
-                steps: i64nd1, status: i32nd1, max_dj: f64nd1, final_dj: f64nd1, aux: f64nd2, acc: f64nd2, d0: ti.f64,
-                sec: f64nd3, sec_count: i32nd1, theta_s: ti.f64, direction: ti.f64, sec_tol: ti.f64,
-                sec_iter: ti.i32, hist: f64nd3, hist_count: i32nd1, hist_stride: ti.i64, hist_dtau: ti.f64,
-                tau_end: f64nd1, n_launch: ti.i32, dj_stride: ti.i32, escape_radius: ti.f64, stop_fli: ti.f64,
-                n_blocks: ti.i32):
-        n_groups = (n_active + W - 1) // W
+    def advance(orbit: i1, n_groups: ti.i32, state: f2, params: f2, sigma: f1, target: l1, steps: l1, status: i1,
+                max_dj: f1, final_dj: f1, aux: f2, acc: f2, d0: ti.f64, sec: f64nd3, sec_count: i32nd1,
+                theta_s: ti.f64, direction: ti.f64, sec_tol: ti.f64, sec_iter: ti.i32, hist: f64nd3,
+                hist_count: i32nd1, hist_stride: ti.i64, hist_dtau: ti.f64, tau_end: f1, n_launch: ti.i32,
+                dj_stride: ti.i32, escape_radius: ti.f64, stop_fli: ti.f64, n_blocks: ti.i32):
         n_iter = n_groups
         if ti.static(spread):
             n_iter = BLOCK * n_blocks
@@ -396,8 +365,8 @@ def orbit_kernel(config: KernelConfig):
             if ti.static(spread):
                 g = (j % BLOCK) * n_blocks + j // BLOCK
             if g < n_groups:
-                run(g, order, n_active, state, params, sigma, target, steps, status, max_dj, final_dj, aux, acc, d0,
-                    sec, sec_count, theta_s, direction, sec_tol, sec_iter, hist, hist_count, hist_stride, hist_dtau,
+                run(g, orbit, state, params, sigma, target, steps, status, max_dj, final_dj, aux, acc, d0, sec,
+                    sec_count, theta_s, direction, sec_tol, sec_iter, hist, hist_count, hist_stride, hist_dtau,
                     tau_end, n_launch, dj_stride, escape_radius, stop_fli)
 
     _cache[config.key] = advance

@@ -154,7 +154,7 @@ def make_hooks(step, L, W: int):
                     prl = [L.pick(prev[c], l) for c in ti.static(range(5))]
                     yl = [L.pick(y[c], l) for c in ti.static(range(5))]
                     pl = [L.pick(p[c], l) for c in ti.static(range(7))]
-                    record_one(L.pick_list(idx, l), prl, yl, pl, L.pick(s, l), L.pick(k, l), sec, sec_count, theta_s,
+                    record_one(L.pick(idx, l), prl, yl, pl, L.pick(s, l), L.pick(k, l), sec, sec_count, theta_s,
                                direction, tol, max_iter)
 
     return record
