@@ -11,6 +11,7 @@ explicit states (any point of phase space) with the Taichi kernels of ``nonschw_
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from typing import Callable, Mapping, Sequence
@@ -20,6 +21,9 @@ import numpy as np
 from . import indicators, xarray_io
 from .engine import batch, history, runtime
 from .engine.kernel import KernelConfig, accumulator_layout, accumulator_start, orbit_kernel
+from .engine.kernel import describe as describe_kernel
+from .engine.kernel import is_built as kernel_built
+from .engine.kernel import mark_built
 from .errors import NonschwError, did_you_mean
 from .indicators import section as section_event
 from .indicators.reading import FLI_THRESHOLD
@@ -55,6 +59,8 @@ class OrbitResult:
         outputs: every indicator output by name (the four above and those of any other
             registered indicator).
         section: ``SectionPoints`` when a ``Section`` was given.
+        wall_s: seconds of the stepping; build_s: seconds spent building and loading the kernel
+            first (0 when this process had built it already).
     """
 
     params: np.ndarray
@@ -72,6 +78,7 @@ class OrbitResult:
     arch: str
     threads: int
     wall_s: float
+    build_s: float = 0.0
     indicator: str | None = None
     d0: float | None = None
     outputs: dict = dataclasses.field(default_factory=dict)
@@ -280,6 +287,29 @@ def _progress_report(progress, until_tau, y, st, steps, target, tau_end):
     return report
 
 
+#: Where ``propagate`` says which kernel it builds and how long that took (records with the extra
+#: fields ``phase`` = "start" | "done", ``kernel`` and, when done, ``seconds``); the command line
+#: prints them as one line.
+BUILD_LOG = logging.getLogger("nonschw_ti.build")
+
+
+def _build(config: KernelConfig, zero_launch: Callable[[], None]) -> float:
+    """Build and load ``config``'s kernel on its first use in this process (Taichi's front end,
+    then its offline cache or LLVM) by a launch over no orbit, reported on ``BUILD_LOG``;
+    returns the seconds it took (0 once built)."""
+    if kernel_built(config):
+        return 0.0
+    what = describe_kernel(config)
+    BUILD_LOG.info("building kernel: %s", what, extra={"phase": "start", "kernel": what})
+    t0 = time.perf_counter()
+    zero_launch()
+    seconds = time.perf_counter() - t0
+    mark_built(config)
+    BUILD_LOG.info("built kernel: %s in %.2f s", what, seconds, extra={"phase": "done", "kernel": what,
+                                                                     "seconds": seconds})
+    return seconds
+
+
 def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fused: bool = False,
               indicator: str | None = None, d0: float = 1e-8, aux=None, section: Section | None = None,
               samples: int | None = None, escape_radius: float = 1e5, dj_stride: int = 1,
@@ -335,30 +365,33 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     hist = history.allocate(None if samples is None else int(samples), y, dj0, st, target, tau_end,
                             until_tau is not None, indicator is not None)
     sec = section_event.allocate(section, n)
-    kernel = orbit_kernel(KernelConfig(scheme=scheme, fused=bool(fused), indicator=indicator,
-                                       section=section is not None, history=samples is not None,
-                                       spread=desc["arch"] == "cpu", alpha=alpha, alpha_path=bool(alpha_path),
-                                       lanes=lanes, stop_at_fli=stop_at_fli is not None))
+    config = KernelConfig(scheme=scheme, fused=bool(fused), indicator=indicator, section=section is not None,
+                          history=samples is not None, spread=desc["arch"] == "cpu", alpha=alpha,
+                          alpha_path=bool(alpha_path), lanes=lanes, stop_at_fli=stop_at_fli is not None)
+    kernel = orbit_kernel(config)
 
     per_orbit = {"state": y, "params": p, "sigma": s, "target": target, "steps": steps, "status": st,
                  "max_dj": max_dj, "final_dj": final_dj, "aux": aux_arr, "acc": acc, "tau_end": tau_end}
 
-    def launch(n_launch: int, order: np.ndarray) -> None:
+    def launch(n_launch: int, order: np.ndarray, run: bool = True) -> None:
         # the live orbits by groups of W lanes; the padding repeats the last one with no steps to do
+        # (run=False: a launch over no group, which builds and loads the kernel and changes nothing)
         rows = batch.pad_order(order, lanes)
         g = {name: batch.group(a[rows] if a.shape[0] == n else a, lanes) for name, a in per_orbit.items()}
         padded_target = target[rows]
         padded_target[order.size:] = steps[rows[order.size:]]
         g["target"] = batch.group(padded_target, lanes)
-        n_groups = rows.size // lanes
+        n_groups = rows.size // lanes if run else 0
         kernel(batch.group(rows, lanes), n_groups, g["state"], g["params"], g["sigma"], g["target"], g["steps"],
                g["status"], g["max_dj"], g["final_dj"], g["aux"], g["acc"], float(d0),
                sec["sec"], sec["sec_count"], sec["theta_s"], sec["direction"], sec["tol"], sec["max_iter"],
                hist["hist"], hist["hist_count"], hist["stride"], hist["dtau"], g["tau_end"], n_launch, int(dj_stride),
                float(escape_radius), float(stop_fli), batch.blocks_for(n_groups, desc["threads"]))
         for name in ("state", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc"):
-            if per_orbit[name].shape[0] == n:
+            if run and per_orbit[name].shape[0] == n:
                 batch.unpack(per_orbit[name], order, g[name])
+
+    build_s = _build(config, lambda: launch(0, np.zeros(1, np.int32), run=False))
 
     t0 = time.perf_counter()
     batch.run_launches(launch, st, steps, target, desc["threads"], 1 if indicator is None else 2,
@@ -370,7 +403,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         max_dJ=max_dj, final_dJ=final_dj,
         history={name: hist["hist"][:, :, c] for c, name in enumerate(HISTORY_COLS)} if samples is not None else None,
         history_count=hist["hist_count"] if samples is not None else None, scheme=scheme.name, fused=bool(fused),
-        arch=desc["arch"], threads=desc["threads"], wall_s=wall, indicator=indicator,
+        arch=desc["arch"], threads=desc["threads"], wall_s=wall, build_s=build_s, indicator=indicator,
         d0=float(d0) if indicator == "two-particle" else None, outputs=outputs,
         section=SectionPoints(sec["sec"], sec["sec_count"].astype(np.int64)) if section is not None else None)
 

@@ -5,8 +5,10 @@ Bad input exits with code 2 and one line naming the bad value (no traceback).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import logging
 import math
 import os
 import pathlib
@@ -18,7 +20,7 @@ from tqdm import tqdm
 
 from . import bench
 from ._version import __version__
-from .api import fast_lyapunov_indicator, integrate, poincare_section
+from .api import BUILD_LOG, fast_lyapunov_indicator, integrate, poincare_section
 from .engine import runtime
 from .errors import NonschwError
 from .files import is_our_recording, is_recording
@@ -108,15 +110,61 @@ def _span(args) -> dict:
     return {"until": args.default_until if args.until is None else args.until, "alpha": args.alpha}
 
 
-def _progress_bar(total_hint: str):
-    bar = tqdm(total=0, unit="step", unit_scale=True, desc=total_hint, disable=None, leave=False,
-               file=sys.stderr)
+class _LazyBar:
+    """A tqdm bar on stderr, made at the first progress report: after the kernel's build line."""
 
-    def update(done: int, total: int) -> None:
-        bar.total = total
-        bar.n = done
-        bar.refresh()
-    return bar, update
+    def __init__(self, desc: str):
+        self.desc, self.bar = desc, None
+
+    def update(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = tqdm(total=0, unit="step", unit_scale=True, desc=self.desc, disable=None, leave=False,
+                            file=sys.stderr)
+        self.bar.total = total
+        self.bar.n = done
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _progress_bar(total_hint: str):
+    bar = _LazyBar(total_hint)
+    return bar, bar.update
+
+
+class _BuildLine(logging.Handler):
+    """One line on stderr per kernel built: what it computes, then (on the same line) how long
+    building it took: ``nonschw-ti scan: building kernel (two-particle FLI, S4, 8 lanes) ... 1.2 s``."""
+
+    def __init__(self, command: str):
+        super().__init__(logging.INFO)
+        self.command = command
+
+    def emit(self, record: logging.LogRecord) -> None:
+        phase = getattr(record, "phase", None)
+        if phase == "start":
+            sys.stderr.write(f"nonschw-ti {self.command}: building kernel ({record.kernel}) ... ")
+        elif phase == "done":
+            sys.stderr.write(f"{record.seconds:.1f} s\n")
+        sys.stderr.flush()
+
+
+@contextlib.contextmanager
+def _build_lines(args):
+    """Say on stderr which kernels are built and how long that took (not with --json)."""
+    if getattr(args, "json", False):
+        yield
+        return
+    handler = _BuildLine(args.command)
+    level, BUILD_LOG.level = BUILD_LOG.level, logging.INFO
+    BUILD_LOG.addHandler(handler)
+    try:
+        yield
+    finally:
+        BUILD_LOG.removeHandler(handler)
+        BUILD_LOG.setLevel(level)
 
 
 def cmd_orbit(args) -> int:
@@ -588,7 +636,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         runtime.choose_lanes(getattr(args, "lanes", None))  # (for this command only: reset below)
-        return int(args.func(args) or 0)
+        with _build_lines(args):
+            return int(args.func(args) or 0)
     except NonschwError as exc:
         print(f"nonschw-ti {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -46,6 +46,8 @@ from .batch import BLOCK
 
 _cache: dict = {}
 runtime.on_reset(_cache.clear)
+_built: set = set()  # the configs whose kernel is compiled and loaded in this process (``mark_built``)
+runtime.on_reset(_built.clear)
 
 f64nd3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32nd1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
@@ -79,6 +81,28 @@ class KernelConfig:
     @property
     def generic(self) -> bool:
         return bool(self.alpha_path) or float(self.alpha) != 0.0
+
+
+def describe(config: KernelConfig) -> str:
+    """What a kernel computes, in a few words (for the line printed while it builds)."""
+    carrier = indicators.carrier(config.indicator)
+    parts = [f"{carrier.name} FLI" if carrier.has_fli else "orbits",
+             config.scheme.name + (" fused" if config.fused else "")]
+    if config.generic:
+        parts.append(f"alpha {float(config.alpha):g}")
+    parts += [name for name, on in (("sections", config.section), ("history", config.history),
+                                    ("stop at FLI", config.stop_at_fli and carrier.has_fli)) if on]
+    parts.append(f"{int(config.lanes)} lane{'s' if int(config.lanes) > 1 else ''}")
+    return ", ".join(parts)
+
+
+def is_built(config: KernelConfig) -> bool:
+    """Whether ``config``'s kernel has been built and loaded in this process (``mark_built``)."""
+    return config.key in _built
+
+
+def mark_built(config: KernelConfig) -> None:
+    _built.add(config.key)
 
 
 def composed_steps(config: KernelConfig):

@@ -18,9 +18,9 @@ from ..errors import NonschwError
 from .tile import compute_tile, tile_orbits
 
 
-def tile_task(spec, orbits, arch: str, threads: int) -> dict:
+def tile_task(spec, orbits, arch: str, threads: int, lanes: int | None = None) -> dict:
     """The Dask task: ``tile.compute_tile`` in the worker, plus who computed it."""
-    out = compute_tile(spec, orbits, arch=arch, threads=threads)
+    out = compute_tile(spec, orbits, arch=arch, threads=threads, lanes=lanes)
     out["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return out
 
@@ -55,7 +55,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         cluster.close()
 
 
-def run_tiles(client, spec, tiles: list[int], tile_size: int, *, arch: str, threads: int, stop):
+def run_tiles(client, spec, tiles: list[int], tile_size: int, *, arch: str, threads: int, stop,
+              lanes: int | None = None):
     """Submit every tile; yield (tile, result) as they complete. ``stop()`` true: cancel the rest."""
     from distributed import as_completed  # optional dependency (the dask extra)
 
@@ -65,7 +66,7 @@ def run_tiles(client, spec, tiles: list[int], tile_size: int, *, arch: str, thre
     futures = {}
     for t in tiles:
         orbits = tile_orbits(t, tile_size, n)
-        fut = client.submit(tile_task, scattered, orbits, arch, threads, key=f"nonschw-{digest}-tile-{t}",
+        fut = client.submit(tile_task, scattered, orbits, arch, threads, lanes, key=f"nonschw-{digest}-tile-{t}",
                             pure=False, retries=3)
         futures[fut] = t
     done = as_completed(list(futures))

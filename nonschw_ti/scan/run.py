@@ -33,7 +33,7 @@ from .dataset import read_dataset
 from .distributed import dask_client, run_tiles
 from .lock import OutputLock
 from .spec import ScanSpec, differing_keys, spec_from_meta
-from .tile import compute_tile, default_tile_size, preflight, tile_messages, tile_orbits
+from .tile import compute_tile, default_tile_size, preflight, prepare_kernels, scan_lanes, tile_messages, tile_orbits
 
 
 class ScanError(NonschwError):
@@ -52,12 +52,14 @@ class ScanOutcome:
     interrupted: bool
     complete: bool
     kernel_s: float = 0.0
+    build_s: float = 0.0
 
     def as_json(self) -> dict:
         return {"mcap": str(self.mcap), "orbits": self.orbits, "status_counts": self.status_counts,
                 "transitions": self.transitions, "wall_s": round(self.wall_s, 3),
                 "tiles_run": self.tiles_run, "tiles_recovered": self.tiles_recovered,
-                "interrupted": self.interrupted, "complete": self.complete, "kernel_s": round(self.kernel_s, 3)}
+                "interrupted": self.interrupted, "complete": self.complete, "kernel_s": round(self.kernel_s, 3),
+                "build_s": round(self.build_s, 3)}
 
 
 def scan_transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray, sup_fli: np.ndarray | None = None) -> list:
@@ -172,18 +174,19 @@ class _SigintGuard:
         signal.signal(signal.SIGINT, self._previous)
 
 
-def _tile_source(stack, spec, todo, tile_size, *, arch, threads, guard, scheduler, workers, on_progress):
+def _tile_source(stack, spec, todo, tile_size, *, arch, threads, lanes, guard, scheduler, workers, on_progress):
     """(tile, result) pairs for the tiles ``todo``: computed here, or as tasks on a Dask cluster."""
     if scheduler or workers:
         client = stack.enter_context(dask_client(scheduler, workers))
-        return run_tiles(client, spec, todo, tile_size, arch=arch, threads=threads, stop=lambda: guard.flag)
+        return run_tiles(client, spec, todo, tile_size, arch=arch, threads=threads, lanes=lanes,
+                         stop=lambda: guard.flag)
 
     def local():
         for t in todo:
             if guard.flag:
                 return
             orbits = tile_orbits(t, tile_size, spec.n_orbits)
-            yield t, compute_tile(spec, orbits, arch=arch, threads=threads,
+            yield t, compute_tile(spec, orbits, arch=arch, threads=threads, lanes=lanes,
                                   progress=lambda done, total, m=orbits.size: on_progress(m, done, total))
     return local()
 
@@ -210,9 +213,9 @@ def _output_path(spec: ScanSpec, out_dir, tile_size: int) -> pathlib.Path:
     return path
 
 
-def _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, **source_args) -> tuple[int, float]:
-    """Run and journal the tiles ``todo``; returns (tiles run, kernel seconds)."""
-    progress = {"orbits": n_done, "tiles": 0, "kernel_s": 0.0}
+def _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, **source_args) -> tuple[int, float, float]:
+    """Run and journal the tiles ``todo``; returns (tiles run, stepping seconds, kernel-building seconds)."""
+    progress = {"orbits": n_done, "tiles": 0, "kernel_s": 0.0, "build_s": 0.0}
 
     def on_progress(m, done, total):
         if total:
@@ -226,13 +229,14 @@ def _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, **source_args) ->
             _write_tile(out, t, result, spec, time.perf_counter() - t0)
             t0 = time.perf_counter()
             progress["kernel_s"] += result["kernel_s"]
+            progress["build_s"] += result.get("build_s", 0.0)
             progress["tiles"] += 1
             progress["orbits"] += result["orbit"].size
             bar.n = progress["orbits"]
             bar.refresh()
             if guard.flag:
                 break
-    return progress["tiles"], progress["kernel_s"]
+    return progress["tiles"], progress["kernel_s"], progress["build_s"]
 
 
 def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool = False, arch: str = "cpu",
@@ -258,11 +262,14 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
         if tile_size < 1:
             raise ScanError(f"tile size = {tile_size} must be >= 1")
         preflight(spec, tile_size)
-        if not distributed:
-            runtime.ensure(arch, threads)
         n, done_tiles = spec.n_orbits, {t for t, _ in recovered}
         n_tiles = -(-n // tile_size)
         todo = [t for t in range(n_tiles) if t not in done_tiles]
+        lanes, build_s = scan_lanes(spec, tile_size, arch, threads), 0.0  # one lane count for every tile
+        if not distributed:
+            runtime.ensure(arch, threads)
+            if todo:  # the kernels built before the progress bar starts (the build says so on stderr)
+                build_s = prepare_kernels(spec, arch=arch, threads=threads, lanes=lanes)
         n_done = sum(tile_orbits(t, tile_size, n).size for t in done_tiles)
         meta = dict(tile_size=tile_size, arch=arch, threads=threads, started=started, resumed=int(bool(recovered)))
         tmp = path.with_name(path.name + ".tmp")
@@ -271,8 +278,9 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                      dynamic_ncols=True, smoothing=0.1) as bar:
             out = _open_journal(fh, path, tmp, metadata.meta_message(spec, **meta), recovered)
             try:
-                tiles_run, kernel_s = _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, arch=arch,
-                                                 threads=threads, scheduler=scheduler, workers=workers)
+                tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, todo, tile_size, n_done, bar, guard,
+                                                                arch=arch, threads=threads, lanes=lanes,
+                                                                scheduler=scheduler, workers=workers)
             except BaseException:
                 if not recovered and _holds_no_tile(path):
                     path.unlink()  # a failed first run leaves no journal of metadata alone
@@ -283,7 +291,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                 state="complete" if complete else "interrupted"), n_tiles + 1)
             out.finish()
     return _outcome(path, spec, t_start, tiles_run=tiles_run, tiles_recovered=len(done_tiles),
-                    interrupted=guard.flag, complete=complete, kernel_s=kernel_s)
+                    interrupted=guard.flag, complete=complete, kernel_s=kernel_s, build_s=build_s + tiles_build_s)
 
 
 def _holds_no_tile(path: pathlib.Path) -> bool:

@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from ..api import MAX_STEPS, check_buffers, propagate
+from ..engine import runtime
 from ..errors import NonschwError
 from ..indicators import REGISTRY, Section
 from ..indicators.section import POINT_COLS
@@ -82,12 +83,14 @@ def _empty_result(orbits, panel, member, params, r0, pr0, status) -> dict:
             **{name: np.full(n, np.nan) for name in STORED_OUTPUTS},
             "status": status.astype(np.int32), "steps": np.zeros(n, np.int64), "w": np.zeros(n),
             "tau": np.full(n, np.nan), "max_dj": np.full(n, np.nan), "final_dj": np.full(n, np.nan),
-            "crossings": np.zeros(n, np.int64), "sections": None, "samples": None, "kernel_s": 0.0}
+            "crossings": np.zeros(n, np.int64), "sections": None, "samples": None, "kernel_s": 0.0,
+            "build_s": 0.0}
 
 
 def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float) -> None:
     """Copy one propagate result (orbits ``idx`` of the tile) into the tile's arrays."""
     out["kernel_s"] += res.wall_s
+    out["build_s"] += res.build_s
     out["status"][idx] = res.status
     out["steps"][idx] = res.steps
     out["w"][idx] = res.w
@@ -108,13 +111,32 @@ def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float) -> None:
             out["samples"][i]["scheme"], out["samples"][i]["step"] = scheme, float(step)
 
 
+def _groups(spec: ScanSpec, member: np.ndarray) -> list:
+    """(orbits of the tile, scheme, step) for each propagate call: one, or one per variant."""
+    if spec.kind == "orbit":
+        return [(np.flatnonzero(member == j), v.scheme, v.step) for j, v in enumerate(spec.variants)]
+    return [(np.arange(member.size), spec.scheme, spec.step)]
+
+
+def _options(spec: ScanSpec, scheme: str, **run) -> dict:
+    """``propagate``'s options for the spec's orbits stepped with ``scheme`` (``run``: arch,
+    threads, lanes, progress)."""
+    return dict(scheme=scheme, fused=spec.fused, indicator=spec.method if spec.kind == "fli" else None, d0=spec.d0,
+                section=Section(capacity=spec.capacity) if spec.kind == "section" else None,
+                samples=spec.samples, alpha=spec.alpha, until_tau=spec.until_tau,
+                stop_at_fli=spec.threshold if spec.stop_at_threshold else None, **run)
+
+
 def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threads: int | None = None,
-                 progress=None) -> dict:
+                 lanes: int | None = None, progress=None) -> dict:
     """Run the orbits ``orbits`` (flat indices) of ``spec``; returns plain arrays:
 
     {"orbit", "panel", "member", "params" (n, 7), "r0", "pr0", "fli", "lyapunov", "megno", "status",
      "steps", "w", "tau", "max_dj", "final_dj", "crossings", "sections": [dict per orbit] | None,
-     "samples": [dict per orbit] | None, "kernel_s"}
+     "samples": [dict per orbit] | None, "kernel_s" (stepping), "build_s" (building kernels)}
+
+    ``lanes`` (default: from the tile's size) is best the run's one value (``scan_lanes``), so
+    that every tile uses the same kernel; it never changes a result.
     """
     orbits = np.asarray(orbits, dtype=np.int64)
     params, r0, pr0, panel, member = (a[orbits] for a in spec.orbit_table())
@@ -122,20 +144,36 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
     out = _empty_result(orbits, panel, member, params, r0, pr0, status)
     out["samples"] = [None] * orbits.size if spec.samples is not None else None
     out["sections"] = [None] * orbits.size if spec.kind == "section" else None
-    groups = [(np.arange(orbits.size), spec.scheme, spec.step)]
-    if spec.kind == "orbit":
-        groups = [(np.flatnonzero(member == j), v.scheme, v.step) for j, v in enumerate(spec.variants)]
-    for idx, scheme, step in groups:
+    for idx, scheme, step in _groups(spec, member):
         if idx.size == 0:
             continue
-        res = propagate(state[idx], params[idx], step, steps_for(spec, step, params[idx]), scheme=scheme,
-                        fused=spec.fused, indicator=spec.method if spec.kind == "fli" else None, d0=spec.d0,
-                        section=Section(capacity=spec.capacity) if spec.kind == "section" else None,
-                        samples=spec.samples, status=status[idx], arch=arch, threads=threads, progress=progress,
-                        alpha=spec.alpha, until_tau=spec.until_tau,
-                        stop_at_fli=spec.threshold if spec.stop_at_threshold else None)
+        res = propagate(state[idx], params[idx], step, steps_for(spec, step, params[idx]), status=status[idx],
+                        **_options(spec, scheme, arch=arch, threads=threads, lanes=lanes, progress=progress))
         _store(out, idx, res, scheme, step)
     return out
+
+
+def scan_lanes(spec: ScanSpec, tile_size: int, arch: str, threads: int) -> int:
+    """The lane count of every tile of a run: that of a full tile (a smaller last tile keeps it,
+    so that the run builds one kernel per scheme; the results do not depend on it)."""
+    return runtime.default_lanes(arch, min(tile_size, spec.n_orbits) / max(1, threads))
+
+
+def prepare_kernels(spec: ScanSpec, *, arch: str = "cpu", threads: int | None = None,
+                    lanes: int | None = None) -> float:
+    """Build (and load) the kernels that ``compute_tile`` will use, before any tile runs: by a
+    run of no steps of the spec's first orbit of each scheme. Returns the seconds spent."""
+    params, r0, pr0, _panel, member = spec.orbit_table()
+    seconds = 0.0
+    for idx, scheme, step in _groups(spec, member):
+        if idx.size == 0:
+            continue
+        first = idx[:1]
+        state, status = initial_states(params[first], r0[first], pr0=pr0[first])
+        res = propagate(state, params[first], step, 0, status=status,
+                        **_options(spec, scheme, arch=arch, threads=threads, lanes=lanes))
+        seconds += res.build_s
+    return seconds
 
 
 def _tile_record(spec: ScanSpec, tile: int, result: dict):
