@@ -130,6 +130,7 @@ class OrbitResult:
             "final_dJ": float(self.final_dJ[i]),
             "final": {name: float(v) for name, v in zip(STATE_NAMES, y)},
             "wall_s": float(self.wall_s),
+            "build_s": float(self.build_s),
         }
 
     def to_xarray(self):

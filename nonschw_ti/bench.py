@@ -499,8 +499,12 @@ PEERS = ("heyoka",)
 
 
 def fig06a_alpha_spec(alpha: float = PEER_ALPHA, step: float = PEER_ALPHA_STEP, preset: str | None = "quick"):
-    """fig06a with ``[integrator] alpha = alpha, step = step`` and until -> until_tau (same 2e6),
-    made by editing the shipped spec's TOML text."""
+    """fig06a with ``[integrator] alpha = alpha, step = step`` and until -> until_tau (same 2e6)."""
+    return parse_spec(fig06a_alpha_text(alpha, step), f"{find_spec('fig06a')} (alpha = {alpha:g}, step {step:g})", preset)
+
+
+def fig06a_alpha_text(alpha: float = PEER_ALPHA, step: float = PEER_ALPHA_STEP) -> str:
+    """The TOML text of ``fig06a_alpha_spec``: the shipped spec's text with its [integrator] table edited."""
     path = find_spec("fig06a")
     text = path.read_text()
 
@@ -513,7 +517,7 @@ def fig06a_alpha_spec(alpha: float = PEER_ALPHA, step: float = PEER_ALPHA_STEP, 
     new, n = re.subn(r"(?ms)^(\[integrator\][ \t]*\n)(.*?)(?=^\[|\Z)", edit, text, count=1)
     if n != 1 or "until_tau" not in new:
         raise RuntimeError(f"{path}: cannot make the alpha = {alpha:g} variant of its [integrator] table")
-    return parse_spec(new, f"{path} (alpha = {alpha:g}, step {step:g})", preset)
+    return new
 
 
 def timed_scan(spec, threads: int | None = None) -> tuple[dict, float]:

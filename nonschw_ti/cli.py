@@ -18,7 +18,7 @@ import sys
 
 from tqdm import tqdm
 
-from . import bench
+from . import bench, startup
 from ._version import __version__
 from .api import BUILD_LOG, fast_lyapunov_indicator, integrate, poincare_section
 from .engine import runtime
@@ -207,6 +207,10 @@ def _require_start(params: Params, args, r0: float) -> None:
 
 
 def cmd_fli(args) -> int:
+    if args.plot and args.samples is None:  # (before any work)
+        raise NonschwError("--plot needs --samples N (the FLI curve is drawn from the samples)")
+    if args.plot:
+        plots.check_figure_path(args.plot)
     params = _params_from(args)
     _require_start(params, args, args.r0)
     bar, update = _progress_bar("fli")
@@ -223,13 +227,12 @@ def cmd_fli(args) -> int:
                            "is a forbidden start")
     out = {"fli": _json_float(res.fli[0]), "lyapunov": _json_float(res.lyapunov[0]),
            "megno": _json_float(res.megno[0]) if res.megno is not None else None,
-           "status": res.status_labels[0], "steps": int(res.steps[0]), "wall_s": res.wall_s}
+           "status": res.status_labels[0], "steps": int(res.steps[0]), "wall_s": res.wall_s,
+           "build_s": res.build_s}
     if args.samples is not None:
         m = int(res.history_count[0])
         out["samples"] = {k: [_json_float(x) for x in res.history[k][0, :m]] for k in ("w", "fli", "megno")}
     if args.plot:
-        if args.samples is None:
-            raise NonschwError("--plot needs --samples N (the FLI curve is drawn from the samples)")
         plots.save_figure(plots.fli_curve_figure(res, threshold=args.threshold), args.plot)
     if args.json:
         print(json.dumps(out))
@@ -251,6 +254,8 @@ def cmd_section(args) -> int:
     if len(args.r0) == 1:
         _require_start(params, args, args.r0[0])
     sec = Section(capacity=args.capacity, direction=-1 if args.downward else 1)
+    if args.plot:
+        plots.check_figure_path(args.plot)  # (before any work)
     bar, update = _progress_bar("section")
     try:
         span = _span(args)
@@ -270,7 +275,8 @@ def cmd_section(args) -> int:
     if args.plot:
         plots.save_figure(plots.section_figure(res, labels=[f"r0 = {r:g}" for r in args.r0]), args.plot)
     if args.json:
-        print(json.dumps({"orbits": orbits, "steps": [int(s) for s in res.steps], "wall_s": res.wall_s}))
+        print(json.dumps({"orbits": orbits, "steps": [int(s) for s in res.steps], "wall_s": res.wall_s,
+                          "build_s": res.build_s}))
         return 0
     print(f"Poincare section theta = pi/2, {'downward' if args.downward else 'upward'} "
           f"({res.scheme}, step {args.step:g}, alpha {args.alpha:g})")
@@ -436,6 +442,10 @@ def cmd_compare(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.startup:
+        result = startup.run_startup()
+        print(json.dumps(result) if args.json else startup.format_startup(result))
+        return 0
     if args.baseline is not None and not pathlib.Path(args.baseline).is_file():
         raise NonschwError(f"--baseline {args.baseline}: no such script")
     for flag, value in (("--peer-until", args.peer_until), ("--peer-chunk", args.peer_chunk)):
@@ -617,6 +627,9 @@ def _bench_parser(sub) -> None:
                    help="w between the peer's distance checks and pull-backs (default 1000)")
     p.add_argument("--compile", action="store_true",
                    help="also with --quick: cold and warm compile time of each kernel variant (fresh processes)")
+    p.add_argument("--startup", action="store_true",
+                   help="only the cost of a fresh command: the quick specs, orbit and fli as new processes with an "
+                        "empty and a warm kernel cache (wall, kernel build, work), and heyoka's fresh processes if installed")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_bench)
 

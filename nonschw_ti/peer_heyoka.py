@@ -43,7 +43,6 @@ import traceback
 
 import numpy as np
 
-from .indicators.two_particle import PULL_BACK
 from .system import hamiltonian
 
 #: How to install the optional peer.
@@ -94,9 +93,14 @@ def make_integrator(hy, tol: float, batch: int, compact_mode: bool = False):
                                     compact_mode=compact_mode)
 
 
-def run_batch(hy, ta, y, nb, pars, *, d0: float, until: float, chunk_w: float = CHUNK_W) -> dict:
+def run_batch(hy, ta, y, nb, pars, *, d0: float, until: float, chunk_w: float = CHUNK_W,
+              pull_back: float | None = None) -> dict:
     """Integrate one batch: orbits ``y`` (B, >=4), neighbours ``nb`` (B, >=4), constants ``pars``
-    (B, 7) to w = ``until``; returns per lane "fli", "max_dj", "steps", "ok"."""
+    (B, 7) to w = ``until``; returns per lane "fli", "max_dj", "steps", "ok". ``pull_back``:
+    ``indicators.two_particle.PULL_BACK`` (given by the parent to worker processes, which then
+    need not import the Taichi side of the package)."""
+    if pull_back is None:
+        from .indicators.two_particle import PULL_BACK as pull_back
     B = ta.batch_size
     y, nb, pars = (np.asarray(a, dtype=np.float64) for a in (y, nb, pars))
     ta.set_time(np.zeros(B))
@@ -127,7 +131,7 @@ def run_batch(hy, ta, y, nb, pars, *, d0: float, until: float, chunk_w: float = 
         s = ta.state
         diff = s[4:] - s[:4]
         d = np.where(ok, np.sqrt(np.sum(diff * diff, axis=0)), d0)
-        pull = ok & (d >= PULL_BACK)
+        pull = ok & (d >= pull_back)
         if pull.any():
             acc[pull] += np.log10(d[pull] / d0)
             s[4:, pull] = s[:4, pull] + diff[:, pull] * (d0 / d[pull])
@@ -156,7 +160,7 @@ def _park(ta, lanes, ok, t: float) -> None:
     ta.set_time(times)
 
 
-def _worker(tol, batch, compact_mode, cache_dir, d0, until, chunk_w, tasks, results, barrier):
+def _worker(tol, batch, compact_mode, cache_dir, d0, until, chunk_w, pull_back, tasks, results, barrier):
     """One process: compile (from the parent's disk cache), wait for the others, then take
     batches from ``tasks`` until the None sentinel."""
     try:
@@ -182,7 +186,8 @@ def _worker(tol, batch, compact_mode, cache_dir, d0, until, chunk_w, tasks, resu
             if item is None:
                 break
             j, y, nb, pars = item
-            results.put(("batch", j, run_batch(hy, ta, y, nb, pars, d0=d0, until=until, chunk_w=chunk_w)))
+            results.put(("batch", j, run_batch(hy, ta, y, nb, pars, d0=d0, until=until, chunk_w=chunk_w,
+                                                        pull_back=pull_back)))
         results.put(("done", os.getpid(), time.process_time() - c0))
     except BaseException:
         results.put(("error", os.getpid(), traceback.format_exc()))
@@ -202,15 +207,33 @@ def _cold_compile(hy, tol: float, batch: int, compact_mode: bool, cache_dir: str
         hy.llvm_state.set_diskcache_path(old)
 
 
+def _build_with_cache(hy, tol: float, batch: int, compact_mode: bool, cache_dir: str) -> float:
+    """Build the integrator once in this process with heyoka's disk cache at ``cache_dir`` (kept)."""
+    old = hy.llvm_state.get_diskcache_path()
+    try:
+        hy.llvm_state.set_diskcache_path(cache_dir)
+        t0 = time.perf_counter()
+        make_integrator(hy, tol, batch, compact_mode)
+        return time.perf_counter() - t0
+    finally:
+        hy.llvm_state.set_diskcache_path(old)
+
+
 def two_particle_fli(state, neighbour, params, *, d0: float, until: float, tol: float, processes: int = 1,
-                     chunk_w: float = CHUNK_W, compact_mode: bool = False, batch: int | None = None) -> dict:
+                     chunk_w: float = CHUNK_W, compact_mode: bool = False, batch: int | None = None,
+                     cache_dir: str | None = None) -> dict:
     """heyoka's two-particle FLI at w = ``until`` of the orbits ``state`` (N, >=4) with
     neighbours ``neighbour`` (N, >=4) and constants ``params`` (N, 7), on ``processes`` processes.
 
     Returns {"fli", "max_dj", "steps", "ok"} (arrays (N,)) and "wall_s" (from the moment every
     process has compiled to the last result), "compile_cold_s" (one build, empty caches),
     "compile_warm_s" (the slowest process's build from the disk cache), "cpu_s", "batch_size",
-    "processes", "tol", "chunk_w", "compact_mode", "heyoka" (version)."""
+    "processes", "tol", "chunk_w", "compact_mode", "heyoka" (version).
+
+    ``cache_dir``: heyoka's disk cache to use and keep (a fresh process then builds from it when
+    an earlier one filled it); default a private one, emptied, so that compile_cold_s is a cold build."""
+    from .indicators.two_particle import PULL_BACK
+
     hy = import_heyoka()
     if hy is None:
         raise RuntimeError(not_installed_line())
@@ -220,8 +243,12 @@ def two_particle_fli(state, neighbour, params, *, d0: float, until: float, tol: 
     B = int(batch or hy.recommended_simd_size())
     processes = max(1, min(int(processes), -(-n // B)))
     pad = np.r_[np.arange(n), np.full(-n % B, n - 1)]  # the last batch is filled with the last point
-    with tempfile.TemporaryDirectory(prefix="nonschw-heyoka-") as cache_dir:
-        cold = _cold_compile(hy, tol, B, compact_mode, cache_dir)
+    with tempfile.TemporaryDirectory(prefix="nonschw-heyoka-") as private:
+        if cache_dir is None:
+            cache_dir = private
+            cold = _cold_compile(hy, tol, B, compact_mode, cache_dir)
+        else:  # the parent's build from (or into) the given cache
+            cold = _build_with_cache(hy, tol, B, compact_mode, cache_dir)
         ctx = multiprocessing.get_context("spawn")
         tasks, results, barrier = ctx.Queue(), ctx.Queue(), ctx.Barrier(processes + 1)
         for j in range(len(pad) // B):
@@ -230,7 +257,8 @@ def two_particle_fli(state, neighbour, params, *, d0: float, until: float, tol: 
         for _ in range(processes):
             tasks.put(None)
         procs = [ctx.Process(target=_worker, daemon=True,
-                             args=(tol, B, compact_mode, cache_dir, d0, until, chunk_w, tasks, results, barrier))
+                             args=(tol, B, compact_mode, cache_dir, d0, until, chunk_w, PULL_BACK, tasks, results,
+                                   barrier))
                  for _ in range(processes)]
         for p in procs:
             p.start()
@@ -284,3 +312,32 @@ def fig06a_points(spec):
     state, status = initial_states(params, r0, pr0=pr0)
     nb, ok = neighbour_states(state, params, spec.d0)
     return state, nb, params, (status == 0) & ok
+
+
+def main(argv=None) -> None:
+    """``python -m nonschw_ti.peer_heyoka [--tol T] [--cache DIR]``: the fig06a quick points (all
+    of them, one process per core) as one fresh process would run them; one JSON line: the FLIs
+    (null where the start is forbidden), "wall_s" (the integration), "compile_s" (the parent's
+    build), "processes", "batch_size", "heyoka"."""
+    import argparse
+    import json
+
+    from .scan import find_spec, load_spec
+
+    parser = argparse.ArgumentParser(prog="python -m nonschw_ti.peer_heyoka")
+    parser.add_argument("--tol", type=float, default=TOLS[-1])
+    parser.add_argument("--cache", default=None, help="heyoka disk cache folder (kept; default a private one)")
+    args = parser.parse_args(argv)
+    spec = load_spec(find_spec("fig06a"), "quick")
+    state, nb, params, ok = fig06a_points(spec)
+    r = two_particle_fli(state[ok], nb[ok], params[ok], d0=spec.d0, until=spec.until, tol=args.tol,
+                         processes=len(os.sched_getaffinity(0)), cache_dir=args.cache)
+    fli = np.full(spec.n_orbits, np.nan)
+    fli[ok] = r["fli"]
+    print(json.dumps({"fli": [float(v) if np.isfinite(v) else None for v in fli], "wall_s": r["wall_s"],
+                      "compile_s": r["compile_cold_s"], "processes": r["processes"], "batch_size": r["batch_size"],
+                      "heyoka": r["heyoka"]}))
+
+
+if __name__ == "__main__":
+    main()

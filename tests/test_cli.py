@@ -26,7 +26,7 @@ def test_orbit_json_reproduces_independent_values():
               "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
-    assert set(data) == {"status", "steps", "w", "max_dJ", "final_dJ", "final", "wall_s"}
+    assert set(data) == {"status", "steps", "w", "max_dJ", "final_dJ", "final", "wall_s", "build_s"}
     assert set(data["final"]) == {"r", "theta", "p_r", "p_theta", "tau"}
     assert data["status"] == "ok" and data["steps"] == 10000 and data["w"] == 1e4
     # REFERENCE_VALUES.md (independent C implementation): r = 165.9535004086, tau = 10011.1291376647
@@ -103,7 +103,7 @@ def test_fli_cli_classifies_fig1_orbits_with_both_methods():
             out = run("fli", "--r0", r0, "--until", "2e6", "--method", method, "--json")
             assert out.returncode == 0, out.stderr
             data = json.loads(out.stdout)
-            assert set(data) == {"fli", "lyapunov", "megno", "status", "steps", "wall_s"}
+            assert set(data) == {"fli", "lyapunov", "megno", "status", "steps", "wall_s", "build_s"}
             assert data["status"] == "ok" and data["steps"] == 500_000
             assert (data["megno"] is None) == (method == "two-particle")
             got[r0] = data["fli"]

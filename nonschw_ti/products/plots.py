@@ -27,13 +27,20 @@ def _write(fig, path: pathlib.Path) -> None:
     fig.savefig(path, dpi=150, metadata={key: "nonschw-ti"})
 
 
-def save_figure(fig, path, *, overwrite: bool = False) -> pathlib.Path:
-    """Write ``fig`` to ``path`` (.png or .pdf) and close it; an existing file is replaced only if
-    it is a figure of ours (or ``overwrite``)."""
+def check_figure_path(path, *, overwrite: bool = False) -> pathlib.Path:
+    """``path`` if a figure may be written there (.png or .pdf; an existing file only if it is a
+    figure of ours, or ``overwrite``): commands check it before any work."""
     path = pathlib.Path(path)
     if path.suffix.lower() not in (".png", ".pdf"):
         raise NonschwError(f"plot file {str(path)!r} must end in .png or .pdf")
     check_output(path, overwrite=overwrite, ours=is_our_figure, what="--plot")
+    return path
+
+
+def save_figure(fig, path, *, overwrite: bool = False) -> pathlib.Path:
+    """Write ``fig`` to ``path`` (.png or .pdf) and close it; an existing file is replaced only if
+    it is a figure of ours (or ``overwrite``)."""
+    path = check_figure_path(path, overwrite=overwrite)
     _write(fig, path)
     _pyplot().close(fig)
     return path

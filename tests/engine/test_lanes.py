@@ -188,7 +188,7 @@ def test_the_command_line_gives_the_same_numbers_at_every_lane_count(tmp_path):
                               timeout=600)
         assert proc.returncode == 0, proc.stderr[-2000:]
         out = json.loads(proc.stdout)
-        out.pop("wall_s")
+        out.pop("wall_s"), out.pop("build_s")  # (timings)
         outs.append(out)
     assert outs[0] == outs[1] == outs[2] and math.isfinite(outs[0]["megno"])
     bad = subprocess.run([sys.executable, "-m", "nonschw_ti", "fli", "--lanes", "3"], capture_output=True, text=True,
