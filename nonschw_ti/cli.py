@@ -28,6 +28,7 @@ from .indicators import METHODS, POINT_COLS, Section, classify
 from .integrators.schemes import SCHEMES
 from .integrators.sundman import alpha_problem
 from .products import compare, export, plots, recording, report, reproduce
+from .products import workers as product_writers
 from .scan import find_spec, load_spec, run_scan
 from .scan.journal import read_journal
 from .system import PARAM_NAMES, Params, Status, require_allowed
@@ -300,12 +301,14 @@ def cmd_scan(args) -> int:
         raise NonschwError(f"--workers {args.workers} must be >= 1")
     if args.scheduler and args.workers:
         raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
-    outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
-                       threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
-                       scheduler=args.scheduler, workers=args.workers)
-    result = outcome.as_json()
-    if outcome.complete or outcome.interrupted:
-        result.update(reproduce.write_products(outcome.mcap, plots=not args.no_plots))
+    plots_too = not args.no_plots
+    with product_writers.Writers(("recording", "figures") if plots_too else ("recording",)) as writers:
+        outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
+                           threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
+                           scheduler=args.scheduler, workers=args.workers)
+        result = outcome.as_json()
+        if outcome.complete or outcome.interrupted:
+            result.update(writers.write(outcome.mcap, plots=plots_too))
     if args.json:
         print(json.dumps(result))
     else:

@@ -11,16 +11,28 @@ from .plots import export_figures
 from .recording import build_recording
 
 
-def write_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=None) -> dict:
-    """The products of a stored run: the .rrd (unless ``rrd`` is False) and the PNG/PDF figure
-    (unless ``plots`` is False), written to ``out_dir`` (default: beside the MCAP)."""
-    ds = read_dataset(mcap_path, tolerate_truncation=False)
+def check_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=None, ds=None):
+    """Refuse (one line) before anything is written: products replace only products of ours,
+    never the journal, never a foreign file. Returns (dataset, out_dir)."""
+    ds = read_dataset(mcap_path, tolerate_truncation=False) if ds is None else ds
     out_dir = pathlib.Path(out_dir) if out_dir is not None else pathlib.Path(mcap_path).parent
-    stem = pathlib.Path(mcap_path).stem
-    if rrd:  # products replace only products of ours (never the journal, never a foreign file)
-        check_output(out_dir / f"{stem}.rrd", inputs=[mcap_path], ours=is_our_recording, what="recording")
+    if rrd:
+        check_output(out_dir / f"{pathlib.Path(mcap_path).stem}.rrd", inputs=[mcap_path], ours=is_our_recording,
+                     what="recording")
     for suffix in (".png", ".pdf") if plots else ():
         check_output(out_dir / f"{ds.name}{suffix}", inputs=[mcap_path], ours=is_our_figure, what="figure")
+    return ds, out_dir
+
+
+def write_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=None, checked: bool = False) -> dict:
+    """The products of a stored run: the .rrd (unless ``rrd`` is False) and the PNG/PDF figure
+    (unless ``plots`` is False), written to ``out_dir`` (default: beside the MCAP), every output
+    checked first (``check_products``; ``checked``: the caller has just done so)."""
+    if checked:
+        ds = read_dataset(mcap_path, tolerate_truncation=False)
+        out_dir = pathlib.Path(out_dir) if out_dir is not None else pathlib.Path(mcap_path).parent
+    else:
+        ds, out_dir = check_products(mcap_path, plots=plots, rrd=rrd, out_dir=out_dir)
     out: dict = {}
     if rrd:
         out["rrd"] = str(build_recording(ds, out_dir / f"{pathlib.Path(mcap_path).stem}.rrd"))
