@@ -53,6 +53,51 @@ def _brief_source_positions() -> bool:
 
 BRIEF_POSITIONS = _brief_source_positions()
 
+
+def _remembered_sources() -> bool:
+    """Make Taichi's front end look a function's source up once per process.
+
+    Taichi 1.7 inlines a ``ti.func`` at every call site and looks its source up again each time
+    (``inspect``: the module search and the tokenizer), 0.4 of 2.3 s of a profiled warm build of
+    the fig06a kernel. The lookups are remembered per code object (a function defined anew, e.g.
+    in a notebook cell, has a new one), and the same lines are returned. Returns whether the
+    patch applied (Taichi's internals as of 1.7; another layout is left alone)."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:  # pragma: no cover - another Taichi layout
+        return False
+    lines, file = getattr(kernel_impl, "getsourcelines", None), getattr(kernel_impl, "getsourcefile", None)
+    if lines is None or file is None:
+        return False
+    if getattr(lines, "_nonschw_remembered", False):
+        return True
+    seen_lines: dict = {}
+    seen_files: dict = {}
+
+    def getsourcelines(obj):
+        code = getattr(obj, "__code__", None)
+        if code is None:
+            return lines(obj)
+        if code not in seen_lines:
+            seen_lines[code] = lines(obj)
+        src, start = seen_lines[code]
+        return list(src), start
+
+    def getsourcefile(obj):
+        code = getattr(obj, "__code__", None)
+        if code is None:
+            return file(obj)
+        if code not in seen_files:
+            seen_files[code] = file(obj)
+        return seen_files[code]
+
+    getsourcelines._nonschw_remembered = True
+    kernel_impl.getsourcelines, kernel_impl.getsourcefile = getsourcelines, getsourcefile
+    return True
+
+
+REMEMBERED_SOURCES = _remembered_sources()
+
 #: Taichi's version as "major.minor.patch".
 TAICHI_VERSION = ".".join(map(str, ti.__version__))
 

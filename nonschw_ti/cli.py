@@ -302,7 +302,7 @@ def cmd_scan(args) -> int:
     if args.scheduler and args.workers:
         raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
     plots_too = not args.no_plots
-    with product_writers.Writers(("recording", "figures") if plots_too else ("recording",)) as writers:
+    with product_writers.Writers() as writers:
         outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
                            threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
                            scheduler=args.scheduler, workers=args.workers)

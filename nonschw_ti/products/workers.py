@@ -1,22 +1,24 @@
-"""Product writers in helper processes, started before a run so that their imports do not wait.
+"""The products of a run written by a helper process started before the run, warmed up while it computes.
 
 A command that will write a run's products (the .rrd and the PNG/PDF figure) starts one helper
-process per part (``Writers``) before it computes: each imports its libraries (rerun-sdk,
-matplotlib: about 0.5-1 s each) while the command builds kernels and steps orbits, then waits
-for one request on its standard input. Once the run is stored, the command checks every output
-path (``reproduce.check_products``), hands the journal's path to the helpers, and they write
-their parts at the same time. A helper that is missing or fails unexpectedly is replaced by the
-same writer in the command's own process, so the products never depend on the helpers; a refused
-output (a bad path, a foreign file) is reported as it would be in-process.
+process (``Writers``) before it computes. The helper imports rerun-sdk and matplotlib and writes
+a throwaway recording and figure into memory (their first use costs about as much as their
+import: 0.5 s for rerun's archetypes, 0.3 s for matplotlib's fonts and backends) while the
+command builds kernels and steps orbits, then waits for one request on its standard input. Once
+the run is stored, the command checks every output path (``reproduce.check_products``) and hands
+the journal's path to the helper, which writes the products. A helper that is missing or fails
+unexpectedly is replaced by the same writer in the command's own process, so the products never
+depend on it; a refused output (a bad path, a foreign file) is reported as it would be in-process.
 
-The helpers cannot outlive the command: each exits at the end of its standard input (the
-command closing it, or dying), on Linux also by a parent-death signal, and ``Writers.close``
-ends any still running.
+The helper cannot outlive the command: it exits at the end of its standard input (the command
+closing it, or dying), on Linux also by a parent-death signal, and ``Writers.close`` ends it
+if it is still running.
 
-    python -m nonschw_ti.products.workers PART     (PART: recording | figures)
+    python -m nonschw_ti.products.workers
 """
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -25,41 +27,56 @@ import sys
 
 from ..errors import NonschwError
 
-PARTS = ("recording", "figures")
-#: Seconds a helper may take to write its part (a full map's figure takes a few seconds).
+#: Seconds the helper may take to write the products (a full map's figure takes a few seconds).
 WRITE_TIMEOUT_S = 600.0
 
 
-def _preload(part: str) -> None:
+def _warm_up() -> None:
+    """Import and first use of the writers' libraries, on throwaway data kept in memory."""
+    import numpy as np
+
     from . import reproduce  # noqa: F401  (the writers and their checks)
+    from .plots import _pyplot
+    from .recording import _rr
 
-    if part == "figures":
-        from .plots import _pyplot
+    rr, rrb = _rr()
+    rec = rr.RecordingStream("nonschw-ti-warm-up", make_default=False, make_thread_default=False)
+    sink = rec.memory_recording()  # (kept until the end: a dropped sink warns)
+    rec.log("text", rr.TextDocument("# warm-up", media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log("points", rr.Points2D(np.zeros((2, 2)), radii=-1.0, colors=[(0, 0, 0)], labels=["a", "b"]), static=True)
+    rec.log("lines", rr.LineStrips2D([[[0.0, 0.0], [1.0, 1.0]]], radii=-0.5), static=True)
+    rec.send_columns("scalars", indexes=[rr.TimeColumn("w", sequence=[0, 1])],
+                     columns=rr.Scalars.columns(scalars=np.zeros(2)))
+    rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(rrb.Spatial2DView(origin="points"),
+                                                    rrb.TextDocumentView(origin="text"))))
+    sink.drain_as_bytes()
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(2.0, 2.0), constrained_layout=True)
+    mesh = ax.pcolormesh(np.zeros((2, 2)))
+    fig.colorbar(mesh, ax=ax)
+    ax.plot([0, 1], [0, 1], "x", label="warm-up")
+    ax.legend(fontsize="x-small")
+    ax.set_title("warm-up", fontsize=9)
+    for fmt in ("png", "pdf"):
+        fig.savefig(io.BytesIO(), format=fmt, dpi=150)
+    plt.close(fig)
 
-        _pyplot()
-    else:
-        from .recording import _rr
 
-        _rr()
-
-
-def _write_part(part: str, mcap: str) -> dict:
-    from .reproduce import write_products
-
-    return write_products(mcap, plots=part == "figures", rrd=part == "recording", checked=True)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """The helper: preload PART's libraries, then write PART of the run named on stdin (one JSON
-    line {"mcap": PATH}); answer one JSON line {"ok": {...}} or {"refused": "one line"}."""
-    part = (argv or sys.argv[1:])[0]
-    _preload(part)
+def main() -> int:
+    """The helper: warm up, then write the products of the run named on stdin (one JSON line
+    {"mcap": PATH, "plots": bool}); answer one JSON line {"ok": {...}} or {"refused": "one line"}."""
+    try:
+        _warm_up()
+    except Exception:  # pragma: no cover - a failed warm-up only costs the time it saves
+        pass
     line = sys.stdin.readline()
     if not line.strip():
         return 0  # nothing asked: the command ended or wrote nothing
     request = json.loads(line)
+    from .reproduce import write_products
+
     try:
-        answer = {"ok": _write_part(part, request["mcap"])}
+        answer = {"ok": write_products(request["mcap"], plots=bool(request["plots"]), checked=True)}
     except NonschwError as exc:
         answer = {"refused": str(exc)}
     sys.stdout.write(json.dumps(answer) + "\n")
@@ -77,19 +94,20 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child between 
 
 
 class Writers:
-    """The helper processes of one command (module doc); a context manager."""
+    """The helper process of one command (module doc); a context manager."""
 
-    def __init__(self, parts=PARTS):
-        self.procs: dict[str, subprocess.Popen] = {}
+    def __init__(self, helper: bool = True):
+        self.proc: subprocess.Popen | None = None
+        if not helper:
+            return
         env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
-        for part in parts:
-            try:
-                self.procs[part] = subprocess.Popen(
-                    [sys.executable, "-m", "nonschw_ti.products.workers", part], stdin=subprocess.PIPE,
-                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
-                    preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
-            except OSError:
-                pass  # written in-process instead
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "nonschw_ti.products.workers"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL, text=True, env=env,
+                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+        except OSError:
+            self.proc = None  # written in-process instead
 
     def __enter__(self) -> "Writers":
         return self
@@ -102,32 +120,27 @@ class Writers:
         from .reproduce import check_products, write_products
 
         check_products(mcap, plots=plots)
-        parts = ["recording"] + (["figures"] if plots else [])
-        asked = [p for p in parts if self._ask(p, str(mcap))]
-        out: dict = {}
-        for part in parts:
-            answer = self._answer(part) if part in asked else None
-            if answer is None:  # no helper, or it failed: the same writer here
-                answer = {"ok": write_products(mcap, plots=part == "figures", rrd=part == "recording", checked=True)}
-            if "refused" in answer:
-                raise NonschwError(answer["refused"])
-            out.update(answer["ok"])
-        return out
+        answer = self._answer() if self._ask(str(mcap), plots) else None
+        if answer is None:  # no helper, or it failed: the same writer here
+            answer = {"ok": write_products(mcap, plots=plots, checked=True)}
+        if "refused" in answer:
+            raise NonschwError(answer["refused"])
+        return answer["ok"]
 
-    def _ask(self, part: str, mcap: str) -> bool:
-        proc = self.procs.get(part)
+    def _ask(self, mcap: str, plots: bool) -> bool:
+        proc = self.proc
         if proc is None or proc.poll() is not None:
             return False
         try:
-            proc.stdin.write(json.dumps({"mcap": mcap}) + "\n")
+            proc.stdin.write(json.dumps({"mcap": mcap, "plots": plots}) + "\n")
             proc.stdin.close()
             proc.stdin = None  # (so that communicate() only reads)
             return True
         except OSError:
             return False
 
-    def _answer(self, part: str) -> dict | None:
-        proc = self.procs[part]
+    def _answer(self) -> dict | None:
+        proc = self.proc
         try:
             text, _ = proc.communicate(timeout=WRITE_TIMEOUT_S)
         except subprocess.TimeoutExpired:
@@ -143,14 +156,16 @@ class Writers:
             return None
 
     def close(self) -> None:
-        """End every helper still running (one that was never asked has nothing left to do)."""
-        for proc in self.procs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-            for stream in (proc.stdin, proc.stdout):
-                if stream is not None and not stream.closed:
-                    stream.close()
+        """End the helper if it is still running (one that was never asked has nothing left to do)."""
+        proc = self.proc
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None and not stream.closed:
+                stream.close()
 
 
 if __name__ == "__main__":

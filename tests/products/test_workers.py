@@ -1,5 +1,5 @@
-"""Product writers in helper processes: the same products as in-process, refusals before anything
-is written, the in-process fallback, and no helper left running."""
+"""The products written by a helper process: the same products as in-process, refusals before
+anything is written, the in-process fallback, and no helper left running."""
 import subprocess
 
 import numpy as np
@@ -34,9 +34,9 @@ def test_helpers_write_what_the_command_itself_writes(stored, tmp_path):
     (here / stored.name).write_bytes(stored.read_bytes())
     mine = write_products(here / stored.name)
     with workers.Writers() as writers:
-        procs = list(writers.procs.values())
+        proc = writers.proc
         theirs = writers.write(stored)
-    assert len(procs) == 2 and all(p.poll() is not None for p in procs)
+    assert proc is not None and proc.poll() == 0
     assert sorted(theirs) == sorted(mine) == ["figures", "rrd"]
     np.testing.assert_array_equal(_png_pixels(theirs["figures"][0]), _png_pixels(mine["figures"][0]))
     assert stored.with_suffix(".pdf").stat().st_size > 1000
@@ -61,28 +61,27 @@ def test_a_refused_output_writes_nothing(stored, tmp_path):
             foreign.write_bytes(saved)
 
 
-def test_without_helpers_the_products_are_written_here(stored):
-    for part in ("recording", "figures"):
-        stored.with_suffix(".rrd").unlink(missing_ok=True)
-        with workers.Writers(()) as writers:
-            assert writers.procs == {}
-            out = writers.write(stored, plots=False)
-        assert sorted(out) == ["rrd"] and stored.with_suffix(".rrd").stat().st_size > 0
+def test_without_a_helper_the_products_are_written_here(stored):
+    stored.with_suffix(".rrd").unlink(missing_ok=True)
+    with workers.Writers(helper=False) as writers:
+        assert writers.proc is None
+        out = writers.write(stored, plots=False)
+    assert sorted(out) == ["rrd"] and stored.with_suffix(".rrd").stat().st_size > 0
 
 
-def test_a_helper_that_dies_is_replaced_and_unasked_helpers_are_ended(stored):
+def test_a_helper_that_dies_is_replaced_and_an_unasked_helper_is_ended(stored):
     with workers.Writers() as writers:
-        writers.procs["figures"].kill()
-        writers.procs["figures"].wait()
+        writers.proc.kill()
+        writers.proc.wait()
         out = writers.write(stored)
-    assert len(out["figures"]) == 2
+    assert len(out["figures"]) == 2 and out["rrd"]
     unasked = workers.Writers()
-    procs = list(unasked.procs.values())
+    proc = unasked.proc
     unasked.close()
-    assert procs and all(p.poll() is not None for p in procs)
+    assert proc is not None and proc.poll() is not None
 
 
 def test_the_helper_exits_when_nothing_is_asked():
-    proc = subprocess.run([workers.sys.executable, "-m", "nonschw_ti.products.workers", "recording"], input="",
+    proc = subprocess.run([workers.sys.executable, "-m", "nonschw_ti.products.workers"], input="",
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and proc.stdout == ""
