@@ -13,7 +13,16 @@ scheme table, the NumPy reference) -> ``indicators`` (the contract and one modul
 ``scan`` (specs, tiles, journals, datasets, Dask) -> ``products`` (plots, recordings, compare,
 reproduce) -> ``cli``, ``bench``.
 """
+from typing import TYPE_CHECKING
+
 from ._version import __version__
+
+if TYPE_CHECKING:  # the same names for static tools (type checkers, the API reference)
+    from .api import OrbitResult, fast_lyapunov_indicator, integrate, poincare_section, propagate
+    from .errors import DeformationError, ForbiddenOrbitError, NonschwError
+    from .indicators import FLI_THRESHOLD, Section, SectionPoints, classify
+    from .integrators.schemes import SCHEMES, Scheme, get_scheme
+    from .system import PARAM_NAMES, STATE_NAMES, Params, Status, hamiltonian, initial_states
 
 #: The public names and the modules they live in, imported on first use (PEP 562): importing
 #: one submodule (e.g. ``nonschw_ti.peer_heyoka`` in a worker process) does not import Taichi.
