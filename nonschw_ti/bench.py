@@ -207,7 +207,7 @@ def c_ratio_table(ours: dict, c: dict, orbits: int) -> dict:
 
 
 def c_baseline(script: str) -> dict:
-    """Run the single-thread C baseline script (e.g. ../shared/bench/run.sh) and parse its JSON line."""
+    """Run a single-thread C baseline script and parse the JSON line it prints last."""
     out = subprocess.run(["sh", script], capture_output=True, text=True, timeout=600)
     if out.returncode != 0:
         raise RuntimeError(f"{script} failed: {out.stderr.strip()[:200]}")

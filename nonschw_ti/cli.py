@@ -621,7 +621,7 @@ def _bench_parser(sub) -> None:
     p.add_argument("--quick", action="store_true",
                    help="kernel rates only (skip the compile-time, accuracy, FLI-cost and scan tables)")
     p.add_argument("--baseline", metavar="SCRIPT", default=None,
-                   help="also run a C baseline script printing one JSON line (e.g. ../shared/bench/run.sh)")
+                   help="also run a C baseline script printing one JSON line of one-thread rates")
     p.add_argument("--peer", choices=bench.PEERS, default=None,
                    help="also run a peer integrator on the fig06a quick points (heyoka: pip install nonschw-ti[peer])")
     p.add_argument("--peer-until", type=_finite, default=None, metavar="W",
