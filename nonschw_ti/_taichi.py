@@ -71,26 +71,21 @@ def _remembered_sources() -> bool:
         return False
     if getattr(lines, "_nonschw_remembered", False):
         return True
-    seen_lines: dict = {}
-    seen_files: dict = {}
 
-    def getsourcelines(obj):
-        code = getattr(obj, "__code__", None)
-        if code is None:
-            return lines(obj)
-        if code not in seen_lines:
-            seen_lines[code] = lines(obj)
-        src, start = seen_lines[code]
-        return list(src), start
+    def remembered(lookup, fresh=lambda value: value):
+        seen: dict = {}
 
-    def getsourcefile(obj):
-        code = getattr(obj, "__code__", None)
-        if code is None:
-            return file(obj)
-        if code not in seen_files:
-            seen_files[code] = file(obj)
-        return seen_files[code]
+        def by_code(obj):
+            code = getattr(obj, "__code__", None)
+            if code is None:
+                return lookup(obj)
+            if code not in seen:
+                seen[code] = lookup(obj)
+            return fresh(seen[code])
+        return by_code
 
+    getsourcelines = remembered(lines, lambda found: (list(found[0]), found[1]))
+    getsourcefile = remembered(file)
     getsourcelines._nonschw_remembered = True
     kernel_impl.getsourcelines, kernel_impl.getsourcefile = getsourcelines, getsourcefile
     return True
