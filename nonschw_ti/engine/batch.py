@@ -5,7 +5,9 @@ parallel loop (and ignores ``ti.loop_config(block_dim=...)``), so a batch of <= 
 ``range(n)`` would run on one thread. Spread kernels loop over BLOCK * n_blocks iterations and
 map iteration j to orbit ``orbit_of(j, n_blocks)``; ``blocks_for`` picks n_blocks so that every
 thread gets work. Each launch advances every live orbit by up to ``n_launch`` steps, sized to
-about ``LAUNCH_WORK`` orbit-steps per thread (launch overhead is ~0.1 ms).
+about ``LAUNCH_WORK`` orbit-steps per thread (launch overhead is ~0.1 ms). Around each launch the
+live orbits are packed by groups of W lanes (``pad_order``, ``group``: one W-vector per group and
+quantity, the layout the kernels read) and written back (``unpack``).
 """
 from __future__ import annotations
 

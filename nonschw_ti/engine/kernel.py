@@ -6,9 +6,10 @@ alpha-flows, an indicator carrier and its observers (``indicators``), and option
 Poincare section event and the history. Each thread carries a group of ``config.lanes`` = W
 orbits: every state component, parameter, sigma, step count and status is a ti.Vector of W lanes
 (W = 1: plain f64, the scalar kernel), and the flows and hooks are branch-free, so LLVM packs the
-lanes into SIMD instructions. The kernel advances every live orbit of the launch's list (``order``:
-the live orbits, packed by ``batch.run_launches``) by up to ``n_launch`` steps of its own sigma,
-until its own target step count, proper time or FLI threshold:
+lanes into SIMD instructions. The kernel's orbit arrays hold the launch's live orbits by groups of
+W (``lane_types``; packed and unpacked by ``batch.group`` / ``batch.unpack`` around each launch of
+``batch.run_launches``), and it advances each by up to ``n_launch`` steps of its own sigma, until
+its own target step count, proper time or FLI threshold:
 
     for each step:  code = carrier.advance        (step every lane's orbit and companion; classify)
                     |H + 1/2| every dj_stride steps, at recorded rows and at the launch's end
