@@ -378,10 +378,10 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         # the live orbits by groups of W lanes; the padding repeats the last one with no steps to do
         # (run=False: a launch over no group, which builds and loads the kernel and changes nothing)
         rows = batch.pad_order(order, lanes)
-        g = {name: batch.group(a[rows] if a.shape[0] == n else a, lanes) for name, a in per_orbit.items()}
         padded_target = target[rows]
         padded_target[order.size:] = steps[rows[order.size:]]
-        g["target"] = batch.group(padded_target, lanes)
+        g = {name: batch.group(padded_target if name == "target" else a[rows] if a.shape[0] == n else a, lanes)
+             for name, a in per_orbit.items()}
         n_groups = rows.size // lanes if run else 0
         kernel(batch.group(rows, lanes), n_groups, g["state"], g["params"], g["sigma"], g["target"], g["steps"],
                g["status"], g["max_dj"], g["final_dj"], g["aux"], g["acc"], float(d0),

@@ -139,7 +139,7 @@ def accumulator_start(indicator: str | None, n: int):
 def lane_types(W: int) -> dict:
     """The kernel's ndarray types for W lanes: each orbit quantity is stored by groups of W
     orbits, one W-vector per group (W = 1: plain scalars), so that a group's lanes are read and
-    written as one vector value (``batch.pack``)."""
+    written as one vector value (``batch.group``)."""
     def nd(dtype, ndim):
         return ti.types.ndarray(dtype=dtype if W == 1 else ti.types.vector(W, dtype), ndim=ndim)
     return {"f1": nd(ti.f64, 1), "f2": nd(ti.f64, 2), "i1": nd(ti.i32, 1), "l1": nd(ti.i64, 1)}
