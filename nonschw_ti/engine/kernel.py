@@ -366,7 +366,7 @@ def make_orbit_runner(config: KernelConfig):
 def orbit_kernel(config: KernelConfig):
     """The batch kernel for ``config`` (compiled on first use, cached until Taichi is reset).
 
-    Its orbit arrays are by groups of W lanes (``lane_types``, ``batch.pack``): ``orbit`` (the
+    Its orbit arrays are by groups of W lanes (``lane_types``, ``batch.group``): ``orbit`` (the
     orbits' rows, for the per-orbit section and history buffers), state, params, sigma, target,
     steps, status, max_dj, final_dj, aux, acc and tau_end."""
     if config.key in _cache:
