@@ -23,7 +23,7 @@ from ._version import __version__
 from .api import BUILD_LOG, fast_lyapunov_indicator, integrate, poincare_section
 from .engine import runtime
 from .errors import NonschwError
-from .files import is_our_recording, is_recording
+from .files import check_folder, is_our_recording, is_recording
 from .indicators import METHODS, POINT_COLS, Section, classify
 from .integrators.schemes import SCHEMES
 from .integrators.sundman import alpha_problem
@@ -312,7 +312,12 @@ def cmd_scan(args) -> int:
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"{spec.name}: {outcome.orbits} orbits -> {outcome.mcap}")
+        if spec.refine is None:
+            print(f"{spec.name}: {outcome.orbits} orbits -> {outcome.mcap}")
+        else:
+            print(f"{spec.name}: {outcome.orbits} cells, {outcome.orbits_computed} orbits computed "
+                  f"({100.0 * outcome.orbits_computed / outcome.orbits:.1f} %, start grid "
+                  f"{' x '.join(map(str, spec.refine.start))} and {spec.refine.levels} levels) -> {outcome.mcap}")
         print(f"  rerun    {result['rrd']}" + (f"   plots {', '.join(result['figures'])}" if "figures" in result else ""))
         print(f"  status   {', '.join(f'{k} {v}' for k, v in outcome.status_counts.items())}")
         for tr in outcome.transitions:
@@ -436,7 +441,7 @@ def cmd_reproduce(args) -> int:
 def cmd_compare(args) -> int:
     if not (args.rtol >= 0.0):
         raise NonschwError(f"--rtol {args.rtol!r} must be >= 0")
-    a, b, comparison = compare.compare_files(args.a, args.b, args.rtol)
+    a, b, comparison = compare.compare_files(args.a, args.b, args.rtol, readings_differ=args.readings_differ)
     if args.json:
         print(json.dumps(dataclasses.asdict(comparison)))
     else:
@@ -445,6 +450,19 @@ def cmd_compare(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    if args.atlas and not args.map:
+        raise NonschwError("--atlas goes with --map")
+    if args.map:
+        if args.out is None:
+            raise NonschwError("bench --map needs --out DIR (the maps' journals are kept there and reused)")
+        from . import mapbench
+
+        check_folder(args.out)
+        result = mapbench.run_map_bench(args.out, atlas=args.atlas)
+        print(json.dumps(result) if args.json else mapbench.format_map_bench(result))
+        return 0
+    if args.out is not None:
+        raise NonschwError("--out goes with --map")
     if args.startup:
         result = startup.run_startup()
         print(json.dumps(result) if args.json else startup.format_startup(result))
@@ -608,6 +626,8 @@ def _compare_parser(sub) -> None:
     p.add_argument("a", help="first .mcap")
     p.add_argument("b", help="second .mcap")
     p.add_argument("--rtol", type=_finite, default=0.0, help="relative tolerance (default 0: exact)")
+    p.add_argument("--readings-differ", action="store_true",
+                   help="compare FLI scans that read the FLI differently (final vs first passage of the threshold)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_compare)
 
@@ -633,6 +653,11 @@ def _bench_parser(sub) -> None:
     p.add_argument("--startup", action="store_true",
                    help="only the cost of a fresh command: the quick specs, orbit and fli as new processes with an "
                         "empty and a warm kernel cache (wall, kernel build, work), and heyoka's fresh processes if installed")
+    p.add_argument("--map", action="store_true",
+                   help="only refinement: the dense and the refined 256^2 map_Q_k0 (fresh scans into --out, complete "
+                        "journals reused), class agreement and orbit-steps")
+    p.add_argument("--atlas", action="store_true", help="with --map: also the 1024^2 map_Q_k0 --preset atlas")
+    p.add_argument("--out", default=None, help="with --map: the folder of the maps' journals")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=cmd_bench)
 

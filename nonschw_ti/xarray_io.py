@@ -79,7 +79,9 @@ VARIABLES = {
     "k3": ("deformation k3", "M3"),
     "panel": ("panel (flat index into the axes grid, C order)", None),
     "member": ("member of the panel (section orbit or integrator variant)", None),
-    "present": ("the orbit's tile is in the journal", None),
+    "present": ("the orbit's tile is in the journal (a refined map: the cell shows an orbit)", None),
+    "computed": ("the cell's own orbit was computed (else it shows its finest computed ancestor's)", None),
+    "level": ("refinement level at which the orbit the cell shows was computed (-1: none)", None),
     "step": ("step in w of the integrator variant", "M"),
     "scheme": ("composition scheme", None),
 }
@@ -188,6 +190,11 @@ def dataset_to_xarray(ds):
     attrs = {**_common_attrs(f"nonschw-ti {ds.kind} scan {ds.name}"), **_meta_attrs(ds.meta), **from_journal}
     if ds.kind == "fli":
         variables, coords = _fli_variables(xr, ds)
+        attrs["fli_reading"] = ds.reading_name
+        if ds.refine is not None:
+            attrs.update(refine_start=np.asarray(ds.refine.start, dtype=np.int64), refine_levels=ds.refine.levels,
+                         refine_near=ds.refine.near, refine_guard=ds.refine.guard,
+                         cells_computed=int(ds.computed.sum()))
     else:
         variables, coords = _orbit_variables(xr, ds)
     return xr.Dataset(variables, coords=coords, attrs=attrs)
@@ -204,6 +211,9 @@ def _fli_variables(xr, ds) -> tuple[dict, dict]:
             continue
         variables[key] = _variable(xr, dims, np.asarray(values).reshape(shape), key)
     variables["present"] = _variable(xr, dims, np.asarray(ds.present).reshape(shape), "present")
+    if ds.level is not None:  # a refined map (scan.refine)
+        variables["computed"] = _variable(xr, dims, np.asarray(ds.computed).reshape(shape), "computed")
+        variables["level"] = _variable(xr, dims, np.asarray(ds.level).reshape(shape), "level")
     if ds.samples:
         rows = [ds.samples.get(o) for o in range(ds.n_orbits)]
         variables.update(_ragged_variables(xr, rows, SAMPLE_COLUMNS, "sample", dims, shape))

@@ -6,7 +6,9 @@ the threshold, blue below (regular), red above (chaotic). It runs from ``thresho
 ``threshold + 2 s`` with ``s = |threshold|`` (0 .. 18 for the paper's threshold 6) and is
 clipped beyond: a chaotic orbit at FLI 190 is as red as one at 18, so the values near the
 threshold, where orbits change character, keep the colours. Orbits without an FLI (status not
-ok) are grey.
+ok) are grey, one shade per status (``status_grey``), so a map shows three classes: regular,
+chaotic and ended (captured, escaped, ...). Cells of a refined map that show a coarser cell's
+orbit are marked lightly (``FILLED``) over the picture, not instead of it.
 """
 from __future__ import annotations
 
@@ -20,6 +22,22 @@ CMAP = "RdBu_r"
 MISSING = (0.6, 0.6, 0.6, 1.0)
 #: The scale reaches this many threshold-widths above the threshold (and one below).
 ABOVE = 2.0
+#: The grey of the orbits that ended before the end of the run, by status label; other statuses
+#: (forbidden, invalid, non-finite: never started or broken) take MISSING.
+STATUS_GREYS = {"captured": ("dark grey", (0.33, 0.33, 0.33, 1.0)), "escaped": ("light grey", (0.8, 0.8, 0.8, 1.0)),
+                "axis": ("mid grey", (0.5, 0.5, 0.5, 1.0))}
+#: The overlay of the filled cells of a refined map (RGBA): light, over the picture.
+FILLED = (1.0, 1.0, 1.0, 0.35)
+
+
+def status_grey(label: str) -> tuple:
+    """The grey (RGBA) of cells whose orbit ended with status ``label`` (``system.Status.label``)."""
+    return STATUS_GREYS.get(label, ("grey", MISSING))[1]
+
+
+def status_grey_name(label: str) -> str:
+    """The grey of ``status_grey`` in words ("dark grey", ...)."""
+    return STATUS_GREYS.get(label, ("grey", MISSING))[0]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,13 +75,20 @@ class FliScale:
 
         return TwoSlopeNorm(vcenter=self.centre, vmin=self.vmin, vmax=self.vmax)
 
-    def rgb(self, values) -> np.ndarray:
-        """An RGB uint8 image of ``values`` (grey where NaN)."""
+    def rgb(self, values, status=None) -> np.ndarray:
+        """An RGB uint8 image of ``values`` (grey where NaN: by ``status``, the codes of
+        ``system.Status``, where given)."""
         from matplotlib import colormaps
+
+        from ..system import Status
 
         values = np.asarray(values, dtype=np.float64)
         rgba = colormaps[self.cmap](np.nan_to_num(self.fractions(values), nan=0.0))
         rgba[np.isnan(values)] = MISSING
+        if status is not None:
+            status = np.asarray(status)
+            for s in Status:
+                rgba[np.isnan(values) & (status == int(s))] = status_grey(s.label)
         return (rgba[..., :3] * 255).round().astype(np.uint8)
 
 

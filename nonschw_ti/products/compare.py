@@ -1,4 +1,9 @@
-"""Comparing two stored scans: per-quantity differences and changed classifications."""
+"""Comparing two stored scans: per-quantity differences and changed classifications.
+
+The quantities are compared on the cells whose orbit both journals computed. A refined map's
+filled cells (``scan.refine``) are reported apart: how many there are and where their class
+differs from the other journal's own orbit there. Two FLI scans that read the FLI differently
+(final value vs first passage of the threshold) are refused unless the caller allows it."""
 from __future__ import annotations
 
 import dataclasses
@@ -19,6 +24,9 @@ class Comparison:
     points_differ: list   # [orbit] sections / samples that differ beyond tolerance
     identical: bool
     within_tolerance: bool
+    filled: dict = dataclasses.field(default_factory=dict)  # {"a", "b": filled cells, "class_changed": [rows]}
+    readings: tuple = ()  # (A's, B's) FLI reading, "final" or "first passage"
+    same_bits: bool = False  # every compared value equal bit for bit (identical: the whole data too)
 
 
 def _rel(a, b):
@@ -36,15 +44,31 @@ def _arrays_differ(a: np.ndarray, b: np.ndarray, rtol: float) -> bool:
     return bool(np.any(_rel(a[~nan_a], b[~nan_b]) > rtol))
 
 
-def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0) -> Comparison:
-    """Differences between two datasets over the same grid (raises ``NonschwError`` otherwise)."""
+def _class_rows(a: Dataset, b: Dataset, where: np.ndarray) -> list:
+    ca, cb = a.classification(), b.classification()
+    rows = []
+    for o in np.flatnonzero(where & (ca != cb)):
+        values = [a.arrays[ax["name"] if ax["name"] in a.arrays else "r0"][o] for ax in a.axes]
+        rows.append({"orbit": int(o), "values": [float(v) for v in values], "a": str(ca[o]),
+                     "b": str(cb[o]), "fli_a": float(a.fli[o]), "fli_b": float(b.fli[o])})
+    return rows
+
+
+def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_differ: bool = False) -> Comparison:
+    """Differences between two datasets over the same grid (raises ``NonschwError`` otherwise),
+    on the cells both computed; FLI scans with different readings need ``readings_differ``."""
     if a.n_orbits != b.n_orbits or a.kind != b.kind or a.grid_shape != b.grid_shape:
         raise NonschwError(f"{a.path} and {b.path} cover different grids ({a.kind} {a.grid_shape} x "
                            f"{a.n_orbits} orbits vs {b.kind} {b.grid_shape} x {b.n_orbits})")
     for ax_a, ax_b in zip(a.axes, b.axes):
         if ax_a["name"] != ax_b["name"] or not np.allclose(ax_a["values"], ax_b["values"], rtol=1e-12, atol=0):
             raise NonschwError(f"{a.path} and {b.path} scan different axis values ({ax_a['name']} vs {ax_b['name']})")
-    both = a.present & b.present
+    readings = (a.reading_name, b.reading_name) if a.kind == "fli" else ()
+    if readings and readings[0] != readings[1] and not readings_differ:
+        raise NonschwError(f"{a.path} reads the {readings[0]} FLI, {b.path} the {readings[1]} FLI "
+                           f"(indicator.stop_at_threshold); their classes differ by definition at borderline "
+                           f"orbits: add --readings-differ to compare them anyway")
+    both = a.computed & b.computed
     rows = []
     exact = True
     for q in QUANTITIES:
@@ -58,13 +82,11 @@ def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0) -> Comparison:
         rows.append({"quantity": q, "max_abs": float(absd.max()) if absd.size else 0.0,
                      "max_rel": float(rel.max()) if rel.size else 0.0, "n_differ": n_differ})
     status_changed = [int(o) for o in np.flatnonzero(both & (a.status != b.status))]
-    class_changed = []
-    if a.kind == "fli":
-        ca, cb = a.classification(), b.classification()
-        for o in np.flatnonzero(both & (ca != cb)):
-            values = [a.arrays[ax["name"] if ax["name"] in a.arrays else "r0"][o] for ax in a.axes]
-            class_changed.append({"orbit": int(o), "values": [float(v) for v in values], "a": str(ca[o]),
-                                  "b": str(cb[o]), "fli_a": float(a.fli[o]), "fli_b": float(b.fli[o])})
+    class_changed = _class_rows(a, b, both) if a.kind == "fli" else []
+    filled = {}
+    if a.filled.any() or b.filled.any():
+        filled = {"a": int(a.filled.sum()), "b": int(b.filled.sum()),
+                  "class_changed": _class_rows(a, b, (a.filled & b.computed) | (b.filled & a.computed))}
     points_differ = []
     for store_a, store_b, cols in ((a.sections, b.sections, ("r", "p_r", "w")),
                                    (a.samples, b.samples, ("w", "tau", "dJ", "r", "fli"))):
@@ -79,13 +101,17 @@ def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0) -> Comparison:
               and not class_changed and not points_differ)
     return Comparison(rows=rows, status_changed=status_changed, class_changed=class_changed,
                       points_differ=points_differ, identical=within and exact and a.digest == b.digest,
-                      within_tolerance=within)
+                      within_tolerance=within, filled=filled, readings=readings,
+                      same_bits=within and exact)
 
 
 def format_comparison(a: Dataset, b: Dataset, c: Comparison, rtol: float) -> str:
-    lines = [f"A: {a.path}  ({a.name}, {int(a.present.sum())}/{a.n_orbits} orbits)",
-             f"B: {b.path}  ({b.name}, {int(b.present.sum())}/{b.n_orbits} orbits)",
-             f"tolerance: rtol = {rtol:g}", "",
+    lines = [f"A: {a.path}  ({a.name}, {int(a.computed.sum())}/{a.n_orbits} orbits computed)",
+             f"B: {b.path}  ({b.name}, {int(b.computed.sum())}/{b.n_orbits} orbits computed)",
+             f"tolerance: rtol = {rtol:g}; compared on the {int((a.computed & b.computed).sum())} cells both computed"]
+    if c.readings and c.readings[0] != c.readings[1]:
+        lines.append(f"READINGS DIFFER: A reads the {c.readings[0]} FLI, B the {c.readings[1]} FLI")
+    lines += ["",
              f"{'quantity':10} {'max |A-B|':>12} {'max rel':>12} {'# beyond':>9}"]
     for r in c.rows:
         lines.append(f"{r['quantity']:10} {r['max_abs']:12.4e} {r['max_rel']:12.4e} {r['n_differ']:9d}")
@@ -100,15 +126,23 @@ def format_comparison(a: Dataset, b: Dataset, c: Comparison, rtol: float) -> str
             lines.append(f"  {row['orbit']:6d} {at:>24} {row['a']:>8} {row['b']:>8} {row['fli_a']:9.3f} {row['fli_b']:9.3f}")
     if c.points_differ:
         lines.append(f"section points / samples differ for orbits {c.points_differ[:20]}")
-    verdict = "identical (bit for bit)" if c.identical else ("equal within tolerance" if c.within_tolerance
-                                                            else "DIFFERENT beyond tolerance")
+    if c.filled:
+        changed = c.filled["class_changed"]
+        lines.append(f"filled cells (refined maps; not compared above): A {c.filled['a']}, B {c.filled['b']}; "
+                     f"class differs from the other's computed orbit at {len(changed)}")
+        for row in changed[:50]:
+            at = ", ".join(f"{v:.6g}" for v in row["values"])
+            lines.append(f"  {row['orbit']:6d} {at:>24} {row['a']:>8} {row['b']:>8} {row['fli_a']:9.3f} {row['fli_b']:9.3f}")
+    verdict = ("identical (bit for bit)" if c.identical
+               else "identical (bit for bit) on the cells both computed" if c.same_bits
+               else "equal within tolerance" if c.within_tolerance else "DIFFERENT beyond tolerance")
     lines.append(f"verdict: {verdict}")
     return "\n".join(lines)
 
 
-def compare_files(path_a, path_b, rtol: float = 0.0):
+def compare_files(path_a, path_b, rtol: float = 0.0, *, readings_differ: bool = False):
     a, b = read_dataset(path_a, tolerate_truncation=False), read_dataset(path_b, tolerate_truncation=False)
-    return a, b, compare_datasets(a, b, rtol)
+    return a, b, compare_datasets(a, b, rtol, readings_differ=readings_differ)
 
 
 __all__ = ["Comparison", "compare_datasets", "compare_files", "format_comparison"]

@@ -8,7 +8,8 @@ import numpy as np
 from ..errors import NonschwError
 from ..files import check_output, is_our_figure
 from ..indicators import transitions
-from .colors import fli_scale
+from ..system import Status
+from .colors import FILLED, fli_scale, status_grey
 
 
 def _pyplot():
@@ -99,11 +100,13 @@ def _span_label(ds) -> str:
 
 
 def _transitions(ds):
-    """Where a stored 1-D FLI scan changes classification (``indicators.transitions``)."""
+    """Where a stored 1-D FLI scan changes classification between its computed points
+    (``indicators.transitions``)."""
     if ds.kind != "fli" or len(ds.axes) != 1:
         return []
-    axis = ds.axes[0]
-    return transitions(axis["name"], axis["values"], ds.fli, ds.status, ds.threshold, ds.sup_fli)
+    axis, c = ds.axes[0], ds.computed
+    return transitions(axis["name"], np.asarray(axis["values"])[c], ds.fli[c], ds.status[c], ds.threshold,
+                       ds.sup_fli[c])
 
 
 def _reading(ds) -> np.ndarray:
@@ -121,11 +124,12 @@ def threshold_plot(ds, ax=None):
     if ax is None:
         fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
     axis = ds.axes[0]
-    x = np.asarray(axis["values"])
-    fli, thr = ds.fli, ds.threshold
+    keep = ds.computed if ds.filled.any() else np.ones(ds.n_orbits, dtype=bool)  # a refined scan: its orbits only
+    x = np.asarray(axis["values"])[keep]
+    fli, thr = ds.fli[keep], ds.threshold
     ax.plot(x, fli, "-", color="0.6", lw=0.8, zorder=1)
-    read = _reading(ds)
-    sup = ds.sup_fli
+    read = _reading(ds)[keep]
+    sup = ds.sup_fli[keep]
     if np.isfinite(sup).any():
         ax.plot(x, sup, ":", color="0.45", lw=0.8, zorder=1, label="sup-FLI")
     for state, marker, color in (("regular", "o", "tab:blue"), ("chaotic", "s", "tab:red")):
@@ -146,16 +150,53 @@ def threshold_plot(ds, ax=None):
         ax.annotate(f"{axis['name']} = {mid:.4g}\n-> {tr['to']}{note}", xy=(mid, thr), xytext=(4, 8),
                     textcoords="offset points", fontsize=7, color="tab:green", rotation=90, va="bottom")
     ax.set_xlabel(AXIS_LABELS.get(axis["name"], axis["name"]))
-    ax.set_ylabel(f"FLI at {_span_label(ds)}")
-    ax.set_title(ds.name, fontsize=9)
+    ax.set_ylabel(f"FLI at {_span_label(ds)} ({ds.reading_name} reading)")
+    refined = f": {int(keep.sum())} of {ds.n_orbits} points computed (refined)" if ds.filled.any() else ""
+    ax.set_title(ds.name + refined, fontsize=9)
     ax.legend(fontsize="x-small", loc="upper left")
     return fig if fig is not None else ax.figure
 
 
+def _ended_cells(ds, ax, x, y, status) -> list:
+    """Cells whose orbit ended (captured, escaped, ...) in one grey per status; legend handles."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    handles = []
+    for s in Status:
+        if s == Status.OK:
+            continue
+        pick = status == int(s)
+        if pick.any():
+            grey = status_grey(s.label)
+            ax.pcolormesh(x, y, np.ma.masked_where(~pick, np.ones(pick.shape)), shading="nearest",
+                          cmap=ListedColormap([grey]), vmin=0, vmax=2)
+            handles.append(Patch(facecolor=grey, edgecolor="0.2", lw=0.4, label=f"{s.label} ({int(pick.sum())})"))
+    return handles
+
+
+def _filled_cells(ds, ax, x, y) -> list:
+    """A refined map's cells that show a coarser cell's orbit, lightly hatched; a legend handle."""
+    from matplotlib.patches import Patch
+
+    filled = ds.filled.reshape(ds.grid_shape).T
+    if not filled.any():
+        return []
+    plt = _pyplot()
+    with plt.rc_context({"hatch.color": (0.25, 0.25, 0.25, 0.35), "hatch.linewidth": 0.3}):
+        ax.contourf(x, y, filled.astype(np.float64), levels=[0.5, 1.5], colors="none", hatches=["////"])
+    share = 100.0 * filled.sum() / filled.size
+    return [Patch(facecolor=FILLED, edgecolor="0.5", hatch="////", lw=0.4,
+                  label=f"filled from a coarser cell ({share:.0f} %)")]
+
+
 def map_plot(ds, ax=None):
     """2-D FLI map with colour bar, axis labels and the threshold contour, on the shared scale
-    of ``colors.fli_scale`` (diverging at the threshold, clipped at three times it; grey: no FLI);
-    borderline cells (instantaneous FLI and sup-FLI on opposite sides of the threshold) crossed."""
+    of ``colors.fli_scale`` (diverging at the threshold, clipped at three times it); three
+    classes: regular and chaotic by colour, ended orbits in one grey per status (named in the
+    legend); the threshold contour only between regular and chaotic cells; borderline cells
+    (instantaneous FLI and sup-FLI on opposite sides of the threshold) crossed; the filled cells
+    of a refined map lightly hatched. The title says which FLI is read (final or first passage)."""
     plt = _pyplot()
     fig = None
     if ax is None:
@@ -163,22 +204,27 @@ def map_plot(ds, ax=None):
     a0, a1 = ds.axes
     x, y = np.asarray(a0["values"]), np.asarray(a1["values"])
     grid = ds.grid("fli").T  # rows: axis 1
+    status = ds.grid("status").T
     scale = fli_scale(ds.threshold)
     mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(grid), shading="nearest", cmap=scale.colormap(),
                          norm=scale.norm())
+    handles = _ended_cells(ds, ax, x, y, np.where(np.isnan(grid), status, int(Status.OK)))
     cbar = ax.figure.colorbar(mesh, ax=ax, extend="both")
     cbar.set_label(f"FLI at {_span_label(ds)}\n({scale.label})", fontsize=8)
     if np.isfinite(grid).sum() > 3 and np.nanmin(grid) < ds.threshold < np.nanmax(grid):
-        ax.contour(x, y, np.nan_to_num(grid, nan=-1e9), levels=[ds.threshold], colors="k", linewidths=0.9)
+        ax.contour(x, y, np.ma.masked_invalid(grid), levels=[ds.threshold], colors="k", linewidths=0.9)
     cbar.ax.axhline(ds.threshold, color="k", lw=1.5)
+    handles += _filled_cells(ds, ax, x, y)
     edge = _reading(ds).reshape(grid.T.shape).T == "borderline"
     if edge.any():
         iy, ix = np.nonzero(edge)
-        ax.plot(x[ix], y[iy], "x", ms=3, mew=0.7, color="k", label=f"borderline ({edge.sum()})")
-        ax.legend(fontsize="x-small", loc="upper right")
+        handles += ax.plot(x[ix], y[iy], "x", ms=3, mew=0.7, color="k", label=f"borderline ({edge.sum()})")
+    if handles:
+        ax.legend(handles=handles, fontsize="x-small", loc="upper right", framealpha=0.8)
     ax.set_xlabel(AXIS_LABELS.get(a0["name"], a0["name"]))
     ax.set_ylabel(AXIS_LABELS.get(a1["name"], a1["name"]))
-    ax.set_title(f"{ds.name}: FLI (black contour: threshold {ds.threshold:g})", fontsize=9)
+    ax.set_title(f"{ds.name}: FLI, {ds.reading_name} reading (black contour: threshold {ds.threshold:g})",
+                 fontsize=9)
     return fig if fig is not None else ax.figure
 
 

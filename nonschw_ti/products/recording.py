@@ -36,7 +36,8 @@ from ..errors import NonschwError
 from ..files import check_output, is_our_recording
 from ..indicators import transitions
 from ..scan.dataset import Dataset, read_dataset
-from .colors import fli_scale
+from ..system import status_counts
+from .colors import FILLED, fli_scale, status_grey_name
 from .plots import AXIS_LABELS, _panel_titles, _span_label
 
 APP_ID = "nonschw-ti"
@@ -355,6 +356,21 @@ def _within(t: float, values) -> bool:
     return lo - 1e-9 * (hi - lo) <= t <= hi + 1e-9 * (hi - lo)
 
 
+def _ended_words(ds: Dataset) -> str:
+    """What the greys of a map mean, with the count of each."""
+    counts = status_counts(ds.status[ds.present & np.isnan(ds.fli)])
+    if not counts:
+        return "no orbit ended early"
+    return "ended orbits: " + ", ".join(f"{label} {n} ({status_grey_name(label)})" for label, n in counts.items())
+
+
+def _filled_words(ds: Dataset, filled: np.ndarray) -> str:
+    if not filled.any():
+        return "every cell computed"
+    return (f"refined map: {int(ds.computed.sum())} of {ds.n_orbits} cells computed; the veiled cells "
+            f"(map/filled, {100.0 * filled.sum() / filled.size:.0f} %) show a coarser cell's orbit\n")
+
+
 def _log_map(rec, ds: Dataset):
     """Log a 2-D FLI map (``map/fli``, ``map/image`` on the scale of ``colors.fli_scale`` with a
     colour bar, labelled edges and the threshold contour ``map/contour``, ``map/classification``,
@@ -367,8 +383,15 @@ def _log_map(rec, ds: Dataset):
     fin = img[np.isfinite(img)]
     scale = fli_scale(thr)  # the same scale as plots.map_plot
     rec.log("map/fli", rr.Tensor(img, dim_names=[f"{a1['name']} (down)", a0["name"]]), static=True)
-    rec.log("map/image", rr.Image(scale.rgb(img)), static=True)
+    status = ds.grid("status").T[::-1]
+    rec.log("map/image", rr.Image(scale.rgb(img, status)), static=True)
     rec.log("map/image", rr.Transform3D(scale=[1.0, sy, 1.0]), static=True)
+    filled = ds.filled.reshape(ds.grid_shape).T[::-1]
+    if filled.any():  # a refined map: a light veil over the cells that show a coarser cell's orbit
+        veil = np.zeros(filled.shape + (4,), dtype=np.uint8)
+        veil[filled] = (np.asarray(FILLED) * 255).round().astype(np.uint8)
+        rec.log("map/filled", rr.Image(veil, draw_order=5.0), static=True)
+        rec.log("map/filled", rr.Transform3D(scale=[1.0, sy, 1.0]), static=True)
     chaotic = np.where(np.isnan(img), 0.5, (img >= thr).astype(np.float64))
     rec.log("map/classification", rr.Image((np.stack([chaotic, 0.2 + 0 * chaotic, 1 - chaotic], -1) * 255)
                                            .round().astype(np.uint8)), static=True)
@@ -385,12 +408,13 @@ def _log_map(rec, ds: Dataset):
     rec.log("map/axes", rr.TextDocument(
         f"x: {a0['name']} from {a0['values'][0]:g} to {a0['values'][-1]:g} ({len(a0['values'])})\n"
         f"y: {a1['name']} from {a1['values'][0]:g} (bottom) to {a1['values'][-1]:g} (top) ({len(a1['values'])})\n"
-        f"FLI colour range {scale.description}; grey: orbit not ok; FLI values {values}\n"
+        f"FLI colour range {scale.description}; {_ended_words(ds)}; FLI values {values}; "
+        f"{ds.reading_name} reading\n{_filled_words(ds, filled)}"
         f"black line: the threshold {thr:g} between neighbouring cells\n"
         f"classification: red chaotic (FLI >= {thr:g}), blue regular; black dots: borderline (FLI and sup-FLI "
         f"on opposite sides of the threshold), {int(edge.sum())} cells"), static=True)
     name = f"FLI map at {_span_label(ds)} ({scale.vmin:g} .. {scale.vmax:g}, white at {thr:g})"
-    contents = ["map/image", "map/contour", "map/borderline", "map/frame", "map/labels", "map/colorbar"]
+    contents = ["map/image", "map/filled", "map/contour", "map/borderline", "map/frame", "map/labels", "map/colorbar"]
     view = rrb.Spatial2DView(origin="map", name=name, contents=contents, background=WHITE,
                              visual_bounds=rrb.VisualBounds2D(x_range=[-0.17 * n0, 1.33 * n0],
                                                               y_range=[-0.08 * n0, 1.16 * n0]))

@@ -11,6 +11,7 @@ from .. import xarray_io
 from ..errors import NonschwError
 from ..indicators import classify, reading
 from . import journal
+from .refine import Refine, fill
 
 #: Fields that journals of earlier versions lack (read as NaN there).
 OPTIONAL_FIELDS = ("sup_fli",)
@@ -29,7 +30,11 @@ class Dataset:
         sections: {orbit: {r, p_r, w, tau, dJ, theta, p_theta, crossings}};
         samples: {orbit: {w, tau, dJ, r, theta, p_r, p_theta, fli, megno, scheme, step}};
         tiles: sorted tile indices present; truncated: the file was cut short;
-        digest: SHA-256 of the data messages (equal digests = bit-identical data).
+        digest: SHA-256 of the data messages (equal digests = bit-identical data);
+        computed (N,) bool: the orbits the journal holds (a refined map's other cells show the
+        orbit of their finest computed ancestor, ``scan.refine``; ``present`` is then every cell
+        that shows one); level (N,): for a refined map, the level at which the orbit a cell shows
+        was computed (-1 where none), None for a dense scan.
     """
 
     path: pathlib.Path
@@ -44,6 +49,28 @@ class Dataset:
     truncated: bool
     digest: str
     timing: dict
+    computed: np.ndarray = None
+    level: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.computed is None:
+            self.computed = self.present.copy()
+
+    @property
+    def refine(self) -> Refine | None:
+        """The refinement of a refined map (``scan.refine.Refine``), None for a dense scan."""
+        return Refine.from_dict(self.spec["refine"]) if "refine" in self.spec else None
+
+    @property
+    def filled(self) -> np.ndarray:
+        """Cells that show an ancestor's orbit, not their own (refined maps; all False otherwise)."""
+        return self.present & ~self.computed
+
+    @property
+    def reading_name(self) -> str:
+        """Which FLI the classification reads: "final" (the FLI at the end of the run) or
+        "first passage" (orbits stopped when the FLI first reached the threshold)."""
+        return "first passage" if self.spec["indicator"].get("stop_at_threshold") else "final"
 
     @property
     def fli(self) -> np.ndarray:
@@ -215,6 +242,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     for k in ("status", "steps", "crossings", "panel", "member"):
         arrays[k] = np.full(n, -1, dtype=np.int64)
     present = np.zeros(n, dtype=bool)
+    computed_level = np.full(n, -1, dtype=np.int64)
     sections, samples, tiles, timing = {}, {}, set(), {}
     for topic, msg, _ in contents.messages:
         if topic == "/scan/tile":
@@ -226,6 +254,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
                 if d[k].size or o.size == 0 or k not in OPTIONAL_FIELDS:
                     arrays[k][o] = d[k]  # (a field added later is empty in older journals: it stays NaN)
             present[o] = True
+            computed_level[o] = int(d["level"] or 0)
             tiles.add(int(d["tile"]))
         elif topic == "/section/points":
             d = journal.message_arrays(msg)
@@ -237,6 +266,22 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
                                         **{k: d[k] for k in journal.ORBIT_KEYS}, "scheme": d["scheme"], "step": d["step"]}
         elif topic == "/scan/timing":
             timing[int(msg.tile)] = float(msg.wall_s)
+    computed, level = present.copy(), None
+    if "refine" in spec:
+        arrays, present, level = _filled(spec, n, arrays, present, computed_level, path)
     return Dataset(path=path, meta=meta, spec=spec, n_orbits=n, present=present, arrays=arrays, sections=sections,
                    samples=samples, tiles=sorted(tiles), truncated=contents.truncated,
-                   digest=journal.data_digest(contents.messages), timing=timing)
+                   digest=journal.data_digest(contents.messages), timing=timing, computed=computed, level=level)
+
+
+def _filled(spec: dict, n: int, arrays: dict, present: np.ndarray, computed_level: np.ndarray, path):
+    """A refined map's arrays at full resolution (``refine.fill``): each cell keeps its own grid
+    coordinates (the axes' values, panel = cell, member 0)."""
+    refine = Refine.from_dict(spec["refine"])
+    shape = tuple(len(a["values"]) for a in spec["axes"])
+    if shape != refine.fine_shape or int(np.prod(shape)) != n:
+        raise journal.JournalError(f"{path}: a refined map of {refine.fine_shape} cells whose axes hold {shape}")
+    mesh = np.meshgrid(*[np.asarray(a["values"], dtype=np.float64) for a in spec["axes"]], indexing="ij")
+    own = {a["name"]: m.ravel() for a, m in zip(spec["axes"], mesh)}
+    own.update(panel=np.arange(n, dtype=np.int64), member=np.zeros(n, dtype=np.int64))
+    return fill(refine, arrays, present, computed_level, own)

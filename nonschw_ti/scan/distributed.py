@@ -15,7 +15,7 @@ import os
 import socket
 
 from ..errors import NonschwError
-from .tile import compute_tile, tile_orbits
+from .tile import compute_tile
 
 
 def tile_task(spec, orbits, arch: str, threads: int, lanes: int | None = None) -> dict:
@@ -55,17 +55,15 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         cluster.close()
 
 
-def run_tiles(client, spec, tiles: list[int], tile_size: int, *, arch: str, threads: int, stop,
-              lanes: int | None = None):
-    """Submit every tile; yield (tile, result) as they complete. ``stop()`` true: cancel the rest."""
+def run_tiles(client, spec, tiles: list, *, arch: str, threads: int, stop, lanes: int | None = None):
+    """Submit every tile ([(tile, its orbits)]); yield (tile, result) as they complete. ``stop()``
+    true: cancel the rest."""
     from distributed import as_completed  # optional dependency (the dask extra)
 
-    n = spec.n_orbits
     digest = spec.digest()[:12]
     scattered = client.scatter(spec, broadcast=True)
     futures = {}
-    for t in tiles:
-        orbits = tile_orbits(t, tile_size, n)
+    for t, orbits in tiles:
         fut = client.submit(tile_task, scattered, orbits, arch, threads, lanes, key=f"nonschw-{digest}-tile-{t}",
                             pure=False, retries=3)
         futures[fut] = t

@@ -69,6 +69,7 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
         ("status", "int32", True), ("steps", "int64", True), ("w", "double", True), ("tau", "double", True),
         ("max_dj", "double", True), ("final_dj", "double", True), ("crossings", "int64", True),
         ("sup_fli", "double", True),  # since 0.2; absent (empty) in journals of 0.1
+        ("level", "int64", False),  # since 0.3: the level of a refined map (scan.refine); unset (0) otherwise
     ],
     "SectionPoints": [
         ("tile", "int64", False), ("orbit", "int64", False), ("panel", "int64", False), ("member", "int64", False),

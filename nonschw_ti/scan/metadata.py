@@ -44,9 +44,12 @@ def versions() -> dict:
 
 
 def meta_message(spec: ScanSpec, *, tile_size: int, arch: str, threads: int, started: str,
-                 finished: str = "", complete: bool = False, state: str = "running", resumed: int = 0):
-    """The /scan/meta message of a run of ``spec``."""
-    n_tiles = -(-spec.n_orbits // tile_size)
+                 finished: str = "", complete: bool = False, state: str = "running", resumed: int = 0,
+                 n_tiles: int | None = None):
+    """The /scan/meta message of a run of ``spec``: ``n_tiles`` is the tiles it holds when done
+    (a dense scan's by default; a refined map's is known at its end, 0 until then)."""
+    if n_tiles is None:
+        n_tiles = -(-spec.n_orbits // tile_size) if spec.refine is None else 0
     return journal.new_message(
         "ScanMeta", name=spec.name, kind=spec.kind, description=spec.description,
         spec_json=json.dumps(spec.resolved(), sort_keys=True), spec_toml=spec.source, spec_digest=spec.digest(),

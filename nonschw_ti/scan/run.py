@@ -32,6 +32,7 @@ from . import journal, metadata
 from .dataset import read_dataset
 from .distributed import dask_client, run_tiles
 from .lock import OutputLock
+from .refine import Refiner
 from .spec import ScanSpec, differing_keys, spec_from_meta
 from .tile import compute_tile, default_tile_size, preflight, prepare_kernels, scan_lanes, tile_messages, tile_orbits
 
@@ -53,21 +54,29 @@ class ScanOutcome:
     complete: bool
     kernel_s: float = 0.0
     build_s: float = 0.0
+    orbits_computed: int = 0  # the orbits the journal holds (a refined map computes fewer than its cells)
+    levels: int | None = None  # a refined map's levels after the start grid
 
     def as_json(self) -> dict:
-        return {"mcap": str(self.mcap), "orbits": self.orbits, "status_counts": self.status_counts,
+        refined = {} if self.levels is None else {"levels": self.levels}
+        return {"mcap": str(self.mcap), "orbits": self.orbits, "orbits_computed": self.orbits_computed, **refined,
+                "status_counts": self.status_counts,
                 "transitions": self.transitions, "wall_s": round(self.wall_s, 3),
                 "tiles_run": self.tiles_run, "tiles_recovered": self.tiles_recovered,
                 "interrupted": self.interrupted, "complete": self.complete, "kernel_s": round(self.kernel_s, 3),
                 "build_s": round(self.build_s, 3)}
 
 
-def scan_transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray, sup_fli: np.ndarray | None = None) -> list:
+def scan_transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray, sup_fli: np.ndarray | None = None,
+                     computed: np.ndarray | None = None) -> list:
     """The transitions of a 1-D FLI scan (``indicators.transitions``, borderline points set
-    apart); [] for other scans."""
+    apart) between its ``computed`` points (default all); [] for other scans."""
     if spec.kind != "fli" or len(spec.axes) != 1:
         return []
-    return transitions(spec.axes[0].name, spec.axes[0].values, fli, status, spec.threshold, sup_fli)
+    keep = np.ones(len(fli), dtype=bool) if computed is None else np.asarray(computed)
+    values = np.asarray(spec.axes[0].values)[keep]
+    return transitions(spec.axes[0].name, values, np.asarray(fli)[keep], np.asarray(status)[keep], spec.threshold,
+                       None if sup_fli is None else np.asarray(sup_fli)[keep])
 
 
 def _foreign_spec_message(path, meta: dict, spec: ScanSpec) -> str:
@@ -174,21 +183,82 @@ class _SigintGuard:
         signal.signal(signal.SIGINT, self._previous)
 
 
-def _tile_source(stack, spec, todo, tile_size, *, arch, threads, lanes, guard, scheduler, workers, on_progress):
-    """(tile, result) pairs for the tiles ``todo``: computed here, or as tasks on a Dask cluster."""
+def _tile_source(stack, clients: dict, spec, todo, *, arch, threads, lanes, guard, scheduler, workers, on_progress):
+    """(tile, result) pairs for the tiles ``todo`` ([(tile, orbits, level)]): computed here, or as
+    tasks on a Dask cluster (one client for the whole run, kept in ``clients``)."""
     if scheduler or workers:
-        client = stack.enter_context(dask_client(scheduler, workers))
-        return run_tiles(client, spec, todo, tile_size, arch=arch, threads=threads, lanes=lanes,
-                         stop=lambda: guard.flag)
+        if "client" not in clients:
+            clients["client"] = stack.enter_context(dask_client(scheduler, workers))
+        return run_tiles(clients["client"], spec, [(t, orbits) for t, orbits, _ in todo], arch=arch,
+                         threads=threads, lanes=lanes, stop=lambda: guard.flag)
 
     def local():
-        for t in todo:
+        for t, orbits, _level in todo:
             if guard.flag:
                 return
-            orbits = tile_orbits(t, tile_size, spec.n_orbits)
             yield t, compute_tile(spec, orbits, arch=arch, threads=threads, lanes=lanes,
                                   progress=lambda done, total, m=orbits.size: on_progress(m, done, total))
     return local()
+
+
+class _DenseStages:
+    """The tiles of a dense scan: one stage, every tile not yet in the journal."""
+
+    def __init__(self, spec: ScanSpec, tile_size: int, done_tiles: set):
+        self.n_tiles = -(-spec.n_orbits // tile_size)
+        self._todo = [(t, tile_orbits(t, tile_size, spec.n_orbits), None)
+                      for t in range(self.n_tiles) if t not in done_tiles]
+        self._left = len(self._todo)
+
+    @property
+    def complete(self) -> bool:
+        return self._left == 0
+
+    def __iter__(self):
+        yield self._todo
+
+    def add(self, result: dict) -> None:
+        self._left -= 1
+
+
+class _RefinedStages:
+    """The tiles of a refined map (``scan.refine``), one stage per level: a level's orbits are
+    chosen from the data of the levels before (recovered from the journal or just computed) and
+    cut into tiles numbered on from the last level's. Recovered tiles are checked to hold
+    exactly the orbits the spec gives them."""
+
+    def __init__(self, spec: ScanSpec, tile_size: int, recovered: list, path):
+        self.refiner = Refiner(spec.refine, spec.threshold, first_passage=spec.stop_at_threshold)
+        self._levels, self._tile_size, self._path = spec.refine.levels, tile_size, path
+        self._recovered = {t: next(journal.message_arrays(m) for tp, m, _ in msgs if tp == "/scan/tile")
+                           for t, msgs in recovered}
+        self.n_tiles, self.complete = 0, False
+
+    def _take_recovered(self, t: int, orbits: np.ndarray, level: int) -> bool:
+        d = self._recovered.pop(t, None)
+        if d is None:
+            return False
+        if not np.array_equal(d["orbit"], orbits) or int(d["level"] or 0) != level:
+            raise ScanError(f"{self._path}: tile {t} holds other orbits than level {level} of this refined map "
+                            f"gives it; not a journal of this run (use --overwrite to start again)")
+        self.refiner.add(orbits, level, d["fli"], d["sup_fli"], d["status"])
+        return True
+
+    def __iter__(self):
+        for level in range(self._levels + 1):
+            orbits, todo = self.refiner.orbits_for(level), []
+            for k in range(0, orbits.size, self._tile_size):
+                chunk, t = orbits[k:k + self._tile_size], self.n_tiles
+                self.n_tiles += 1
+                if not self._take_recovered(t, chunk, level):
+                    todo.append((t, chunk, level))
+            yield todo
+        if self._recovered:
+            raise ScanError(f"{self._path}: holds tiles {sorted(self._recovered)[:5]} beyond those of this refined map")
+        self.complete = True
+
+    def add(self, result: dict) -> None:
+        self.refiner.add(result["orbit"], result["level"], result["fli"], result["sup_fli"], result["status"])
 
 
 def _write_tile(out: journal.Journal, t: int, result: dict, spec: ScanSpec, wall_s: float) -> None:
@@ -213,9 +283,10 @@ def _output_path(spec: ScanSpec, out_dir, tile_size: int) -> pathlib.Path:
     return path
 
 
-def _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, **source_args) -> tuple[int, float, float]:
-    """Run and journal the tiles ``todo``; returns (tiles run, stepping seconds, kernel-building seconds)."""
-    progress = {"orbits": n_done, "tiles": 0, "kernel_s": 0.0, "build_s": 0.0}
+def _run_tiles(out, spec, stages, bar, guard, **source_args) -> tuple[int, float, float]:
+    """Run and journal the tiles of each stage in turn (a stage's tiles are known once the stages
+    before it are done); returns (tiles run, stepping seconds, kernel-building seconds)."""
+    progress = {"orbits": bar.n, "tiles": 0, "kernel_s": 0.0, "build_s": 0.0}
 
     def on_progress(m, done, total):
         if total:
@@ -223,19 +294,30 @@ def _run_tiles(out, spec, todo, tile_size, n_done, bar, guard, **source_args) ->
             bar.refresh()
 
     with contextlib.ExitStack() as stack:
-        t0 = time.perf_counter()
-        for t, result in _tile_source(stack, spec, todo, tile_size, guard=guard, on_progress=on_progress,
-                                      **source_args):
-            _write_tile(out, t, result, spec, time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            progress["kernel_s"] += result["kernel_s"]
-            progress["build_s"] += result.get("build_s", 0.0)
-            progress["tiles"] += 1
-            progress["orbits"] += result["orbit"].size
-            bar.n = progress["orbits"]
-            bar.refresh()
+        clients = {}
+        for todo in stages:
             if guard.flag:
                 break
+            if bar.total is None or bar.total < progress["orbits"] + sum(o.size for _, o, _ in todo):
+                bar.total = progress["orbits"] + sum(o.size for _, o, _ in todo)
+                bar.refresh()
+            levels = {t: level for t, _, level in todo}
+            t0 = time.perf_counter()
+            for t, result in _tile_source(stack, clients, spec, todo, guard=guard, on_progress=on_progress,
+                                          **source_args):
+                if levels[t] is not None:
+                    result["level"] = levels[t]
+                _write_tile(out, t, result, spec, time.perf_counter() - t0)
+                stages.add(result)
+                t0 = time.perf_counter()
+                progress["kernel_s"] += result["kernel_s"]
+                progress["build_s"] += result.get("build_s", 0.0)
+                progress["tiles"] += 1
+                progress["orbits"] += result["orbit"].size
+                bar.n = progress["orbits"]
+                bar.refresh()
+                if guard.flag:
+                    break
     return progress["tiles"], progress["kernel_s"], progress["build_s"]
 
 
@@ -262,36 +344,43 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
         if tile_size < 1:
             raise ScanError(f"tile size = {tile_size} must be >= 1")
         preflight(spec, tile_size)
-        n, done_tiles = spec.n_orbits, {t for t, _ in recovered}
-        n_tiles = -(-n // tile_size)
-        todo = [t for t in range(n_tiles) if t not in done_tiles]
+        done_tiles = {t for t, _ in recovered}
+        stages = (_DenseStages(spec, tile_size, done_tiles) if spec.refine is None
+                  else _RefinedStages(spec, tile_size, recovered, path))
         lanes, build_s = scan_lanes(spec, tile_size, arch, threads), 0.0  # one lane count for every tile
         if not distributed:
             runtime.ensure(arch, threads)
-            if todo:  # the kernels built before the progress bar starts (the build says so on stderr)
+            if not stages.complete:  # the kernels built before the progress bar starts (the build says so on stderr)
                 build_s = prepare_kernels(spec, arch=arch, threads=threads, lanes=lanes)
-        n_done = sum(tile_orbits(t, tile_size, n).size for t in done_tiles)
+        n_done = sum(len(next(m for tp, m, _ in msgs if tp == "/scan/tile").orbit) for _, msgs in recovered)
         meta = dict(tile_size=tile_size, arch=arch, threads=threads, started=started, resumed=int(bool(recovered)))
         tmp = path.with_name(path.name + ".tmp")
         with open(tmp, "wb") as fh, _SigintGuard(log) as guard, \
-                tqdm(total=n, initial=n_done, unit="orbit", desc=spec.name, disable=not show_progress or None,
-                     dynamic_ncols=True, smoothing=0.1) as bar:
-            out = _open_journal(fh, path, tmp, metadata.meta_message(spec, **meta), recovered)
+                tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
+                     desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
+            out = _open_journal(fh, path, tmp, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)),
+                                recovered)
             try:
-                tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, todo, tile_size, n_done, bar, guard,
-                                                                arch=arch, threads=threads, lanes=lanes,
-                                                                scheduler=scheduler, workers=workers)
+                tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, arch=arch,
+                                                                threads=threads, lanes=lanes, scheduler=scheduler,
+                                                                workers=workers)
             except BaseException:
                 if not recovered and _holds_no_tile(path):
                     path.unlink()  # a failed first run leaves no journal of metadata alone
                 raise
-            complete = len(done_tiles) + tiles_run == n_tiles
+            complete = stages.complete
+            n_tiles = stages.n_tiles
             out.write("/scan/meta", metadata.meta_message(
-                spec, **meta, finished=metadata.utc_now(), complete=complete,
+                spec, **meta, finished=metadata.utc_now(), complete=complete, n_tiles=n_tiles if complete else None,
                 state="complete" if complete else "interrupted"), n_tiles + 1)
             out.finish()
     return _outcome(path, spec, t_start, tiles_run=tiles_run, tiles_recovered=len(done_tiles),
                     interrupted=guard.flag, complete=complete, kernel_s=kernel_s, build_s=build_s + tiles_build_s)
+
+
+def _planned_tiles(spec: ScanSpec, stages) -> int | None:
+    """The tiles a run will hold, where known before it runs (dense scans); None for a refined map."""
+    return stages.n_tiles if spec.refine is None else None
 
 
 def _holds_no_tile(path: pathlib.Path) -> bool:
@@ -306,5 +395,6 @@ def _outcome(path: pathlib.Path, spec: ScanSpec, t_start: float, **counts) -> Sc
     """What a run did, from the journal it leaves."""
     ds = read_dataset(path)
     return ScanOutcome(mcap=path, orbits=spec.n_orbits, status_counts=status_counts(ds.status[ds.present]),
-                       transitions=scan_transitions(spec, ds.fli, ds.status, ds.sup_fli), wall_s=time.perf_counter() - t_start,
-                       **counts)
+                       transitions=scan_transitions(spec, ds.fli, ds.status, ds.sup_fli, ds.computed), wall_s=time.perf_counter() - t_start,
+                       orbits_computed=int(ds.computed.sum()),
+                       levels=None if spec.refine is None else spec.refine.levels, **counts)

@@ -6,7 +6,9 @@
     [indicator]   kind = "fli" | "section" | "orbit", method, d0, threshold, samples
     [[axes]]      name (one of E L Q k0 k1 k2 k3 r0 pr0), start stop num | values
     [section]     r0 = [...] (the orbits of every panel) or [[...], ...] (one list per panel), capacity
-    [presets.N]   overrides: until step scheme samples capacity r0 num = [per axis]
+    [refine]      start = [per axis] (FLI maps computed level by level; scan.refine), near, guard
+    [presets.N]   overrides: until step scheme samples capacity r0 num = [per axis], stop_at_threshold,
+                  refine = {start, near, guard}
 
 Unknown keys are rejected with the nearest valid one; every error is one line that names the
 file and the key. ``load_spec(path, preset)`` returns a frozen, fully resolved ``ScanSpec``.
@@ -28,6 +30,7 @@ from ..indicators.two_particle import PULL_BACK
 from ..integrators.schemes import SCHEMES, get_scheme
 from ..integrators.sundman import alpha_problem
 from ..system import PARAM_NAMES, Params
+from .refine import Refine
 
 try:  # Python >= 3.11
     import tomllib
@@ -43,8 +46,8 @@ MAX_STEPS = 2**62
 #: A spec's name: it names the output files.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]{1,100}")
 KINDS = ("fli", "section", "orbit")
-TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "presets", "claims",
-            "statements")
+TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "refine", "presets",
+            "claims", "statements")
 CLAIM_KEYS = ("figure", "text", "axis", "value", "side", "state")
 STATEMENT_KEYS = ("figure", "text", "trend")
 TRENDS = ("stronger", "weaker")
@@ -54,7 +57,9 @@ INTEGRATOR_KEYS = ("scheme", "step", "until", "until_tau", "alpha", "fused", "va
 INDICATOR_KEYS = ("kind", "method", "d0", "threshold", "samples", "stop_at_threshold")
 AXIS_KEYS = ("name", "start", "stop", "num", "values")
 SECTION_KEYS = ("r0", "capacity")
-PRESET_KEYS = ("until", "until_tau", "step", "scheme", "samples", "capacity", "r0", "num")
+PRESET_KEYS = ("until", "until_tau", "step", "scheme", "samples", "capacity", "r0", "num", "stop_at_threshold",
+               "refine")
+REFINE_KEYS = ("start", "near", "guard")
 VARIANT_KEYS = ("scheme", "step")
 
 
@@ -128,6 +133,7 @@ class ScanSpec:
     alpha: float = 0.0
     until_tau: float | None = None
     stop_at_threshold: bool = False
+    refine: Refine | None = None  # a refined map (``scan.refine``): computed level by level
     claims: tuple = ()  # Claim rows; not part of the digest (they judge results, they do not make them)
     statements: tuple = ()  # Statement rows; not part of the digest either
 
@@ -169,6 +175,7 @@ class ScanSpec:
             "axes": [{"name": a.name, "values": list(a.values)} for a in self.axes],
             "section": {"r0": [list(r) for r in self.section_r0], "capacity": self.capacity},
             "preset": self.preset,
+            **({"refine": self.refine.as_dict()} if self.refine is not None else {}),  # (older digests hold)
         }
 
     def digest(self) -> str:
@@ -382,7 +389,7 @@ def _indicator_table(path, ind: dict, over: dict) -> dict:
         _fail(path, f"indicator.d0 = {d0!r} must be < {PULL_BACK:g} (the pull-back distance)")
     samples = over.get("samples", ind.get("samples"))
     samples = None if samples is None else _integer(path, "indicator.samples", samples, 1)
-    stop = ind.get("stop_at_threshold", False)
+    stop = over.get("stop_at_threshold", ind.get("stop_at_threshold", False))
     if not isinstance(stop, bool):
         _fail(path, f"indicator.stop_at_threshold = {stop!r} must be true or false")
     if stop and kind != "fli":
@@ -428,6 +435,37 @@ def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None) -> t
     if total > MAX_ORBITS:
         _fail(path, f"the axes make {total} grid points; a scan has at most {MAX_ORBITS} orbits")
     return axes
+
+
+def _refine_table(path, raw: dict, over: dict, kind: str, axes: tuple, preset: str | None) -> Refine | None:
+    """[refine]: the start grid (one count per axis; every axis' num must be start * 2^K with one
+    K for all), the FLI margin ``near`` (> 0) and the ``guard`` ring (cells, >= 0)."""
+    table = raw.get("refine")
+    if "refine" in over:
+        _check_keys(path, f"presets.{preset}.refine", over["refine"], REFINE_KEYS)
+        table = {**(table or {}), **over["refine"]}
+    if table is None:
+        return None
+    _check_keys(path, "refine", table, REFINE_KEYS)
+    if kind != "fli":
+        _fail(path, "[refine] is for indicator.kind = \"fli\" (maps of the FLI)")
+    start = table.get("start")
+    if not isinstance(start, list) or len(start) != len(axes):
+        _fail(path, f"refine.start must list one count per axis ({len(axes)})")
+    start = tuple(_integer(path, f"refine.start[{i}]", n, 1) for i, n in enumerate(start))
+    levels = set()
+    for i, (axis, n) in enumerate(zip(axes, start)):
+        ratio = axis.num // n
+        if axis.num % n or ratio & (ratio - 1):
+            _fail(path, f"axes[{i}] ({axis.name}): num = {axis.num} is not refine.start = {n} times a power of 2 "
+                        f"({', '.join(str(n << k) for k in range(5))}, ...)")
+        levels.add(ratio.bit_length() - 1)
+    if len(levels) != 1:
+        _fail(path, f"refine.start = {list(start)}: every axis needs the same number of doublings to its num "
+                    f"({', '.join(str(a.num) for a in axes)})")
+    near = _number(path, "refine.near", table.get("near", 0.5), positive=True)
+    guard = _integer(path, "refine.guard", table.get("guard", 1), 0)
+    return Refine(start=start, levels=levels.pop(), near=near, guard=guard)
 
 
 def _section_r0(path, r0_list, n_panels: int) -> tuple:
@@ -529,6 +567,7 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
         _check_steps(path, integ["until"] or integ["until_tau"], v.step, f"integrator.variants[{j}]")
     axes = _axes_table(path, raw, over, ind["kind"], preset)
     section_r0, capacity = _section_table(path, raw, over, ind["kind"], axes, params)
+    refine = _refine_table(path, raw, over, ind["kind"], axes, preset)
     claims = _claims_table(path, raw, ind["kind"], axes)
     statements = _statements_table(path, raw, ind["kind"], axes)
     if check_presets:
@@ -542,7 +581,7 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
         _fail(path, f"the sections make more than {MAX_ORBITS} orbits")
     return ScanSpec(name=name, description=description, params=params, variants=variants, axes=axes,
                     section_r0=section_r0, capacity=capacity, preset=preset, presets=presets, source=text,
-                    claims=claims, statements=statements, **integ, **ind)
+                    refine=refine, claims=claims, statements=statements, **integ, **ind)
 
 
 def _toml_value(value) -> str:

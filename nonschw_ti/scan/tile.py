@@ -185,7 +185,8 @@ def _tile_record(spec: ScanSpec, tile: int, result: dict):
     axis_vals = {f"axis{j}": cols[names[j]] if j < len(names) else [] for j in range(2)}
     per_orbit = STORED_OUTPUTS + ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
     return journal.new_message("ScanTile", tile=tile, orbit=result["orbit"], panel=result["panel"],
-                               member=result["member"], **cols, **axis_vals, **{k: result[k] for k in per_orbit})
+                               member=result["member"], **cols, **axis_vals, **{k: result[k] for k in per_orbit},
+                               level=result.get("level"))
 
 
 def tile_messages(spec: ScanSpec, tile: int, result: dict) -> list:
