@@ -20,3 +20,10 @@ def test_readme_is_a_front_page_with_the_two_commands_first():
     blocks = [b.split("```", 1)[0].strip() for b in text.split("```sh\n")[1:]]
     assert blocks[:2] == ['pip install . && nonschw-ti scan fig06a --preset quick',
                           'pip install ".[test]" && python -m pytest']
+
+
+def test_the_spec_files_example_is_the_shipped_file():
+    """docs/specs.md shows scans/fig06a.toml "complete": it must be that file."""
+    text = (ROOT / "docs" / "specs.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```\n", 1)[0]
+    assert block == (ROOT / "scans" / "fig06a.toml").read_text().rstrip("\n") + "\n"
