@@ -273,16 +273,17 @@ def _log_scan(rec, ds: Dataset) -> list:
     rec.log("scan/axis", rr.TextDocument(
         f"grid index i -> {ax['name']} = values[i], {x[0]:g} .. {x[-1]:g} ({x.size} points); "
         f"FLI >= {thr:g}: chaotic"), static=True)
-    ok = np.isfinite(fli)
+    shown = ds.computed if ds.filled.any() else np.ones(x.size, dtype=bool)  # a refined scan: its own orbits
+    ok = np.isfinite(fli) & shown
     xlabel = AXIS_LABELS.get(ax["name"], ax["name"])
     read = ds.reading()
     classes = [("regular", "regular", ok & (read == "regular"), REGULAR),
                ("chaotic", "chaotic", ok & (read == "chaotic"), CHAOTIC),
                ("borderline", "borderline (FLI and sup-FLI disagree)", ok & (read == "borderline"), BORDERLINE),
-               ("no_fli", "no FLI (not ok)", ~ok, INK)]
+               ("no_fli", "no FLI (not ok)", ~np.isfinite(fli) & shown, INK)]
     fr = _log_points_plot(rec, "scan/plot", x, fli, classes, xlabel=xlabel, ylabel=f"FLI at {_span_label(ds)}",
                           lines=[("threshold", f"threshold {thr:g}", thr, INK)])
-    found = transitions(ax["name"], x, fli, ds.status, thr, ds.sup_fli)
+    found = transitions(ax["name"], x[shown], fli[shown], ds.status[shown], thr, ds.sup_fli[shown])
     if found:
         mids = [0.5 * (t["between"][0] + t["between"][1]) for t in found]
         rec.log("scan/plot/transitions", rr.LineStrips2D([[[m, fr.y0], [m, fr.y1]] for m in mids], radii=-0.9,

@@ -55,13 +55,15 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         cluster.close()
 
 
-def run_tiles(client, spec, tiles: list, *, arch: str, threads: int, stop, lanes: int | None = None):
+def run_tiles(client, spec, tiles: list, *, arch: str, threads: int, stop, lanes: int | None = None,
+              scattered=None):
     """Submit every tile ([(tile, its orbits)]); yield (tile, result) as they complete. ``stop()``
-    true: cancel the rest."""
+    true: cancel the rest. ``scattered``: the spec already scattered to the workers (a run that
+    submits several batches keeps one, so that no batch's end releases the next one's spec)."""
     from distributed import as_completed  # optional dependency (the dask extra)
 
     digest = spec.digest()[:12]
-    scattered = client.scatter(spec, broadcast=True)
+    scattered = client.scatter(spec, broadcast=True) if scattered is None else scattered
     futures = {}
     for t, orbits in tiles:
         fut = client.submit(tile_task, scattered, orbits, arch, threads, lanes, key=f"nonschw-{digest}-tile-{t}",

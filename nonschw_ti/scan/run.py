@@ -185,12 +185,13 @@ class _SigintGuard:
 
 def _tile_source(stack, clients: dict, spec, todo, *, arch, threads, lanes, guard, scheduler, workers, on_progress):
     """(tile, result) pairs for the tiles ``todo`` ([(tile, orbits, level)]): computed here, or as
-    tasks on a Dask cluster (one client for the whole run, kept in ``clients``)."""
+    tasks on a Dask cluster (one client and one scattered spec for the whole run, kept in ``clients``)."""
     if scheduler or workers:
         if "client" not in clients:
             clients["client"] = stack.enter_context(dask_client(scheduler, workers))
+            clients["spec"] = clients["client"].scatter(spec, broadcast=True)
         return run_tiles(clients["client"], spec, [(t, orbits) for t, orbits, _ in todo], arch=arch,
-                         threads=threads, lanes=lanes, stop=lambda: guard.flag)
+                         threads=threads, lanes=lanes, stop=lambda: guard.flag, scattered=clients["spec"])
 
     def local():
         for t, orbits, _level in todo:

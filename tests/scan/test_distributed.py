@@ -114,3 +114,15 @@ def test_cli_workers_and_bad_scheduler(tmp_path):
                            "--scheduler", "tcp://127.0.0.1:9", "--workers", "2"], capture_output=True, text=True,
                           env=env, timeout=300)
     assert both.returncode == 2 and "not both" in both.stderr
+
+
+def test_a_refined_map_on_dask_is_bit_identical_to_a_local_run(cluster, tmp_path):
+    """Each level's tiles go out as tasks once the level before is back; one client for all levels."""
+    from test_refine import TILE as REFINE_TILE, map_spec
+
+    spec = parse_spec(map_spec())
+    here = run_scan(spec, tmp_path / "local", tile_size=REFINE_TILE, show_progress=False)
+    there = run_scan(spec, tmp_path / "dask", tile_size=REFINE_TILE, show_progress=False,
+                     scheduler=cluster.scheduler_address)
+    assert there.complete and there.tiles_run == here.tiles_run and here.levels == 2
+    assert read_dataset(there.mcap).digest == read_dataset(here.mcap).digest

@@ -363,3 +363,24 @@ def test_ended_cells_have_a_grey_per_status_and_no_contour():
     assert tuple(rgb[1]) != tuple(rgb[0])
     img = np.array([[2.0, np.nan, 9.0]])
     assert threshold_edges(img >= 6, np.isfinite(img)).size == 0  # no line through the grey cell
+
+
+def test_the_map_bench_comparison_lists_every_differing_cell(refined, dense):
+    from nonschw_ti.mapbench import compare_maps
+
+    r = compare_maps(refined, dense)
+    differ = refined.classification() != dense.classification()
+    assert r["same_class"] == pytest.approx(1.0 - differ.mean())
+    assert [row["cell"] for row in r["differing"]] == list(np.flatnonzero(differ))
+    for row in r["differing"]:
+        assert row["fli_dense"] == dense.fli[row["cell"]] and row["computed"] is False  # computed cells agree
+
+
+@pytest.mark.parametrize("args, words", [(["--atlas"], "--atlas goes with --map"),
+                                         (["--map"], "bench --map needs --out DIR"),
+                                         (["--out", "x"], "--out goes with --map")])
+def test_bench_map_flags_are_checked(args, words):
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    p = subprocess.run([sys.executable, "-m", "nonschw_ti", "bench", *args], capture_output=True, text=True,
+                       env=env, timeout=300)
+    assert p.returncode == 2 and words in p.stderr and len(p.stderr.strip().splitlines()) == 1
