@@ -36,19 +36,22 @@ def judge(claim, ds: Dataset, *, span: float | None = None, borderline=None) -> 
 
     ``span``: the scanned span the window is a share of (default: this scan's; a scan of the
     window alone passes its parent's). ``borderline``: extra points to read as borderline (e.g.
-    where sigma and sigma/2 disagree), a boolean mask."""
+    where sigma and sigma/2 disagree), a boolean mask. A refined scan is judged on its computed
+    points (its filled points repeat their neighbours' orbits)."""
     axis = ds.axes[0]
+    keep = ds.computed if ds.filled.any() else np.ones(ds.n_orbits, dtype=bool)
     values = np.asarray(axis["values"], dtype=np.float64)
     span = float(values.max() - values.min()) if span is None else float(span)
+    values = values[keep]
     half = WINDOW * span * (1.0 + 1e-9)  # (a grid point exactly at the window's edge is inside)
     sign = 1.0 if claim.side == "above" else -1.0
     other = "regular" if claim.state == "chaotic" else "chaotic"
-    read = ds.reading()
-    fli = ds.fli
+    read = ds.reading()[keep]
+    fli = ds.fli[keep]
     if borderline is not None:
-        read = np.where(np.asarray(borderline, bool) & (read != "n/a"), "borderline", read)
+        read = np.where(np.asarray(borderline, bool)[keep] & (read != "n/a"), "borderline", read)
         fli = np.where(read == "borderline", np.nan, fli)  # (left out of the neighbours, as reading() does)
-    found = transitions(axis["name"], list(values), fli, ds.status, ds.threshold, ds.sup_fli)
+    found = transitions(axis["name"], list(values), fli, ds.status[keep], ds.threshold, ds.sup_fli[keep])
     near = [t for t in found if abs(0.5 * (t["between"][0] + t["between"][1]) - claim.value) <= half]
     supporting = [t for t in near if t["to"] == (claim.state if sign > 0 else other)]
     side = (sign * (values - claim.value) > 0) & (sign * (values - claim.value) <= half)

@@ -384,3 +384,29 @@ def test_bench_map_flags_are_checked(args, words):
     p = subprocess.run([sys.executable, "-m", "nonschw_ti", "bench", *args], capture_output=True, text=True,
                        env=env, timeout=300)
     assert p.returncode == 2 and words in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_a_one_axis_refined_scan_keeps_the_dense_bits_and_reads_its_own_points(tmp_path):
+    from nonschw_ti.products import plots
+    from nonschw_ti.products.claims import judge
+    from nonschw_ti.scan.spec import Claim
+
+    line = map_spec("line", refine="").split("[[axes]]\nname = \"k0\"")[0]
+    line = line.replace("num = 16", "num = 64").replace("k0 = 0.0001", "k0 = -0.0095")
+    dense = read_dataset(run_scan(parse_spec(line.replace('"line"', '"dense_line"')), tmp_path / "d",
+                                  show_progress=False).mcap)
+    out = run_scan(parse_spec(line + "[refine]\nstart = [8]\n"), tmp_path / "r", show_progress=False)
+    ref = read_dataset(out.mcap)
+    assert out.levels == 3 and 8 < ref.computed.sum() < 64
+    for key in ("fli", "sup_fli", "steps", "status"):
+        np.testing.assert_array_equal(ref.arrays[key][ref.computed], dense.arrays[key][ref.computed])
+    q = np.asarray(ref.axes[0]["values"])
+    between = [tuple(t["between"]) for t in out.transitions]
+    assert all(a in set(q[ref.computed]) and b in set(q[ref.computed]) for a, b in between)
+    assert out.transitions  # the chaotic end of the line is found
+    fig = plots.threshold_plot(ref)
+    assert f"{int(ref.computed.sum())} of 64 points computed" in fig.axes[0].get_title()
+    claim = Claim(figure="t", text="t", axis="Q", value=float(np.mean(out.transitions[0]["between"])),
+                  side="above" if out.transitions[0]["to"] == "chaotic" else "below", state="chaotic")
+    verdict = judge(claim, ref)
+    assert verdict["evidence"]["n_points"] == int(ref.computed.sum())
