@@ -31,8 +31,8 @@ from .indicators.section import Section, SectionPoints
 from .indicators.two_particle import PULL_BACK
 from .integrators.schemes import Scheme, get_scheme
 from .integrators.sundman import alpha_problem
-from .system import (PARAM_NAMES, STATE_NAMES, Params, Status, constraint_error, initial_states,
-                     min_time_factor)
+from .system import (PARAM_NAMES, STATE_NAMES, Params, Status, constraint_error, deformation_valid,
+                     initial_states, min_time_factor)
 
 #: Names that ``integrate(vary=...)`` accepts besides the parameters.
 START_NAMES = ("r0", "theta0", "pr0")
@@ -311,6 +311,19 @@ def _build(config: KernelConfig, zero_launch: Callable[[], None]) -> float:
     return seconds
 
 
+def _start_status(y: np.ndarray, p: np.ndarray, status: np.ndarray) -> np.ndarray:
+    """The given status, with the orbits that cannot start set apart: a non-finite number in the
+    state or the parameters is ``NONFINITE``, a deformation with 1 + h <= 0 somewhere in r >= 2
+    ``INVALID`` (such orbits are not advanced, rather than read as captured by the first step)."""
+    status = status.copy()
+    ok = status == Status.OK
+    finite = np.isfinite(y[:, :4]).all(axis=1) & np.isfinite(p).all(axis=1)
+    status[ok & ~finite] = Status.NONFINITE
+    valid = deformation_valid(p[:, 3], p[:, 4], p[:, 5], p[:, 6])
+    status[ok & finite & ~valid] = Status.INVALID
+    return status
+
+
 def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fused: bool = False,
               indicator: str | None = None, d0: float = 1e-8, aux=None, section: Section | None = None,
               samples: int | None = None, escape_radius: float = 1e5, dj_stride: int = 1,
@@ -353,7 +366,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     check_buffers(y.shape[0], samples, target, section, until_tau)
     alpha = _check_alpha(alpha)
     n = y.shape[0]
-    st = np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32)
+    st = _start_status(y, p, np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32))
     desc = runtime.ensure(arch, threads)
     lanes = check_lanes(lanes, desc["arch"], n / desc["threads"])
     stop_fli = _check_stop(stop_at_fli, indicator)

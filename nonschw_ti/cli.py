@@ -12,6 +12,7 @@ import logging
 import math
 import os
 import pathlib
+import re
 import shutil
 import subprocess
 import sys
@@ -68,7 +69,16 @@ def _polar_angle(text: str) -> float:
     return value
 
 
+#: What argparse must read as a negative number, not an option: -8e-4, -.5, -1E+3, -inf (its own
+#: pattern knows only -8 and -0.5, so ``--Q -8e-4`` read -8e-4 as an unknown option).
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER  # (argparse's hook for this; no option looks like one)
+
     def error(self, message: str):  # one line, exit 2
         self.exit(2, f"{self.prog}: error: {message}\n")
 

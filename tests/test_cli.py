@@ -141,3 +141,11 @@ def test_section_cli(tmp_path):
     assert out.returncode == 2 and "forbidden" in out.stderr
     out = run("section", "--until", "10", "--capacity", "0")
     assert out.returncode == 2 and "--capacity: 0 must be >= 1" in out.stderr
+
+
+@pytest.mark.parametrize("text, value", [("-8e-4", -8e-4), ("-1E+3", -1e3), ("-.5", -0.5), ("-8", -8.0)])
+def test_negative_numbers_in_any_notation_are_values_not_options(text, value):
+    from nonschw_ti.cli import build_parser
+
+    assert build_parser().parse_args(["orbit", "--Q", text]).Q == value
+    assert build_parser().parse_args(["orbit", "--k0", text]).k0 == value

@@ -189,3 +189,38 @@ def test_any_argument_list_runs_or_exits_2(args):
     assert code in (0, 2), (args, code, err)
     if code == 2:
         assert len(err) == 1 and "Traceback" not in err[0], (args, err)
+
+
+def test_propagate_refuses_to_start_nan_and_invalid_orbits_instead_of_calling_them_captured():
+    import numpy as np
+
+    from nonschw_ti import Status, api, system
+
+    p = np.tile(FIG1.as_row(), (5, 1))
+    state, status = system.initial_states(p, 15.0)
+    state[1, 1] = np.nan  # theta
+    p[2, 0] = np.nan      # E
+    p[3, 3] = -2.0        # k0: 1 + k0 < 0
+    p[4, 1] = np.inf      # L
+    res = api.propagate(state, p, 1.0, 200, status=status)
+    assert list(res.status) == [Status.OK, Status.NONFINITE, Status.NONFINITE, Status.INVALID, Status.NONFINITE]
+    assert list(res.steps) == [200, 0, 0, 0, 0]
+    alone = api.propagate(state[:1], p[:1], 1.0, 200, status=status[:1])
+    np.testing.assert_array_equal(res.state[0], alone.state[0])  # the good orbit is untouched by the others
+
+
+@pytest.mark.parametrize("env, words", [
+    ({"TI_ARCH": "cuda"}, "TI_ARCH='cuda' would override arch 'cpu'"),
+    ({"TI_ARCH": "junk"}, "TI_ARCH='junk' is not an arch"),
+    ({"TI_OFFLINE_CACHE_FILE_PATH": "/proc/nope"}, "TI_OFFLINE_CACHE_FILE_PATH='/proc/nope'"),
+    ({"TI_ARCH": "x64"}, None),  # Taichi's own name for what --arch cpu asks: it runs
+    ({"TI_ARCH": "cpu"}, None),  # (Taichi itself aborts on this name; it is dropped)
+])
+def test_taichi_environment_variables_are_checked_before_taichi_reads_them(env, words):
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "orbit", "--until", "10", "--json"],
+                         capture_output=True, text=True, env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON", **env),
+                         timeout=300)
+    if words is None:
+        assert run.returncode == 0, run.stderr
+    else:
+        assert run.returncode == 2 and words in run.stderr and len(run.stderr.strip().splitlines()) == 1

@@ -8,6 +8,8 @@ Taichi's banners on stdout are discarded (``nonschw_ti._taichi``) so that ``--js
 from __future__ import annotations
 
 import os
+import pathlib
+import tempfile
 import threading
 
 from .._taichi import quiet_stdout, ti
@@ -63,6 +65,36 @@ def default_lanes(arch: str = "cpu", per_thread: float | None = None) -> int:
     return lanes
 
 
+#: The TI_ARCH values that mean each of our arches (Taichi's names, and ours).
+TI_ARCH_NAMES = {"cpu": ("cpu", "x64", "arm64"), "cuda": ("cuda",)}
+
+
+def _check_environment(arch: str) -> None:
+    """Refuse, in one line, the Taichi environment variables that ``ti.init`` would obey over our
+    arguments or fail on. TI_ARCH overrides the arch asked for (and Taichi aborts the process on
+    a name it does not know): one meaning the arch asked for is dropped, any other refused. An
+    offline cache folder (TI_OFFLINE_CACHE_FILE_PATH) must be one that can be made and written."""
+    env_arch = os.environ.get("TI_ARCH")
+    if env_arch is not None:
+        name = env_arch.strip().lower()
+        if name in TI_ARCH_NAMES[arch]:
+            del os.environ["TI_ARCH"]  # it asks for what the arch argument does
+        else:
+            other = next((a for a, names in TI_ARCH_NAMES.items() if name in names), None)
+            why = (f"would override arch {arch!r} (give arch {other!r} instead)" if other
+                   else f"is not an arch ({', '.join(n for names in TI_ARCH_NAMES.values() for n in names)})")
+            raise NonschwError(f"the environment's TI_ARCH={env_arch!r} {why}: unset TI_ARCH")
+    cache = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
+    if cache:
+        try:
+            pathlib.Path(cache).mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=cache):
+                pass
+        except OSError as exc:
+            raise NonschwError(f"TI_OFFLINE_CACHE_FILE_PATH={cache!r}: Taichi cannot keep its kernel cache there "
+                               f"({exc.strerror or type(exc).__name__}); set it to a writable folder or unset it") from None
+
+
 def ensure(arch: str = "cpu", threads: int | None = None) -> dict:
     """Initialise Taichi for ``arch`` ('cpu' or 'cuda') with ``threads`` CPU threads.
 
@@ -76,6 +108,7 @@ def ensure(arch: str = "cpu", threads: int | None = None) -> dict:
         raise NonschwError(f"threads = {threads} must be >= 1")
     if (_current["arch"], _current["threads"], _current["thread"]) == (arch, threads, threading.get_ident()):
         return describe()
+    _check_environment(arch)
     ti.set_logging_level(ti.ERROR)  # e.g. "libcuda.so not found" is reported by us, in one line
     if _current["arch"] is not None:
         with quiet_stdout():

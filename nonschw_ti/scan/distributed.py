@@ -25,10 +25,24 @@ def tile_task(spec, orbits, arch: str, threads: int, lanes: int | None = None) -
     return out
 
 
+def local_security():
+    """TLS with throwaway certificates for a local cluster (``Security.temporary``): only this
+    process holds the key, so no other local process (or user) can join the scheduler and run
+    code on its workers."""
+    from distributed.security import Security
+
+    try:
+        return Security.temporary()
+    except ImportError:  # Security.temporary needs the cryptography package
+        raise NonschwError("a local Dask cluster needs TLS certificates: pip install cryptography "
+                           "(or 'nonschw-ti[dask]')") from None
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, workers: int | None = None):
     """A ``distributed.Client``: connected to ``scheduler`` (tcp://HOST:PORT), or to a local
-    cluster of ``workers`` single-threaded worker processes started (and stopped) here."""
+    cluster of ``workers`` single-threaded worker processes started (and stopped) here, on
+    127.0.0.1 with TLS and temporary credentials (``local_security``)."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -36,6 +50,9 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
     if scheduler:
         try:
             client = Client(scheduler, timeout="20s")
+        except ValueError as exc:  # (distributed's words for an address it cannot parse)
+            raise NonschwError(f"--scheduler {scheduler!r} is not a scheduler address like tcp://HOST:PORT "
+                               f"({str(exc).splitlines()[0]})") from None
         except (OSError, TimeoutError) as exc:
             raise NonschwError(f"cannot reach the Dask scheduler {scheduler!r} ({type(exc).__name__})") from None
         try:
@@ -45,9 +62,10 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         return
     if not workers or workers < 1:
         raise NonschwError(f"--workers {workers!r} must be >= 1")
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
-    client = Client(cluster)
+    security = local_security()
+    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, host="127.0.0.1",
+                           protocol="tls", security=security, dashboard_address=None, silence_logs=40)
+    client = Client(cluster, security=security)
     try:
         yield client
     finally:

@@ -110,6 +110,9 @@ def test_cli_workers_and_bad_scheduler(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "nonschw_ti", "scan", str(spec), "--out", str(tmp_path / "b"),
                           "--scheduler", "tcp://127.0.0.1:9"], capture_output=True, text=True, env=env, timeout=300)
     assert bad.returncode == 2 and "cannot reach the Dask scheduler" in bad.stderr
+    junk = subprocess.run([sys.executable, "-m", "nonschw_ti", "scan", str(spec), "--out", str(tmp_path / "j"),
+                           "--scheduler", "not-a-url"], capture_output=True, text=True, env=env, timeout=300)
+    assert junk.returncode == 2 and len(junk.stderr.strip().splitlines()) == 1 and "not-a-url" in junk.stderr
     both = subprocess.run([sys.executable, "-m", "nonschw_ti", "scan", str(spec), "--out", str(tmp_path / "c"),
                            "--scheduler", "tcp://127.0.0.1:9", "--workers", "2"], capture_output=True, text=True,
                           env=env, timeout=300)
@@ -126,3 +129,20 @@ def test_a_refined_map_on_dask_is_bit_identical_to_a_local_run(cluster, tmp_path
                      scheduler=cluster.scheduler_address)
     assert there.complete and there.tiles_run == here.tiles_run and here.levels == 2
     assert read_dataset(there.mcap).digest == read_dataset(here.mcap).digest
+
+
+def test_the_local_cluster_takes_no_client_without_its_credentials():
+    """--workers N starts a scheduler on 127.0.0.1 with TLS and throwaway certificates: a local
+    process without them (plain TCP, or TLS without the key) cannot join and run code."""
+    from distributed.security import Security
+
+    from nonschw_ti.scan.distributed import dask_client
+
+    with dask_client(None, 1) as client:
+        address = client.scheduler.address
+        assert address.startswith("tls://127.0.0.1:"), address
+        assert client.submit(lambda: 41 + 1).result() == 42  # the run's own client works
+        for other, security in ((address.replace("tls://", "tcp://"), None), (address, Security.temporary())):
+            with pytest.raises((OSError, TimeoutError)):  # plain TCP; TLS with a certificate of its own
+                intruder = distributed.Client(other, security=security, timeout="3s")
+                intruder.run(os.getpid)  # (not reached: code would run on the workers as the user)

@@ -308,10 +308,15 @@ def test_xarray_and_netcdf_carry_the_full_grid_with_computed_and_level(tmp_path,
     assert x["computed"].dtype == bool and int(x["computed"].sum()) == int(refined.computed.sum())
     np.testing.assert_array_equal(x["level"].values.ravel(), refined.level)
     assert x.attrs["fli_reading"] == "final" and list(x.attrs["refine_start"]) == [4, 4]
-    x.to_netcdf(tmp_path / "r.nc", engine="h5netcdf")
-    back = xr.open_dataset(tmp_path / "r.nc", engine="h5netcdf")
-    np.testing.assert_array_equal(back["computed"].values, x["computed"].values)
-    np.testing.assert_array_equal(back["fli"].values, x["fli"].values)
+    from nonschw_ti.products.export import export_journal
+
+    nc = export_journal(refined.path, "netcdf", tmp_path / "r.nc")
+    store = export_journal(refined.path, "zarr", tmp_path / "r.zarr")
+    for back in (xr.open_dataset(nc), xr.open_zarr(store)):
+        with back:
+            for name in ("computed", "level", "fli", "status"):
+                np.testing.assert_array_equal(back[name].values, x[name].values, err_msg=name)
+            assert back.attrs["cells_computed"] == int(refined.computed.sum())
 
 
 def test_compare_refined_against_dense_compares_the_computed_cells(refined, dense):
