@@ -29,7 +29,7 @@ from .indicators import section as section_event
 from .indicators.reading import FLI_THRESHOLD
 from .indicators.section import Section, SectionPoints
 from .indicators.two_particle import PULL_BACK
-from .integrators.schemes import Scheme, get_scheme
+from .integrators.schemes import SCHEMES, Scheme, get_scheme
 from .integrators.sundman import alpha_problem
 from .system import (PARAM_NAMES, STATE_NAMES, Params, Status, constraint_error, deformation_valid,
                      initial_states, min_time_factor)
@@ -361,6 +361,8 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
             time-to-chaos reading); None runs every orbit to its end.
     """
     scheme = get_scheme(scheme) if isinstance(scheme, str) else scheme
+    if not isinstance(scheme, Scheme):
+        raise NonschwError(f"scheme = {scheme!r} must be a scheme name ({', '.join(SCHEMES)}) or a Scheme")
     y, p, s, target, tau_end = _run_arrays(state, params, sigma, n_steps, until_tau)
     _check_options(indicator, d0, escape_radius, dj_stride, samples)
     check_buffers(y.shape[0], samples, target, section, until_tau)
@@ -502,7 +504,10 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
     p, r0a, th0, pr0a = _batch(params, r0, vary, theta0, pr0)
     state, status = initial_states(p, r0a, theta0=th0, pr0=pr0a)
     if until is not None:
-        n_steps = math.ceil(until / abs(step) - 1e-9)
+        if not until / abs(step) <= MAX_STEPS:
+            raise NonschwError(f"until/step = {until / abs(step):g} steps is too many (at most 2^62)")
+        n_steps = math.ceil(until / abs(step) - 1e-9)  # (the tolerance keeps until = k*step at k steps)
+        n_steps = max(n_steps, 1) if until > 0 else n_steps  # a span under one step still takes one
     else:  # a cap: d tau/dw >= min over r in [2, escape_radius] of (1 + h) r^alpha
         g_min = min_time_factor(p, float(alpha), escape_radius)
         n_steps = np.ceil(until_tau / (abs(step) * np.maximum(g_min, 1e-300))).astype(np.float64) + 2

@@ -224,3 +224,14 @@ def test_taichi_environment_variables_are_checked_before_taichi_reads_them(env, 
         assert run.returncode == 0, run.stderr
     else:
         assert run.returncode == 2 and words in run.stderr and len(run.stderr.strip().splitlines()) == 1
+
+
+def test_api_edge_cases_from_the_reliability_report():
+    from nonschw_ti import Params, integrate
+
+    with pytest.raises(NonschwError, match="scheme = None must be a scheme name"):
+        integrate(Params(), 15.0, scheme=None, until=10)
+    with pytest.raises(NonschwError, match="steps is too many"):
+        integrate(Params(), 15.0, step=5e-324, until=10)
+    assert list(integrate(Params(), 15.0, until=1e-10, step=1.0).steps) == [1]  # ceil(until/step), not 0
+    assert list(integrate(Params(), 15.0, until=0.0, step=1.0).steps) == [0]

@@ -36,7 +36,7 @@ def steps_for(spec: ScanSpec, step: float, params=None) -> int | np.ndarray:
     """Steps per orbit: until/step, or with until_tau the cap until_tau / (step min g_alpha)
     (an upper bound; each orbit stops when its proper time reaches until_tau)."""
     if spec.until is not None:
-        return math.ceil(spec.until / abs(step) - 1e-9)
+        return max(1, math.ceil(spec.until / abs(step) - 1e-9))  # (until > 0: at least one step)
     if params is None:
         return math.ceil(spec.until_tau / abs(step))  # a size estimate for tiling
     g_min = min_time_factor(params, spec.alpha, 1e5)
