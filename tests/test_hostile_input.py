@@ -235,3 +235,21 @@ def test_api_edge_cases_from_the_reliability_report():
         integrate(Params(), 15.0, step=5e-324, until=10)
     assert list(integrate(Params(), 15.0, until=1e-10, step=1.0).steps) == [1]  # ceil(until/step), not 0
     assert list(integrate(Params(), 15.0, until=0.0, step=1.0).steps) == [0]
+
+
+def test_spec_paths_that_would_block_or_shadow(tmp_path, monkeypatch):
+    from nonschw_ti.scan import SpecError, find_spec, load_spec, shipped_specs_dir
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig06a").write_text("")  # an empty file named like a shipped spec
+    assert find_spec("fig06a") == shipped_specs_dir() / "fig06a.toml"
+    assert find_spec("./fig06a").resolve() == (tmp_path / "fig06a").resolve()
+    os.mkfifo(tmp_path / "fifo.toml")
+    for path, words in ((tmp_path / "fifo.toml", "is not a regular file"), ("/dev/zero", "is not a regular file")):
+        with pytest.raises(SpecError, match=words):
+            load_spec(path)  # (a FIFO would block in open(); /dev/zero never ends)
+    big = tmp_path / "big.toml"
+    with open(big, "wb") as fh:
+        fh.truncate(300 * 2**20)  # 300 MB, sparse: refused from its size, not read
+    with pytest.raises(SpecError, match="bytes; a spec file holds at most"):
+        load_spec(big)

@@ -21,6 +21,7 @@ import json
 import math
 import pathlib
 import re
+import stat
 
 import numpy as np
 
@@ -658,7 +659,13 @@ def load_spec(path, preset: str | None = None) -> ScanSpec:
     """Read and validate a scan spec file (``SpecError`` with one line on any problem)."""
     path = pathlib.Path(path)
     try:
-        text = path.read_text()
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):  # a FIFO would block open(), /dev/zero never end
+            raise SpecError(f"{path}: is not a regular file")
+        if info.st_size > 4 * MAX_SPEC_CHARS:  # (UTF-8: at most 4 bytes a character)
+            raise SpecError(f"{path}: {info.st_size} bytes; a spec file holds at most {MAX_SPEC_CHARS} characters")
+        with open(path, "rb") as fh:
+            text = fh.read(4 * MAX_SPEC_CHARS + 1).decode("utf-8")
     except FileNotFoundError:
         raise SpecError(f"{path}: no such spec file") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -681,11 +688,16 @@ def shipped_specs_dir() -> pathlib.Path:
 
 
 def find_spec(name_or_path: str) -> pathlib.Path:
-    """A spec path, or the shipped spec called ``name`` (e.g. ``fig06a``)."""
+    """A spec path, or the shipped spec called ``name`` (e.g. ``fig06a``). A bare name (no folder,
+    no ``.toml``) that a shipped spec has is that spec, even where a file of that name lies in
+    the working folder (give ``./NAME`` for the file)."""
     p = pathlib.Path(name_or_path)
+    shipped = shipped_specs_dir() / f"{name_or_path}.toml"
+    bare = p.name == name_or_path and p.suffix != ".toml" and NAME_PATTERN.fullmatch(name_or_path)
+    if bare and shipped.is_file():
+        return shipped
     if p.exists() or p.suffix == ".toml":
         return p
-    shipped = shipped_specs_dir() / f"{name_or_path}.toml"
     if shipped.exists():
         return shipped
     names = sorted(q.stem for q in shipped_specs_dir().glob("*.toml"))
