@@ -312,6 +312,8 @@ def cmd_scan(args) -> int:
     if args.scheduler and args.workers:
         raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
     plots_too = not args.no_plots
+    if pathlib.Path(args.out).is_dir():  # products that could not be written are refused before the run
+        reproduce.check_product_paths(args.out, spec.name, plots=plots_too)
     with product_writers.Writers() as writers:
         outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
                            threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import pathlib
+import stat
 from typing import Callable, Iterable
 
 from .errors import NonschwError
@@ -61,6 +62,25 @@ def _is_journal(path: pathlib.Path) -> bool:
         return False
 
 
+def special_kind(path) -> str | None:
+    """What ``path`` is when it exists but is neither a regular file nor a folder, in words ("a
+    symbolic link", "a FIFO", "a device", "a socket"); None otherwise (missing, file or folder).
+    Links are not followed."""
+    try:
+        mode = os.lstat(path).st_mode
+    except OSError:
+        return None
+    if stat.S_ISLNK(mode):
+        return "a symbolic link"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return None
+
+
 def _same_file(a: pathlib.Path, b: pathlib.Path) -> bool:
     try:
         return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
@@ -79,6 +99,9 @@ def check_output(path, *, inputs: Iterable = (), overwrite: bool = False,
     for source in inputs:
         if _same_file(path, pathlib.Path(source)):
             raise OutputError(f"{what} {path} is the input {source}; choose another file")
+    kind = special_kind(path)
+    if kind is not None:  # (refused before anything opens it: a FIFO would block, a link lead elsewhere)
+        raise OutputError(f"{what} {path} is {kind}, not a regular file; refusing to write there")
     if path.is_dir():
         raise OutputError(f"{what} {path} is a folder; give a file name")
     parent = path.parent if str(path.parent) else pathlib.Path(".")

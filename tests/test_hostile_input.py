@@ -5,6 +5,7 @@ argument lists against the same rule."""
 import contextlib
 import io
 import os
+import pathlib
 import subprocess
 import sys
 
@@ -253,3 +254,45 @@ def test_spec_paths_that_would_block_or_shadow(tmp_path, monkeypatch):
         fh.truncate(300 * 2**20)  # 300 MB, sparse: refused from its size, not read
     with pytest.raises(SpecError, match="bytes; a spec file holds at most"):
         load_spec(big)
+
+
+def _plant(path, kind):
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        os.symlink(path.parent.parent / "outside" / path.name, path)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "link"])
+@pytest.mark.parametrize("name", ["h.rrd", "h.png", "h.pdf", "h.mcap.tmp", "h.mcap.lock"])
+def test_planted_links_and_fifos_in_the_output_folder_are_refused_before_the_run(tmp_path, name, kind):
+    spec = tmp_path / "h.toml"
+    spec.write_text(BASE)
+    (tmp_path / "outside").mkdir()
+    out = tmp_path / "o"
+    out.mkdir()
+    _plant(out / name, kind)
+    _refused(_cli("scan", str(spec), "--out", str(out), "--json", timeout=120), name)  # (a FIFO would hang it)
+    assert not (out / "h.mcap").exists() and not any((tmp_path / "outside").iterdir())
+
+
+def test_products_are_named_from_the_journal_file_not_from_its_stored_name(tmp_path):
+    from nonschw_ti.products.reproduce import write_products
+    from nonschw_ti.scan import journal as storage
+    from nonschw_ti.scan import run_scan
+
+    out = run_scan(parse_spec(BASE), tmp_path / "run", show_progress=False)
+    crafted = tmp_path / "run" / "crafted.mcap"
+    with open(crafted, "wb") as fh:
+        j = storage.Journal(fh)
+        for topic, msg, t in storage.read_journal(out.mcap).messages:
+            if topic == "/scan/meta":
+                msg.name = "../outside/evil"
+            j.write(topic, msg, t)
+        j.commit()
+        j.finish()
+    (tmp_path / "outside").mkdir()
+    files = write_products(crafted)
+    assert sorted(pathlib.Path(f).name for f in files["figures"]) == ["crafted.pdf", "crafted.png"]
+    assert all(pathlib.Path(f).parent == tmp_path / "run" for f in files["figures"])
+    assert not any((tmp_path / "outside").iterdir())

@@ -308,12 +308,13 @@ def dataset_figure(ds):
 
 
 def export_figures(ds, out_dir=None) -> list:
-    """Write NAME.png and NAME.pdf of ``ds`` (default: beside its MCAP file)."""
+    """Write NAME.png and NAME.pdf of ``ds`` (default: beside its MCAP file), NAME being the
+    journal's file name (never the name stored inside it: a crafted one could point anywhere)."""
     out_dir = pathlib.Path(out_dir) if out_dir else ds.path.parent
     paths = []
     fig = dataset_figure(ds)
     for suffix in (".png", ".pdf"):
-        path = out_dir / f"{ds.name}{suffix}"
+        path = out_dir / f"{ds.path.stem}{suffix}"
         _write(fig, path)
         paths.append(path)
     _pyplot().close(fig)

@@ -11,16 +11,23 @@ from .plots import export_figures
 from .recording import build_recording
 
 
+def check_product_paths(out_dir, stem: str, *, plots: bool = True, rrd: bool = True, inputs=()) -> None:
+    """Refuse (one line) product paths ``out_dir/STEM.rrd|.png|.pdf`` that may not be written:
+    links, FIFOs and devices, journals, foreign files (``files.check_output``). A scan calls this
+    before it runs, so that a refused product costs no computation."""
+    out_dir = pathlib.Path(out_dir)
+    if rrd:
+        check_output(out_dir / f"{stem}.rrd", inputs=inputs, ours=is_our_recording, what="recording")
+    for suffix in (".png", ".pdf") if plots else ():
+        check_output(out_dir / f"{stem}{suffix}", inputs=inputs, ours=is_our_figure, what="figure")
+
+
 def check_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=None, ds=None):
     """Refuse (one line) before anything is written: products replace only products of ours,
     never the journal, never a foreign file. Returns (dataset, out_dir)."""
     ds = read_dataset(mcap_path, tolerate_truncation=False) if ds is None else ds
     out_dir = pathlib.Path(out_dir) if out_dir is not None else pathlib.Path(mcap_path).parent
-    if rrd:
-        check_output(out_dir / f"{pathlib.Path(mcap_path).stem}.rrd", inputs=[mcap_path], ours=is_our_recording,
-                     what="recording")
-    for suffix in (".png", ".pdf") if plots else ():
-        check_output(out_dir / f"{ds.name}{suffix}", inputs=[mcap_path], ours=is_our_figure, what="figure")
+    check_product_paths(out_dir, pathlib.Path(mcap_path).stem, plots=plots, rrd=rrd, inputs=[mcap_path])
     return ds, out_dir
 
 

@@ -26,6 +26,7 @@ import hashlib
 import io
 import os
 import pathlib
+import stat
 from typing import Iterable
 
 import numpy as np
@@ -247,6 +248,8 @@ def read_journal(path, *, tolerate_truncation: bool = True) -> JournalContents:
     """
     path = os.fspath(path)
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO would block open(), a device never end
+            raise JournalError(f"{path}: is not a regular file")
         with open(path, "rb") as fh:
             data = fh.read()
     except OSError as exc:

@@ -18,6 +18,7 @@ import dataclasses
 import os
 import pathlib
 import signal
+import stat
 import time
 
 import numpy as np
@@ -143,6 +144,20 @@ def _existing_tiles(path: pathlib.Path, spec: ScanSpec, resume: bool) -> tuple[l
     if not path.exists() or not resume:
         return [], None
     return recover(path, spec)
+
+
+def _open_tmp(tmp: pathlib.Path):
+    """The journal's temporary file, opened for writing without following a link or blocking on a
+    FIFO planted in its place (a stale regular one from a crash is truncated)."""
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+    except OSError as exc:
+        raise ScanError(f"{tmp}: cannot be written as the journal's temporary file "
+                        f"({exc.strerror}; a symbolic link or FIFO in its place?); remove it") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise ScanError(f"{tmp}: is not a regular file; remove it")
+    return os.fdopen(fd, "wb")
 
 
 def _open_journal(fh, path: pathlib.Path, tmp: pathlib.Path, meta, recovered: list) -> journal.Journal:
@@ -356,7 +371,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
         n_done = sum(len(next(m for tp, m, _ in msgs if tp == "/scan/tile").orbit) for _, msgs in recovered)
         meta = dict(tile_size=tile_size, arch=arch, threads=threads, started=started, resumed=int(bool(recovered)))
         tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh, _SigintGuard(log) as guard, \
+        with _open_tmp(tmp) as fh, _SigintGuard(log) as guard, \
                 tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
                      desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
             out = _open_journal(fh, path, tmp, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)),
