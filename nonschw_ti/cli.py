@@ -14,8 +14,10 @@ import os
 import pathlib
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 
 from tqdm import tqdm
 
@@ -433,13 +435,6 @@ def cmd_claims(args) -> int:
     if page:
         print(f"page written to {page}")
     return 0
-    for r in rows:
-        found = ", ".join(f"{a:.4g}..{b:.4g}" for a, b in zip(r["found"][::2], r["found"][1::2])) or "none"
-        print(f"Fig. {r['figure']:4} {r['axis']} {r['side']} {r['paper_value']:g} -> {r['to']}: "
-              f"{r['verdict']} (transitions near: {found})")
-    if page:
-        print(f"page written to {page}")
-    return 0
 
 
 def cmd_reproduce(args) -> int:
@@ -684,9 +679,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _os_fault(exc: OSError) -> str:
+    """An operating system's refusal (disk full, file too large, permission, name too long, ...)
+    in one line: what, and which file."""
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or type(exc).__name__}" + (f" (errno {exc.errno})" if exc.errno else "")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if hasattr(signal, "SIGXFSZ") and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a file-size limit is then EFBIG, reported, not a kill
     try:
         runtime.choose_lanes(getattr(args, "lanes", None))  # (for this command only: reset below)
         with _build_lines(args):
@@ -697,6 +701,14 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"nonschw-ti {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # the machine refused: one line (what was already complete is kept)
+        if exc.errno is None:
+            raise
+        print(f"nonschw-ti {args.command}: error: {_os_fault(exc)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"nonschw-ti {args.command}: error: out of memory", file=sys.stderr)
+        return 2
     finally:
         runtime.choose_lanes(None)
 

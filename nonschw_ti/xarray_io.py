@@ -304,9 +304,31 @@ def _zarr_root_attrs(path: pathlib.Path) -> dict | None:
     return None
 
 
+#: The files at the top of a Zarr store (format 2 and 3); everything else there is an array folder.
+ZARR_META = (".zattrs", ".zgroup", ".zmetadata", "zarr.json")
+
+
+def foreign_entries(path) -> list[str]:
+    """What a Zarr store at ``path`` holds that is not part of a store: top-level files other than
+    its metadata, folders that are not arrays, links anywhere at the top. Replacing a store deletes
+    it whole, so a store with any of these is never replaced (a user's notes kept in it)."""
+    out = []
+    for entry in sorted(pathlib.Path(path).iterdir()):
+        if entry.is_symlink():
+            out.append(entry.name)
+        elif entry.is_dir():
+            if not ((entry / ".zarray").is_file() or (entry / "zarr.json").is_file()):
+                out.append(entry.name + "/")
+        elif entry.name not in ZARR_META:
+            out.append(entry.name)
+    return out
+
+
 def is_zarr_store(path) -> bool:
+    """A folder with a Zarr group's metadata (``.zgroup`` or ``zarr.json``) and root attributes."""
     path = pathlib.Path(path)
-    return path.is_dir() and _zarr_root_attrs(path) is not None
+    return (path.is_dir() and not path.is_symlink() and _zarr_root_attrs(path) is not None
+            and ((path / ".zgroup").is_file() or (path / "zarr.json").is_file()))
 
 
 def is_our_zarr(path) -> bool:
@@ -342,15 +364,23 @@ def write_netcdf(data, path) -> pathlib.Path:
 
 def write_zarr(data, path) -> pathlib.Path:
     """Write ``data`` as a Zarr store (format 2, consolidated metadata: readable by zarr 2 and 3)
-    at ``path``; an existing store or file there is replaced once the new one is complete."""
+    at ``path``; an existing store or file there is replaced once the new one is complete (it is
+    moved aside first and back if the new one cannot be moved in)."""
     zarr = _require("zarr")
     path = pathlib.Path(path)
     tmp = _temporary(path)
     options = {"zarr_format": 2} if int(zarr.__version__.split(".")[0]) >= 3 else {}
+    old = path.with_name(f".{path.name}.old-{os.getpid()}")
     try:
         data.to_zarr(tmp, mode="w", consolidated=True, **options)
-        _remove(path)
+        if path.exists() or path.is_symlink():
+            os.replace(path, old)  # the old store kept, by another name, until the new one is in place
         os.replace(tmp, path)
+        _remove(old)
+    except BaseException:
+        if (old.exists() or old.is_symlink()) and not (path.exists() or path.is_symlink()):
+            os.replace(old, path)  # the new store never arrived: the old one back
+        raise
     finally:
         _remove(tmp)
     return path

@@ -5,7 +5,8 @@ Where a product may go follows ``files.check_output``: never onto the journal (o
 never over a file this package did not write unless ``overwrite``, never into a missing or
 read-only folder. A Zarr store is a folder: an existing one is replaced only if it is one of
 ours (its ``producer`` attribute), or, with ``overwrite``, another Zarr store; a folder that
-is not a Zarr store is never replaced.
+is not a Zarr store, a store holding anything that is not part of one (a user's notes) or
+holding an input, is never replaced.
 """
 from __future__ import annotations
 
@@ -41,15 +42,22 @@ def default_out(journal, fmt: str) -> pathlib.Path:
 def check_store(path, *, inputs=(), overwrite: bool = False) -> pathlib.Path:
     """``path`` if a Zarr store may be written there, else ``files.OutputError`` (one line)."""
     path = pathlib.Path(path)
-    if not path.is_dir():
+    if not path.is_dir() or path.is_symlink():
         return files.check_output(path, inputs=inputs, overwrite=overwrite, ours=lambda p: False)
     parent = path.resolve().parent
     if not os.access(parent, os.W_OK | os.X_OK):
         raise files.OutputError(f"--out {path}: the folder {parent} is not writable")
-    if xarray_io.is_our_zarr(path):
-        return path
+    for source in inputs:  # replacing the store deletes everything in it
+        if pathlib.Path(source).resolve().is_relative_to(path.resolve()):
+            raise files.OutputError(f"--out {path} holds the input {source}; choose another store")
     if not xarray_io.is_zarr_store(path):
         raise files.OutputError(f"--out {path} is a folder that is not a Zarr store; a product never replaces one")
+    extra = xarray_io.foreign_entries(path)
+    if extra:
+        raise files.OutputError(f"--out {path} holds {', '.join(extra[:3])}{' ...' if len(extra) > 3 else ''}, "
+                                f"which are not part of a Zarr store; a product never replaces it")
+    if xarray_io.is_our_zarr(path):
+        return path
     if not overwrite:
         raise files.OutputError(f"--out {path} is a Zarr store not written by nonschw-ti; "
                                 "pass --overwrite to replace it")

@@ -32,6 +32,7 @@ import urllib.parse
 
 import numpy as np
 
+from .._children import child_env, die_with_parent, set_own_default
 from ..errors import NonschwError
 from ..files import check_output, is_our_recording
 from ..indicators import transitions
@@ -52,7 +53,10 @@ SCAN_SIZE = (1000.0, 600.0)
 
 
 def _rr():
-    """rerun and its blueprint module, imported on first use (about 0.8 s)."""
+    """rerun and its blueprint module, imported on first use (about 0.8 s). rerun's own log lines
+    (a failed write prints several) are off unless RUST_LOG asks for them: its errors reach us as
+    exceptions, reported in one line."""
+    set_own_default("RUST_LOG", "off")
     import rerun as rr
     import rerun.blueprint as rrb
 
@@ -463,8 +467,38 @@ def _log_curves(rec, ds: Dataset) -> list:
 
 def build_recording(ds: Dataset, path) -> pathlib.Path:
     """Write the recording of ``ds`` to ``path`` (.rrd) and return the path."""
-    rr, rrb = _rr()
     path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.stem}.part-{os.getpid()}.rrd")
+    try:
+        try:
+            _write_recording(ds, tmp)
+        except RuntimeError as exc:  # rerun's file writer stopped (disk full, file-size limit, ...)
+            raise NonschwError(f"{path.name}: the recording could not be written ({exc}; disk full or a "
+                               f"file-size limit?)") from None
+        _check_complete(tmp)
+        os.replace(tmp, path)  # an old recording is replaced only by a complete one
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _check_complete(path: pathlib.Path) -> None:
+    """Read a just-written recording back to its end: a write that hit a full disk or a file-size
+    limit (which rerun's writer reports only in its log) leaves a file that does not read whole."""
+    rr, _ = _rr()
+    try:
+        size = path.stat().st_size
+        n = sum(1 for _ in rr.chunk.RrdReader(str(path)).stream().to_chunks())
+    except Exception as exc:  # noqa: BLE001 - rerun raises its own errors for a cut file
+        raise NonschwError(f"{path.name}: the recording could not be written completely "
+                           f"({type(exc).__name__}; disk full or a file-size limit?)") from None
+    if n == 0 or size == 0:
+        raise NonschwError(f"{path.name}: the recording came out empty (disk full or a file-size limit?)")
+
+
+def _write_recording(ds: Dataset, path: pathlib.Path) -> None:
+    rr, rrb = _rr()
     rec = rr.RecordingStream(APP_ID, recording_id=f"{ds.name}-{ds.meta['spec_digest'][:16]}",
                              make_default=False, make_thread_default=False)
     rec.save(str(path))
@@ -485,7 +519,6 @@ def build_recording(ds: Dataset, path) -> pathlib.Path:
     rec.send_blueprint(rrb.Blueprint(*parts, collapse_panels=True), make_active=True)
     rec.flush()
     rec.disconnect()
-    return path
 
 
 def _column(rrb, views: list):
@@ -529,7 +562,17 @@ def recording_fingerprint(path) -> str:
 
 
 def rerun_program() -> str:
-    """The ``rerun`` program: on the PATH, or beside this Python (a virtual environment's bin)."""
+    """The ``rerun`` program: the viewer binary of rerun-sdk's ``rerun_cli`` package where it is
+    there (the ``rerun`` launcher script would start it as a grandchild, out of reach of our
+    parent-death signal), else ``rerun`` on the PATH or beside this Python."""
+    try:
+        import rerun_cli
+
+        binary = pathlib.Path(rerun_cli.__file__).with_name("rerun")
+        if binary.is_file() and os.access(binary, os.X_OK) and "RERUN_CLI_PATH" not in os.environ:
+            return str(binary)
+    except ImportError:
+        pass
     found = shutil.which("rerun") or shutil.which("rerun", path=str(pathlib.Path(sys.executable).parent))
     if not found:
         raise NonschwError("the rerun program (rerun-sdk's command line) is neither on the PATH nor beside "
@@ -587,7 +630,8 @@ class WebViewer:
                 raise NonschwError(f"port {port} on {self.bind} is in use; choose other ports with --port")
         self._log = tempfile.TemporaryFile()
         self.proc = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
-                                     start_new_session=True)  # Ctrl-C reaches us, and we stop rerun
+                                     start_new_session=True,  # Ctrl-C reaches us, and we stop rerun
+                                     preexec_fn=die_with_parent, env=child_env())  # (even when we are killed)
         deadline = time.monotonic() + self.start_timeout
         while not (_listening(self.port) and _listening(self.grpc_port)):
             if self.proc.poll() is not None or time.monotonic() > deadline:

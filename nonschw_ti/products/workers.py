@@ -21,10 +21,10 @@ from __future__ import annotations
 import io
 import json
 import os
-import signal
 import subprocess
 import sys
 
+from .._children import die_with_parent
 from ..errors import NonschwError
 
 #: Seconds the helper may take to write the products (a full map's figure takes a few seconds).
@@ -84,15 +84,6 @@ def main() -> int:
     return 0
 
 
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 class Writers:
     """The helper process of one command (module doc); a context manager."""
 
@@ -105,7 +96,7 @@ class Writers:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "nonschw_ti.products.workers"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                 stderr=subprocess.DEVNULL, text=True, env=env,
-                preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+                preexec_fn=die_with_parent if sys.platform.startswith("linux") else None)
         except OSError:
             self.proc = None  # written in-process instead
 

@@ -268,6 +268,32 @@ def test_view_web_serves_prints_the_url_and_stops_on_ctrl_c(tmp_path):
             assert s.connect_ex(("127.0.0.1", p)) != 0, f"port {p} still open"
 
 
+def _listens(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def test_view_web_killed_with_sigkill_takes_its_viewer_with_it(tmp_path):
+    """The viewer is a child that dies with its parent (PR_SET_PDEATHSIG), whatever kills it."""
+    rrd = export_rrd(DATA / "fig06a.mcap", tmp_path / "fig06a.rrd")
+    port = _free_port_pair()
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    proc = subprocess.Popen([sys.executable, "-m", "nonschw_ti", "view", str(rrd), "--web", "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        [proc.stdout.readline() for _ in range(2)]  # serving
+        proc.kill()
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 30  # a hang guard, not a speed limit
+        while any(_listens(p) for p in (port, port + 1)):
+            assert time.monotonic() < deadline, "rerun still serves after its parent was killed"
+            time.sleep(0.2)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        subprocess.run(["pkill", "-f", f"--web-viewer-port {port}"], check=False)  # (only if the test failed)
+
+
 def test_view_web_refuses_a_bad_port_and_a_junk_recording(tmp_path):
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
     rrd = export_rrd(DATA / "fig06a.mcap", tmp_path / "fig06a.rrd")

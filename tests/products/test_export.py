@@ -238,3 +238,52 @@ def test_without_xarray_the_message_says_how_to_install(monkeypatch):
     with pytest.raises(NonschwError) as info:
         res.to_xarray()
     assert str(info.value) == "xarray is not installed: pip install 'nonschw-ti[xarray]'"
+
+
+def test_a_zarr_store_holding_an_input_or_a_users_file_is_never_replaced(journals, tmp_path):
+    import shutil
+
+    from nonschw_ti.files import OutputError
+
+    store = export_journal(journals["map"], "zarr", tmp_path / "ours.zarr")
+    (store / "NOTES.txt").write_text("mine")
+    with pytest.raises(OutputError, match="holds NOTES.txt"):
+        export_journal(journals["map"], "zarr", store, overwrite=True)
+    assert (store / "NOTES.txt").read_text() == "mine"
+    (store / "NOTES.txt").unlink()
+    inside = store / "map.mcap"  # the journal kept inside the store it is exported to
+    shutil.copy(journals["map"], inside)
+    with pytest.raises(OutputError, match="holds the input"):
+        export_journal(inside, "zarr", store, overwrite=True)
+    assert inside.exists()
+    inside.unlink()
+    attrs_only = tmp_path / "data"  # a folder of the user's that happens to hold a .zattrs
+    attrs_only.mkdir()
+    (attrs_only / ".zattrs").write_text("{}")
+    (attrs_only / "results.csv").write_text("1,2")
+    with pytest.raises(OutputError, match="not a Zarr store"):
+        export_journal(journals["map"], "zarr", attrs_only, overwrite=True)
+    assert (attrs_only / "results.csv").exists()
+
+
+def test_a_zarr_replacement_that_fails_keeps_the_old_store(journals, tmp_path, monkeypatch):
+    import os
+
+    from nonschw_ti import xarray_io
+
+    store = export_journal(journals["map"], "zarr", tmp_path / "ours.zarr")
+    before = sorted(p.relative_to(store) for p in store.rglob("*"))
+    real, calls = os.replace, []
+
+    def failing(src, dst):
+        calls.append(dst)
+        if len(calls) == 2:  # the new store moving in
+            raise OSError(28, "No space left on device")
+        return real(src, dst)
+
+    monkeypatch.setattr(xarray_io.os, "replace", failing)
+    with pytest.raises(OSError):
+        export_journal(journals["map"], "zarr", store)
+    monkeypatch.setattr(xarray_io.os, "replace", real)
+    assert sorted(p.relative_to(store) for p in store.rglob("*")) == before and is_our_zarr(store)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
