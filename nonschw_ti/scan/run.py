@@ -8,7 +8,8 @@ independently of tiling and threads). A lock file keeps two runs off the same ou
 finishes the current tile, writes it, finalises the file and stops.
 
 The steps of a run: ``_existing_tiles`` (what an existing journal holds), ``_open_journal`` (a
-fresh journal with the recovered tiles, replacing the old one atomically), ``_SigintGuard``
+fresh journal with the recovered tiles) and ``_Placement`` (it replaces the old one atomically,
+once it holds a tile or the recovered ones), ``_SigintGuard``
 (Ctrl-C finishes the tile), ``_tile_source`` (local tiles or Dask tasks), ``_write_tile``.
 """
 from __future__ import annotations
@@ -160,9 +161,8 @@ def _open_tmp(tmp: pathlib.Path):
     return os.fdopen(fd, "wb")
 
 
-def _open_journal(fh, path: pathlib.Path, tmp: pathlib.Path, meta, recovered: list) -> journal.Journal:
-    """A fresh journal in ``tmp`` holding the start meta and the recovered tiles (one chunk each),
-    moved over ``path`` atomically."""
+def _open_journal(fh, meta, recovered: list) -> journal.Journal:
+    """A fresh journal in ``fh`` holding the start meta and the recovered tiles (one chunk each)."""
     out = journal.Journal(fh)
     out.write("/scan/meta", meta, 0)
     for _tile, msgs in recovered:
@@ -170,8 +170,28 @@ def _open_journal(fh, path: pathlib.Path, tmp: pathlib.Path, meta, recovered: li
             out.write(topic, msg, log_time)
         out.commit()
     out.commit()
-    os.replace(tmp, path)  # the recovered journal replaces the old one atomically
     return out
+
+
+class _Placement:
+    """Moves the new journal (``tmp``) over ``path`` atomically once it holds at least what ``path``
+    did: at once when it starts from recovered tiles (their copy), else after its first tile. So a
+    run stopped or failing before its first tile leaves an old journal (``--overwrite``) as it was,
+    and a first run leaves none."""
+
+    def __init__(self, tmp: pathlib.Path, path: pathlib.Path, now: bool):
+        self.tmp, self.path, self.done = tmp, path, False
+        if now:
+            self()
+
+    def __call__(self) -> None:
+        if not self.done:
+            os.replace(self.tmp, self.path)
+            self.done = True
+
+    def abandon(self) -> None:
+        if not self.done:
+            self.tmp.unlink(missing_ok=True)
 
 
 class _SigintGuard:
@@ -299,9 +319,10 @@ def _output_path(spec: ScanSpec, out_dir, tile_size: int) -> pathlib.Path:
     return path
 
 
-def _run_tiles(out, spec, stages, bar, guard, **source_args) -> tuple[int, float, float]:
+def _run_tiles(out, spec, stages, bar, guard, place, **source_args) -> tuple[int, float, float]:
     """Run and journal the tiles of each stage in turn (a stage's tiles are known once the stages
-    before it are done); returns (tiles run, stepping seconds, kernel-building seconds)."""
+    before it are done), the journal put in place after its first tile (``place``); returns
+    (tiles run, stepping seconds, kernel-building seconds)."""
     progress = {"orbits": bar.n, "tiles": 0, "kernel_s": 0.0, "build_s": 0.0}
 
     def on_progress(m, done, total):
@@ -324,6 +345,7 @@ def _run_tiles(out, spec, stages, bar, guard, **source_args) -> tuple[int, float
                 if levels[t] is not None:
                     result["level"] = levels[t]
                 _write_tile(out, t, result, spec, time.perf_counter() - t0)
+                place()
                 stages.add(result)
                 t0 = time.perf_counter()
                 progress["kernel_s"] += result["kernel_s"]
@@ -374,15 +396,14 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
         with _open_tmp(tmp) as fh, _SigintGuard(log) as guard, \
                 tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
                      desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
-            out = _open_journal(fh, path, tmp, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)),
-                                recovered)
+            out = _open_journal(fh, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)), recovered)
+            place = _Placement(tmp, path, now=bool(recovered))
             try:
-                tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, arch=arch,
+                tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, place, arch=arch,
                                                                 threads=threads, lanes=lanes, scheduler=scheduler,
                                                                 workers=workers)
             except BaseException:
-                if not recovered and _holds_no_tile(path):
-                    path.unlink()  # a failed first run leaves no journal of metadata alone
+                place.abandon()  # (a journal that holds a tile stays, to be resumed)
                 raise
             complete = stages.complete
             n_tiles = stages.n_tiles
@@ -390,6 +411,8 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                 spec, **meta, finished=metadata.utc_now(), complete=complete, n_tiles=n_tiles if complete else None,
                 state="complete" if complete else "interrupted"), n_tiles + 1)
             out.finish()
+            if not place.done:  # stopped before its first tile: an old journal stays as it was
+                place.abandon() if path.exists() else place()
     return _outcome(path, spec, t_start, tiles_run=tiles_run, tiles_recovered=len(done_tiles),
                     interrupted=guard.flag, complete=complete, kernel_s=kernel_s, build_s=build_s + tiles_build_s)
 
@@ -397,14 +420,6 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
 def _planned_tiles(spec: ScanSpec, stages) -> int | None:
     """The tiles a run will hold, where known before it runs (dense scans); None for a refined map."""
     return stages.n_tiles if spec.refine is None else None
-
-
-def _holds_no_tile(path: pathlib.Path) -> bool:
-    try:
-        contents = journal.read_journal(path, tolerate_truncation=True)
-    except journal.JournalError:
-        return False
-    return not any(t == "/scan/tile" for t, _, _ in contents.messages)
 
 
 def _outcome(path: pathlib.Path, spec: ScanSpec, t_start: float, **counts) -> ScanOutcome:

@@ -271,3 +271,28 @@ def test_scan_cli_json_and_transitions(tmp_path):
     for tr, i in zip(data["transitions"], expected):
         assert tr["axis"] == "Q" and tr["between"] == [ds.Q[i], ds.Q[i + 1]]
         assert tr["to"] == ("chaotic" if cls[i + 1] else "regular")
+
+
+def test_overwrite_that_fails_before_its_first_tile_keeps_the_old_journal(tmp_path, reference, monkeypatch):
+    """--overwrite replaces a complete journal only once the new one holds a tile."""
+    from nonschw_ti.scan import run as scan_run
+
+    spec = parse_spec(fig6a_spec(4e5))
+    path = tmp_path / "resume_test.mcap"
+    shutil.copy(reference.path, path)
+    before = path.read_bytes()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the machine failed in the first tile")
+
+    monkeypatch.setattr(scan_run, "compute_tile", broken)
+    with pytest.raises(RuntimeError, match="first tile"):
+        run_scan(spec, tmp_path, overwrite=True, tile_size=TILE, show_progress=False)
+    assert path.read_bytes() == before and not (tmp_path / "resume_test.mcap.tmp").exists()
+    fresh = tmp_path / "fresh"
+    with pytest.raises(RuntimeError):
+        run_scan(spec, fresh, tile_size=TILE, show_progress=False)
+    assert not (fresh / "resume_test.mcap").exists()  # a failed first run leaves no journal
+    monkeypatch.undo()
+    out = run_scan(spec, tmp_path, overwrite=True, tile_size=TILE, show_progress=False)
+    assert out.complete and read_dataset(path).digest == reference.digest
