@@ -11,7 +11,9 @@ from .. import xarray_io
 from ..errors import NonschwError
 from ..indicators import classify, reading
 from . import journal
+from ..system import Status
 from .refine import Refine, fill
+from .spec import MAX_ORBITS
 
 #: Fields that journals of earlier versions lack (read as NaN there).
 OPTIONAL_FIELDS = ("sup_fli",)
@@ -236,8 +238,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     if not metas:
         raise journal.JournalError(f"{path}: holds no /scan/meta; not a scan journal")
     meta = journal.message_arrays(metas[-1])
-    spec = json.loads(meta["spec_json"])
-    n = int(meta["n_orbits"])
+    spec, n = _checked_meta(path, meta)
     arrays = {k: np.full(n, np.nan) for k in ORBIT_FIELDS}
     for k in ("status", "steps", "crossings", "panel", "member"):
         arrays[k] = np.full(n, -1, dtype=np.int64)
@@ -248,8 +249,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
         if topic == "/scan/tile":
             d = journal.message_arrays(msg)
             o = d["orbit"]
-            if o.size and (o.min() < 0 or o.max() >= n):
-                raise journal.JournalError(f"{path}: tile {d['tile']} names orbits outside 0..{n - 1}")
+            _check_tile(path, d, n, present, spec)
             for k in ORBIT_FIELDS:
                 if d[k].size or o.size == 0 or k not in OPTIONAL_FIELDS:
                     arrays[k][o] = d[k]  # (a field added later is empty in older journals: it stays NaN)
@@ -258,10 +258,12 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
             tiles.add(int(d["tile"]))
         elif topic == "/section/points":
             d = journal.message_arrays(msg)
+            _check_points(path, d, n, journal.SECTION_FIELDS, "section points")
             sections[int(d["orbit"])] = {**{c: d[f] for c, f in journal.SECTION_FIELDS.items()},
                                          **{k: d[k] for k in journal.ORBIT_KEYS}, "crossings": d["crossings"]}
         elif topic == "/orbit/samples":
             d = journal.message_arrays(msg)
+            _check_points(path, d, n, journal.SAMPLE_FIELDS, "samples")
             samples[int(d["orbit"])] = {**{c: d[f] for c, f in journal.SAMPLE_FIELDS.items()},
                                         **{k: d[k] for k in journal.ORBIT_KEYS}, "scheme": d["scheme"], "step": d["step"]}
         elif topic == "/scan/timing":
@@ -272,6 +274,64 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     return Dataset(path=path, meta=meta, spec=spec, n_orbits=n, present=present, arrays=arrays, sections=sections,
                    samples=samples, tiles=sorted(tiles), truncated=contents.truncated,
                    digest=journal.data_digest(contents.messages), timing=timing, computed=computed, level=level)
+
+
+#: The status codes a journal may hold (``system.Status``).
+KNOWN_STATUS = frozenset(int(s) for s in Status)
+KINDS = ("fli", "section", "orbit")
+
+
+def _corrupt(path, what: str):
+    raise journal.JournalError(f"{path}: corrupted journal: {what}")
+
+
+def _checked_meta(path, meta: dict) -> tuple[dict, int]:
+    """The resolved spec and the orbit count of a journal's meta, checked against each other."""
+    try:
+        spec = json.loads(meta["spec_json"])
+        axes = [len(a["values"]) for a in spec["axes"]]
+        kind = spec["indicator"]["kind"]
+    except (ValueError, TypeError, KeyError):
+        _corrupt(path, "its stored spec is not a resolved spec")
+    n = int(meta["n_orbits"])
+    if meta["kind"] not in KINDS or kind != meta["kind"]:
+        _corrupt(path, f"kind {meta['kind']!r} (its spec says {kind!r})")
+    shape = [int(g) for g in meta["grid_shape"]]
+    if shape != axes:
+        _corrupt(path, f"grid shape {shape} but its spec's axes hold {axes}")
+    panels = int(np.prod(axes)) if axes else 1
+    per = {"fli": 1, "orbit": len(spec["integrator"].get("variants") or [1]),
+           "section": len((spec.get("section", {}).get("r0") or [[1]])[0])}[kind]
+    if not 1 <= n <= MAX_ORBITS or n != panels * per:
+        _corrupt(path, f"{n} orbits, but its spec makes {panels * per}")
+    return spec, n
+
+
+def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict) -> None:
+    """A /scan/tile message is consistent: its orbits in range and new, every column as long as
+    them (a field added later may be empty), statuses known, a refined map's level in range."""
+    o = d["orbit"]
+    if o.size and (o.min() < 0 or o.max() >= n):
+        _corrupt(path, f"tile {d['tile']} names orbits outside 0..{n - 1}")
+    if np.unique(o).size != o.size or present[o].any():
+        _corrupt(path, f"tile {d['tile']} names an orbit twice")
+    for k in ORBIT_FIELDS:
+        if d[k].size != o.size and not (k in OPTIONAL_FIELDS and d[k].size == 0):
+            _corrupt(path, f"tile {d['tile']}: {d[k].size} values of {k} for {o.size} orbits")
+    if not set(np.unique(d["status"]).tolist()) <= KNOWN_STATUS:
+        _corrupt(path, f"tile {d['tile']} holds an unknown status code")
+    levels = spec["refine"]["levels"] if "refine" in spec else 0
+    if not 0 <= int(d["level"] or 0) <= levels:
+        _corrupt(path, f"tile {d['tile']} is of level {d['level']}, outside 0..{levels}")
+
+
+def _check_points(path, d: dict, n: int, fields: dict, what: str) -> None:
+    """Section points or samples: of an orbit in range, every column as long as the first."""
+    if not 0 <= int(d["orbit"]) < n:
+        _corrupt(path, f"{what} of orbit {d['orbit']}, outside 0..{n - 1}")
+    sizes = {np.asarray(d[f]).size for f in fields.values() if np.asarray(d[f]).size}
+    if len(sizes) > 1:
+        _corrupt(path, f"{what} of orbit {d['orbit']} with columns of different lengths {sorted(sizes)}")
 
 
 def _filled(spec: dict, n: int, arrays: dict, present: np.ndarray, computed_level: np.ndarray, path):

@@ -195,3 +195,105 @@ def test_journals_of_version_0_1_still_read(tmp_path):
     p.write_bytes(bytes(flipped))
     with pytest.raises(JournalError):
         journal.read_journal(p)
+
+
+def _forged(finished, tmp_path, change) -> "pathlib.Path":
+    """A journal with valid CRCs whose content was changed by ``change(topic, msg)`` (returns the
+    message to write, or None to drop it): a lie told through a well-formed file."""
+    path = tmp_path / "forged.mcap"
+    with open(path, "wb") as fh:
+        out = journal.Journal(fh)
+        for topic, msg, t in journal.read_journal(finished["path"]).messages:
+            msg = change(topic, msg)
+            if msg is not None:
+                out.write(topic, msg, t)
+        out.commit()
+        out.finish()
+    return path
+
+
+def _first_tile(change):
+    seen = []
+
+    def wrapped(topic, msg):
+        if topic == "/scan/tile" and not seen:
+            seen.append(1)
+            change(msg)
+        return msg
+    return wrapped
+
+
+def _meta(change):
+    def wrapped(topic, msg):
+        if topic == "/scan/meta":
+            change(msg)
+        return msg
+    return wrapped
+
+
+def _dup(msg):
+    msg.orbit[1] = msg.orbit[0]
+
+
+def _short(msg):
+    del msg.fli[-1]
+
+
+def _status(msg):
+    msg.status[0] = 99
+
+
+def _kind(msg):
+    msg.kind = "bogus"
+
+
+def _orbits(msg):
+    msg.n_orbits = 10**9
+
+
+def _shape(msg):
+    msg.grid_shape[0] = 7
+
+
+@pytest.mark.parametrize("change, words", [
+    (_first_tile(_dup), "names an orbit twice"),
+    (_first_tile(_short), "values of fli for 2 orbits"),
+    (_first_tile(_status), "unknown status code"),
+    (_meta(_kind), "kind 'bogus'"),
+    (_meta(_orbits), "1000000000 orbits, but its spec makes 8"),
+    (_meta(_shape), "grid shape [7] but its spec's axes hold [8]"),
+])
+def test_crc_valid_journals_that_lie_are_corrupt(finished, tmp_path, change, words):
+    path = _forged(finished, tmp_path, change)
+    with pytest.raises(JournalError, match=r"corrupted journal: .*" + words.replace("[", r"\[").replace("]", r"\]")):
+        read_dataset(path)
+    run = _cli("export", str(path), "--format", "netcdf", "--out", str(tmp_path / "x.nc"))
+    assert run.returncode == 2 and "corrupted journal" in run.stderr and not (tmp_path / "x.nc").exists()
+
+
+def test_section_points_of_an_orbit_that_is_not_there_are_corrupt(tmp_path):
+    spec = parse_spec("""name = "sec"
+[params]
+E = 0.9965
+L = 4.0
+Q = 6e-4
+k0 = 1e-3
+k1 = 1e-2
+k2 = 0.1
+k3 = 1.0
+[integrator]
+until = 2e3
+[indicator]
+kind = "section"
+[section]
+r0 = [15.0]
+""")
+    out = run_scan(spec, tmp_path, show_progress=False)
+
+    def far(topic, msg):
+        if topic == "/section/points":
+            msg.orbit = 10**9
+        return msg
+    path = _forged({"path": out.mcap}, tmp_path, far)
+    with pytest.raises(JournalError, match="section points of orbit 1000000000"):
+        read_dataset(path)
