@@ -179,10 +179,25 @@ class _Placement:
     run stopped or failing before its first tile leaves an old journal (``--overwrite``) as it was,
     and a first run leaves none."""
 
-    def __init__(self, tmp: pathlib.Path, path: pathlib.Path, now: bool):
+    def __init__(self, fh, tmp: pathlib.Path, path: pathlib.Path, now: bool):
         self.tmp, self.path, self.done = tmp, path, False
+        info = os.fstat(fh.fileno())
+        self._file = (info.st_dev, info.st_ino)
         if now:
             self()
+
+    def check(self) -> None:
+        """Refuse to go on writing a journal that is no longer where it was put: replaced, moved or
+        deleted under the running scan (its tiles would go to a file nobody can find)."""
+        where = self.path if self.done else self.tmp
+        try:
+            info = os.stat(where)
+            same = (info.st_dev, info.st_ino) == self._file
+        except OSError:
+            same = False
+        if not same:
+            raise ScanError(f"{where} was replaced, moved or deleted while the scan wrote it; stopping "
+                            f"(the tiles written so far are in the file it was)")
 
     def __call__(self) -> None:
         if not self.done:
@@ -344,6 +359,7 @@ def _run_tiles(out, spec, stages, bar, guard, place, **source_args) -> tuple[int
                                           **source_args):
                 if levels[t] is not None:
                     result["level"] = levels[t]
+                place.check()
                 _write_tile(out, t, result, spec, time.perf_counter() - t0)
                 place()
                 stages.add(result)
@@ -397,7 +413,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                 tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
                      desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
             out = _open_journal(fh, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)), recovered)
-            place = _Placement(tmp, path, now=bool(recovered))
+            place = _Placement(fh, tmp, path, now=bool(recovered))
             try:
                 tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, place, arch=arch,
                                                                 threads=threads, lanes=lanes, scheduler=scheduler,
@@ -407,6 +423,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                 raise
             complete = stages.complete
             n_tiles = stages.n_tiles
+            place.check()
             out.write("/scan/meta", metadata.meta_message(
                 spec, **meta, finished=metadata.utc_now(), complete=complete, n_tiles=n_tiles if complete else None,
                 state="complete" if complete else "interrupted"), n_tiles + 1)

@@ -296,3 +296,25 @@ def test_overwrite_that_fails_before_its_first_tile_keeps_the_old_journal(tmp_pa
     monkeypatch.undo()
     out = run_scan(spec, tmp_path, overwrite=True, tile_size=TILE, show_progress=False)
     assert out.complete and read_dataset(path).digest == reference.digest
+
+
+def test_a_journal_replaced_under_a_running_scan_stops_it(tmp_path, monkeypatch):
+    from nonschw_ti.scan import run as scan_run
+    from nonschw_ti.scan.run import ScanError
+
+    spec = parse_spec(fig6a_spec(4e5))
+    path = tmp_path / "resume_test.mcap"
+    real, calls = scan_run.compute_tile, []
+
+    def swapping(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:  # two tiles are in the journal: someone puts another file in its place
+            copy = tmp_path / "copy.mcap"
+            shutil.copy(path, copy)
+            os.replace(copy, path)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(scan_run, "compute_tile", swapping)
+    with pytest.raises(ScanError, match="was replaced, moved or deleted while the scan wrote it"):
+        run_scan(spec, tmp_path, tile_size=TILE, show_progress=False)
+    assert len(calls) == 3
