@@ -9,6 +9,14 @@ os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "false")
 os.environ.setdefault("TI_ENABLE_TORCH", "0")
 os.environ.setdefault("TI_ENABLE_PADDLE", "0")
 os.environ.setdefault("TI_ENABLE_PYBUF", "0")
+if not os.environ.get("HOME"):  # Taichi's import aborts the whole process without one (a C++ throw)
+    import pwd
+    import tempfile
+
+    try:
+        os.environ["HOME"] = pwd.getpwuid(os.getuid()).pw_dir or tempfile.gettempdir()
+    except KeyError:  # (a user id without a password entry)
+        os.environ["HOME"] = tempfile.gettempdir()
 
 
 @contextlib.contextmanager

@@ -511,7 +511,10 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
     else:  # a cap: d tau/dw >= min over r in [2, escape_radius] of (1 + h) r^alpha
         g_min = min_time_factor(p, float(alpha), escape_radius)
         n_steps = np.ceil(until_tau / (abs(step) * np.maximum(g_min, 1e-300))).astype(np.float64) + 2
-        n_steps = np.minimum(n_steps, MAX_STEPS).astype(np.int64)
+        if np.any(n_steps > MAX_STEPS):  # (as a spec refuses it: such a run would never end)
+            raise NonschwError(f"until_tau = {until_tau:g} at step {step:g} can take more than 2^62 steps "
+                               f"(d tau/dw reaches {float(np.min(g_min)):.3g}); use a larger step or a shorter run")
+        n_steps = n_steps.astype(np.int64)
     if np.any(np.asarray(n_steps) > MAX_STEPS):
         raise NonschwError(f"until/step = {until / abs(step):g} steps is too many")
     return propagate(state, p, step, n_steps, scheme=scheme, fused=fused, indicator=indicator, d0=d0,

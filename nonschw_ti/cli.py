@@ -687,6 +687,9 @@ def _os_fault(exc: OSError) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    for stream in (sys.stdout, sys.stderr):  # a path the terminal's encoding cannot show is escaped, not a crash
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     parser = build_parser()
     args = parser.parse_args(argv)
     if hasattr(signal, "SIGXFSZ") and threading.current_thread() is threading.main_thread():

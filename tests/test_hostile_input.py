@@ -296,3 +296,23 @@ def test_products_are_named_from_the_journal_file_not_from_its_stored_name(tmp_p
     assert sorted(pathlib.Path(f).name for f in files["figures"]) == ["crafted.pdf", "crafted.png"]
     assert all(pathlib.Path(f).parent == tmp_path / "run" for f in files["figures"])
     assert not any((tmp_path / "outside").iterdir())
+
+
+def test_environment_and_size_faults_are_one_line_or_run(tmp_path):
+    from nonschw_ti import Params, integrate
+
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    env.pop("HOME", None)  # Taichi's import alone aborted the process without HOME
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "orbit", "--until", "10", "--json"],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr[-500:]
+    out = tmp_path / "é_out"
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "fli", "--until", "100", "--plot", str(out / "f.png")],
+                         capture_output=True, env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON", PYTHONIOENCODING="ascii"),
+                         timeout=300)
+    assert run.returncode in (0, 2) and b"Traceback" not in run.stderr, run.stderr[-500:]
+    _refused(_cli("orbit", "--threads", "5000", "--until", "10"), "threads = 5000: at most")
+    with pytest.raises(NonschwError, match="can take more than 2\\^62 steps"):
+        integrate(Params(), 15.0, until_tau=1e30, alpha=1.5, step=0.04)
+    with pytest.raises(NonschwError, match="description holds a NUL character"):
+        parse_spec(BASE.replace('description = "', 'description = "\\u0000'))

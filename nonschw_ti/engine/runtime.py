@@ -69,6 +69,12 @@ def default_lanes(arch: str = "cpu", per_thread: float | None = None) -> int:
 TI_ARCH_NAMES = {"cpu": ("cpu", "x64", "arm64"), "cuda": ("cuda",)}
 
 
+def max_threads() -> int:
+    """The most CPU threads a run may ask for: 16 per core, at least 256 (each Taichi thread
+    reserves a stack; thousands exhaust a memory limit long before they could help)."""
+    return max(256, 16 * (os.cpu_count() or 1))
+
+
 def _check_environment(arch: str) -> None:
     """Refuse, in one line, the Taichi environment variables that ``ti.init`` would obey over our
     arguments or fail on. TI_ARCH overrides the arch asked for (and Taichi aborts the process on
@@ -106,6 +112,9 @@ def ensure(arch: str = "cpu", threads: int | None = None) -> dict:
     threads = default_threads() if threads is None else int(threads)
     if threads < 1:
         raise NonschwError(f"threads = {threads} must be >= 1")
+    if threads > max_threads():
+        raise NonschwError(f"threads = {threads}: at most {max_threads()} on this machine "
+                           f"({os.cpu_count()} cores; more threads only cost memory)")
     if (_current["arch"], _current["threads"], _current["thread"]) == (arch, threads, threading.get_ident()):
         return describe()
     _check_environment(arch)

@@ -316,7 +316,10 @@ def _header(path, raw: dict) -> tuple[str, str]:
     name = _string(path, "name", raw["name"])
     if not NAME_PATTERN.fullmatch(name) or name.startswith("."):
         _fail(path, f"name = {name!r} must be a plain file name (letters, digits, '.', '_', '-'; at most 100)")
-    return name, _string(path, "description", raw.get("description", ""))
+    description = _string(path, "description", raw.get("description", ""))
+    if "\x00" in description:  # (netCDF attributes and many readers cannot hold one)
+        _fail(path, "description holds a NUL character")
+    return name, description
 
 
 def _preset_table(path, raw: dict, preset: str | None) -> tuple[dict, tuple]:
