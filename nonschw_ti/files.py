@@ -5,10 +5,11 @@ not write (unless told to), and only into a folder that exists and can be writte
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import pathlib
 import stat
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Iterator
 
 from .errors import NonschwError
 
@@ -137,3 +138,40 @@ def check_folder(folder, *, what: str = "--out", create: bool = True) -> pathlib
     if create:
         folder.mkdir(parents=True, exist_ok=True)
     return folder
+
+
+@contextlib.contextmanager
+def replaced_atomically(path) -> Iterator[pathlib.Path]:
+    """The one way a product file is written: the block writes the yielded temporary path (a new
+    file, made here with O_EXCL and O_NOFOLLOW in ``path``'s own folder), which is then synced
+    and moved over ``path`` in one rename. An old ``path`` stays as it was until the new file is
+    complete; when the block fails (disk full, a file-size limit, ...) the temporary is removed."""
+    path = pathlib.Path(path)
+    tmp = path.with_name(f".{path.name}.part-{os.getpid()}")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)
+    os.close(fd)
+    try:
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY | os.O_NOFOLLOW)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+        _sync_folder(path.parent)
+    finally:
+        if tmp.exists() or tmp.is_symlink():
+            tmp.unlink()
+
+
+def _sync_folder(folder: pathlib.Path) -> None:
+    try:
+        fd = os.open(folder if str(folder) else ".", os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)

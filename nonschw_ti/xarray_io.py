@@ -37,6 +37,7 @@ import numpy as np
 
 from ._version import __version__
 from .errors import NonschwError
+from .files import replaced_atomically
 from .system import PARAM_NAMES, STATE_NAMES, Status
 
 #: The ``producer`` global attribute of every file written here (how our files are recognised).
@@ -353,12 +354,8 @@ def write_netcdf(data, path) -> pathlib.Path:
     """Write ``data`` (an ``xarray.Dataset``) as netCDF-4 to ``path`` (replaced at the end)."""
     _require("h5netcdf")
     path = pathlib.Path(path)
-    tmp = _temporary(path)
-    try:
+    with replaced_atomically(path) as tmp:
         data.to_netcdf(tmp, engine="h5netcdf", format="NETCDF4")
-        os.replace(tmp, path)
-    finally:
-        _remove(tmp)
     return path
 
 

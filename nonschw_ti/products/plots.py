@@ -6,7 +6,7 @@ import pathlib
 import numpy as np
 
 from ..errors import NonschwError
-from ..files import check_output, is_our_figure
+from ..files import check_output, is_our_figure, replaced_atomically
 from ..indicators import transitions
 from ..system import Status
 from .colors import FILLED, fli_scale, status_grey
@@ -23,9 +23,11 @@ def _pyplot():
 
 
 def _write(fig, path: pathlib.Path) -> None:
-    """savefig with the package's name in the metadata (so ``files.is_our_figure`` knows the file)."""
+    """savefig with the package's name in the metadata (so ``files.is_our_figure`` knows the
+    file), written aside and moved in complete (``files.replaced_atomically``)."""
     key = "Creator" if path.suffix.lower() == ".pdf" else "Software"
-    fig.savefig(path, dpi=150, metadata={key: "nonschw-ti"})
+    with replaced_atomically(path) as tmp:
+        fig.savefig(tmp, dpi=150, metadata={key: "nonschw-ti"}, format=path.suffix.lower().lstrip("."))
 
 
 def check_figure_path(path, *, overwrite: bool = False) -> pathlib.Path:

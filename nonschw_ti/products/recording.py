@@ -34,7 +34,7 @@ import numpy as np
 
 from .._children import child_env, die_with_parent, set_own_default
 from ..errors import NonschwError
-from ..files import check_output, is_our_recording
+from ..files import check_output, is_our_recording, replaced_atomically
 from ..indicators import transitions
 from ..scan.dataset import Dataset, read_dataset
 from ..system import status_counts
@@ -468,18 +468,13 @@ def _log_curves(rec, ds: Dataset) -> list:
 def build_recording(ds: Dataset, path) -> pathlib.Path:
     """Write the recording of ``ds`` to ``path`` (.rrd) and return the path."""
     path = pathlib.Path(path)
-    tmp = path.with_name(f".{path.stem}.part-{os.getpid()}.rrd")
-    try:
+    with replaced_atomically(path) as tmp:  # an old recording is replaced only by a complete one
         try:
             _write_recording(ds, tmp)
         except RuntimeError as exc:  # rerun's file writer stopped (disk full, file-size limit, ...)
             raise NonschwError(f"{path.name}: the recording could not be written ({exc}; disk full or a "
                                f"file-size limit?)") from None
         _check_complete(tmp)
-        os.replace(tmp, path)  # an old recording is replaced only by a complete one
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return path
 
 
