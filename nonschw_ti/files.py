@@ -45,14 +45,37 @@ def is_our_recording(path: pathlib.Path) -> bool:
     return head.startswith(RRD_MAGIC) and APP_ID in head
 
 
+def png_text(data: bytes) -> dict:
+    """The tEXt entries of a PNG ({keyword: text}), read chunk by chunk up to the image data."""
+    out, pos = {}, 8
+    while pos + 8 <= len(data):
+        length = int.from_bytes(data[pos:pos + 4], "big")
+        kind, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + length]
+        if kind in (b"IDAT", b"IEND") or len(body) < length:
+            break
+        if kind == b"tEXt" and b"\x00" in body:
+            key, _, text = body.partition(b"\x00")
+            out[key.decode("latin-1")] = text.decode("latin-1")
+        pos += 12 + length
+    return out
+
+
 def is_our_figure(path: pathlib.Path) -> bool:
-    """True if ``path`` is a PNG or PDF figure written by nonschw-ti (``products.plots`` puts the
-    package's name in the file's Software / Creator metadata)."""
+    """True if ``path`` is a PNG or PDF figure written by nonschw-ti: a PNG whose tEXt field
+    Software is exactly ``nonschw-ti``, a PDF whose Info dictionary's Creator is exactly that
+    (``products.plots`` writes both); a mention of the name anywhere else does not count."""
+    if special_kind(path) is not None:
+        return False
     try:
-        data = path.read_bytes()[:1 << 22]
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+            if head.startswith(b"%PDF"):
+                fh.seek(max(0, os.fstat(fh.fileno()).st_size - (1 << 16)))
+                tail = fh.read()  # (matplotlib writes the Info dictionary near the end)
+                return b"/Creator (" + APP_ID + b")" in head + tail
     except OSError:
         return False
-    return (data.startswith(b"\x89PNG") or data.startswith(b"%PDF")) and APP_ID in data
+    return head.startswith(b"\x89PNG\r\n\x1a\n") and png_text(head).get("Software") == APP_ID.decode()
 
 
 def _is_journal(path: pathlib.Path) -> bool:

@@ -316,3 +316,24 @@ def test_environment_and_size_faults_are_one_line_or_run(tmp_path):
         integrate(Params(), 15.0, until_tau=1e30, alpha=1.5, step=0.04)
     with pytest.raises(NonschwError, match="description holds a NUL character"):
         parse_spec(BASE.replace('description = "', 'description = "\\u0000'))
+
+
+def test_our_figures_are_known_by_their_field_not_by_a_mention(tmp_path):
+    from PIL import Image, PngImagePlugin
+
+    from nonschw_ti.files import is_our_figure
+
+    def png(name, **text):
+        info = PngImagePlugin.PngInfo()
+        for k, v in text.items():
+            info.add_text(k, v)
+        p = tmp_path / name
+        Image.new("RGB", (4, 4)).save(p, pnginfo=info)
+        return p
+
+    assert is_our_figure(png("ours.png", Software="nonschw-ti"))
+    assert not is_our_figure(png("mention.png", Comment="made with nonschw-ti"))
+    assert not is_our_figure(png("other.png", Software="nonschw-ti-but-not"))
+    pdf = tmp_path / "mention.pdf"
+    pdf.write_bytes(b"%PDF-1.4\n% nonschw-ti was here\n%%EOF\n")
+    assert not is_our_figure(pdf)
