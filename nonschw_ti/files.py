@@ -34,15 +34,26 @@ def is_recording(path: pathlib.Path) -> bool:
         return False
 
 
+#: Our application id as the store info of a recording encodes it: the ApplicationId message
+#: (field 3, 12 bytes) holding exactly the string "nonschw-ti" (field 1, 10 bytes).
+APP_ID_FIELD = b"\x1a\x0c\x0a\x0a" + APP_ID
+
+
 def is_our_recording(path: pathlib.Path) -> bool:
-    """True if ``path`` is a rerun recording written by nonschw-ti (its magic and our app id in
-    the uncompressed store info at the start of the file)."""
+    """True if ``path`` is a rerun recording written by nonschw-ti: its magic, then as its first
+    message the store info whose application id is exactly ours (a mention of the name anywhere
+    else, or an id that only starts with it, does not count)."""
+    if special_kind(path) is not None:
+        return False
     try:
         with open(path, "rb") as fh:
             head = fh.read(4096)
     except OSError:
         return False
-    return head.startswith(RRD_MAGIC) and APP_ID in head
+    if not head.startswith(RRD_MAGIC) or len(head) < 28:
+        return False
+    length = int.from_bytes(head[20:28], "little")  # (after the file header: the first message's length)
+    return APP_ID_FIELD in head[28:28 + min(length, 4096)]
 
 
 def png_text(data: bytes) -> dict:

@@ -337,3 +337,22 @@ def test_our_figures_are_known_by_their_field_not_by_a_mention(tmp_path):
     pdf = tmp_path / "mention.pdf"
     pdf.write_bytes(b"%PDF-1.4\n% nonschw-ti was here\n%%EOF\n")
     assert not is_our_figure(pdf)
+
+
+def test_our_recordings_are_known_by_their_application_id(tmp_path):
+    from nonschw_ti.files import is_our_recording
+    from nonschw_ti.products.recording import export_rrd
+
+    ours = export_rrd(pathlib.Path(__file__).parent / "data" / "fig06a.mcap", tmp_path / "ours.rrd")
+    assert is_our_recording(ours)
+    fake = tmp_path / "fake.rrd"
+    fake.write_bytes(b"RRF2" + bytes(60) + b"nonschw-ti" + bytes(100))  # the name, but not as our id
+    assert not is_our_recording(fake)
+    import rerun as rr
+
+    other = rr.RecordingStream("nonschw-ti-but-not", make_default=False, make_thread_default=False)
+    other.save(str(tmp_path / "other.rrd"))
+    other.log("x", rr.TextDocument("nonschw-ti"), static=True)
+    other.flush()
+    other.disconnect()
+    assert not is_our_recording(tmp_path / "other.rrd")
