@@ -356,3 +356,10 @@ def test_our_recordings_are_known_by_their_application_id(tmp_path):
     other.flush()
     other.disconnect()
     assert not is_our_recording(tmp_path / "other.rrd")
+
+
+@pytest.mark.parametrize("args", [["--E", "1e300"], ["--r0", "1e300"]])
+def test_huge_values_give_one_line_without_numpys_warnings(args):
+    run = _cli("orbit", *args, "--until", "10")
+    _refused(run, "not a finite number")
+    assert "RuntimeWarning" not in run.stderr

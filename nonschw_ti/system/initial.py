@@ -47,8 +47,10 @@ def require_allowed(params: Params, r0: float, *, theta0: float = math.pi / 2, p
         raise ForbiddenOrbitError(f"r0 = {r0!r} must be a finite radius > 2 (outside the horizon)")
     if not (0.0 < theta0 < math.pi):
         raise ForbiddenOrbitError(f"theta0 = {theta0!r} must lie in (0, pi)")
-    pt2 = float(p_theta_squared(r0, theta0, pr0, params.as_row()))
+    with np.errstate(all="ignore"):  # (overflow near 1e300 is reported below, in one line)
+        pt2 = float(p_theta_squared(r0, theta0, pr0, params.as_row()))
     if not (math.isfinite(pt2) and pt2 >= 0.0):
+        why = f"= {pt2:.6g} < 0" if math.isfinite(pt2) else f"is not a finite number ({pt2})"
         raise ForbiddenOrbitError(
-            f"r0 = {r0!r}: forbidden initial condition, p_theta^2 = {pt2:.6g} < 0 on H = -1/2 "
+            f"r0 = {r0!r}: forbidden initial condition, p_theta^2 {why} on H = -1/2 "
             f"(theta0 = {theta0:g}, p_r0 = {pr0:g})")
