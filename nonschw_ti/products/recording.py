@@ -15,6 +15,7 @@ stored MCAP equals what ``scan`` wrote). Timelines: ``grid`` (index along a 1-D 
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import math
 import os
@@ -575,19 +576,41 @@ def rerun_program() -> str:
     return found
 
 
+def resolve_bind(host: str) -> str:
+    """The numeric address ``--bind`` names (rerun wants one: "localhost" becomes 127.0.0.1), or a
+    one-line ``NonschwError`` for a name that resolves to nothing."""
+    if host == "localhost":
+        return "127.0.0.1"
+    try:
+        return socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)[0][4][0]
+    except (socket.gaierror, UnicodeError, IndexError):
+        raise NonschwError(f"--bind {host!r} is not an address of this machine") from None
+
+
+def _family(host: str):
+    return socket.AF_INET6 if ":" in host else socket.AF_INET
+
+
 def _port_free(host: str, port: int) -> bool:
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+    """Whether ``port`` can be bound on ``host``; an address this machine does not have is one
+    line, not "port in use"."""
+    with socket.socket(_family(host)) as s:
         try:
             s.bind((host, port))
-        except OSError:
+        except OSError as exc:
+            if exc.errno == errno.EADDRNOTAVAIL:
+                raise NonschwError(f"--bind {host}: this machine has no such address") from None
             return False
     return True
 
 
-def _listening(port: int) -> bool:
-    with socket.socket() as s:
+def _listening(port: int, host: str = "127.0.0.1") -> bool:
+    """Whether something accepts connections on ``port``, asked where it was bound (the wildcard
+    addresses are asked on the loopback of their family)."""
+    target = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host)
+    with socket.socket(_family(target)) as s:
         s.settimeout(0.5)
-        return s.connect_ex(("127.0.0.1", port)) == 0
+        return s.connect_ex((target, port)) == 0
 
 
 def _interrupt(signum, frame):
@@ -604,7 +627,7 @@ class WebViewer:
         if not 1 <= port <= 65534:
             raise NonschwError(f"--port {port}: choose a port from 1 to 65534 (the recordings use the next one)")
         self.paths = [pathlib.Path(p) for p in paths]
-        self.port, self.grpc_port, self.bind = port, port + 1, bind
+        self.port, self.grpc_port, self.bind = port, port + 1, resolve_bind(bind)
         self.start_timeout = start_timeout
         self.proc = None
 
@@ -628,7 +651,7 @@ class WebViewer:
                                      start_new_session=True,  # Ctrl-C reaches us, and we stop rerun
                                      preexec_fn=die_with_parent, env=child_env())  # (even when we are killed)
         deadline = time.monotonic() + self.start_timeout
-        while not (_listening(self.port) and _listening(self.grpc_port)):
+        while not (_listening(self.port, self.bind) and _listening(self.grpc_port, self.bind)):
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 self.stop()
                 self._log.seek(0)
@@ -653,7 +676,7 @@ class WebViewer:
     def stop(self) -> None:
         """Terminate rerun: its whole process group (the ``rerun`` of a virtual environment is a
         Python launcher that starts the real program as its child), then wait for the ports to close."""
-        if self.proc is None or self.proc.poll() is not None and not _listening(self.port):
+        if self.proc is None or self.proc.poll() is not None and not _listening(self.port, self.bind):
             return
         for sig, patience in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
             try:
@@ -661,10 +684,10 @@ class WebViewer:
             except ProcessLookupError:
                 pass
             deadline = time.monotonic() + patience
-            while time.monotonic() < deadline and (self.proc.poll() is None or _listening(self.port)
-                                                   or _listening(self.grpc_port)):
+            while time.monotonic() < deadline and (self.proc.poll() is None or _listening(self.port, self.bind)
+                                                   or _listening(self.grpc_port, self.bind)):
                 time.sleep(0.1)
-            if self.proc.poll() is not None and not _listening(self.port):
+            if self.proc.poll() is not None and not _listening(self.port, self.bind):
                 break
         self.proc.wait()
 

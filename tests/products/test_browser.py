@@ -303,3 +303,24 @@ def test_view_web_refuses_a_bad_port_and_a_junk_recording(tmp_path):
         out = subprocess.run([sys.executable, "-m", "nonschw_ti", "view", *args, "--web"], capture_output=True,
                              text=True, env=env, timeout=60)
         assert out.returncode == 2 and message in out.stderr and len(out.stderr.strip().splitlines()) == 1, out
+
+
+@pytest.mark.parametrize("bind, words", [("8.8.8.8", "this machine has no such address"),
+                                         ("nosuchhost.invalid", "is not an address of this machine")])
+def test_view_web_names_a_bind_address_the_machine_lacks(tmp_path, bind, words):
+    rrd = export_rrd(DATA / "fig06a.mcap", tmp_path / "fig06a.rrd")
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "view", str(rrd), "--web", "--bind", bind, "--port",
+                          str(_free_port_pair())], capture_output=True, text=True, env=env, timeout=120)
+    assert run.returncode == 2 and words in run.stderr and len(run.stderr.strip().splitlines()) == 1
+
+
+def test_view_web_on_the_ipv6_loopback_starts(tmp_path):
+    with socket.socket(socket.AF_INET6) as s:
+        try:
+            s.bind(("::1", 0))
+        except OSError:
+            pytest.skip("this machine has no IPv6 loopback")
+    rrd = export_rrd(DATA / "fig06a.mcap", tmp_path / "fig06a.rrd")
+    with WebViewer([rrd], port=_free_port_pair(), bind="::1") as viewer:
+        assert viewer.proc.poll() is None
