@@ -243,12 +243,18 @@ def test_the_web_viewer_shows_the_recording(browser, recordings, kind):
     assert not problem, f"{kind}: {problem} after {seconds:.0f} s (screenshot: {ARTEFACTS / (kind + '.png')})"
 
 
-def test_view_web_serves_prints_the_url_and_stops_on_ctrl_c(tmp_path):
+def _view_web(tmp_path):
+    """(recording, port, process) of a ``view --web`` started on the fig06a recording."""
     rrd = export_rrd(DATA / "fig06a.mcap", tmp_path / "fig06a.rrd")
     port = _free_port_pair()
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
     proc = subprocess.Popen([sys.executable, "-m", "nonschw_ti", "view", str(rrd), "--web", "--port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    return rrd, port, proc
+
+
+def test_view_web_serves_prints_the_url_and_stops_on_ctrl_c(tmp_path):
+    rrd, port, proc = _view_web(tmp_path)
     try:
         lines = [proc.stdout.readline() for _ in range(2)]
         url = lines[1].strip()
@@ -275,11 +281,7 @@ def _listens(port: int) -> bool:
 
 def test_view_web_killed_with_sigkill_takes_its_viewer_with_it(tmp_path):
     """The viewer is a child that dies with its parent (PR_SET_PDEATHSIG), whatever kills it."""
-    rrd = export_rrd(DATA / "fig06a.mcap", tmp_path / "fig06a.rrd")
-    port = _free_port_pair()
-    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
-    proc = subprocess.Popen([sys.executable, "-m", "nonschw_ti", "view", str(rrd), "--web", "--port", str(port)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    _rrd, port, proc = _view_web(tmp_path)
     try:
         [proc.stdout.readline() for _ in range(2)]  # serving
         proc.kill()
