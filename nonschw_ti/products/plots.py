@@ -172,7 +172,7 @@ def _ended_cells(ds, ax, x, y, status) -> list:
         if pick.any():
             grey = status_grey(s.label)
             ax.pcolormesh(x, y, np.ma.masked_where(~pick, np.ones(pick.shape)), shading="nearest",
-                          cmap=ListedColormap([grey]), vmin=0, vmax=2)
+                          cmap=ListedColormap([grey]), vmin=0, vmax=2, rasterized=pick.size > RASTER_CELLS)
             handles.append(Patch(facecolor=grey, edgecolor="0.2", lw=0.4, label=f"{s.label} ({int(pick.sum())})"))
     return handles
 
@@ -186,10 +186,27 @@ def _filled_cells(ds, ax, x, y) -> list:
         return []
     plt = _pyplot()
     with plt.rc_context({"hatch.color": (0.25, 0.25, 0.25, 0.35), "hatch.linewidth": 0.3}):
-        ax.contourf(x, y, filled.astype(np.float64), levels=[0.5, 1.5], colors="none", hatches=["////"])
+        ax.contourf(x, y, filled.astype(np.float64), levels=[0.5, 1.5], colors="none", hatches=["////"],
+                    rasterized=filled.size > RASTER_CELLS)
     share = 100.0 * filled.sum() / filled.size
     return [Patch(facecolor=FILLED, edgecolor="0.5", hatch="////", lw=0.4,
                   label=f"filled from a coarser cell ({share:.0f} %)")]
+
+
+#: Maps of more cells than this are drawn as an image inside vector figures (a PDF of a 1024^2
+#: map as a million rectangles is 20 MB and takes minutes to write).
+RASTER_CELLS = 128 * 128
+
+
+def first_passage_picture(ds, grid: np.ndarray, scale) -> tuple[np.ndarray, int]:
+    """The values to colour: with the first-passage reading (``stop_at_threshold``) a chaotic
+    orbit's FLI is the threshold by construction, so its cell is drawn at the top of the scale
+    (with the final reading, the grid as it is); and the number of such cells."""
+    if ds.reading_name != "first passage":
+        return grid, 0
+    with np.errstate(invalid="ignore"):
+        chaotic = grid >= ds.threshold
+    return np.where(chaotic, scale.vmax, grid), int(chaotic.sum())
 
 
 def map_plot(ds, ax=None):
@@ -208,8 +225,9 @@ def map_plot(ds, ax=None):
     grid = ds.grid("fli").T  # rows: axis 1
     status = ds.grid("status").T
     scale = fli_scale(ds.threshold)
-    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(grid), shading="nearest", cmap=scale.colormap(),
-                         norm=scale.norm())
+    shown, stopped = first_passage_picture(ds, grid, scale)
+    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(shown), shading="nearest", cmap=scale.colormap(),
+                         norm=scale.norm(), rasterized=grid.size > RASTER_CELLS)
     handles = _ended_cells(ds, ax, x, y, np.where(np.isnan(grid), status, int(Status.OK)))
     cbar = ax.figure.colorbar(mesh, ax=ax, extend="both")
     cbar.set_label(f"FLI at {_span_label(ds)}\n({scale.label})", fontsize=8)
@@ -217,6 +235,11 @@ def map_plot(ds, ax=None):
         ax.contour(x, y, np.ma.masked_invalid(grid), levels=[ds.threshold], colors="k", linewidths=0.9)
     cbar.ax.axhline(ds.threshold, color="k", lw=1.5)
     handles += _filled_cells(ds, ax, x, y)
+    if stopped:
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(facecolor=scale.colormap()(1.0), edgecolor="0.2", lw=0.4,
+                             label=f"chaotic: stopped at FLI {ds.threshold:g} ({stopped})"))
     edge = _reading(ds).reshape(grid.T.shape).T == "borderline"
     if edge.any():
         iy, ix = np.nonzero(edge)

@@ -40,7 +40,7 @@ from ..indicators import transitions
 from ..scan.dataset import Dataset, read_dataset
 from ..system import status_counts
 from .colors import FILLED, fli_scale, status_grey_name
-from .plots import AXIS_LABELS, _panel_titles, _span_label
+from .plots import AXIS_LABELS, _panel_titles, _span_label, first_passage_picture
 
 APP_ID = "nonschw-ti"
 #: One colour per orbit of a panel: matplotlib's default cycle, as in ``plots.sections_plot``.
@@ -390,7 +390,8 @@ def _log_map(rec, ds: Dataset):
     scale = fli_scale(thr)  # the same scale as plots.map_plot
     rec.log("map/fli", rr.Tensor(img, dim_names=[f"{a1['name']} (down)", a0["name"]]), static=True)
     status = ds.grid("status").T[::-1]
-    rec.log("map/image", rr.Image(scale.rgb(img, status)), static=True)
+    shown, stopped = first_passage_picture(ds, img, scale)  # (first passage: chaotic at the top of the scale)
+    rec.log("map/image", rr.Image(scale.rgb(shown, status)), static=True)
     rec.log("map/image", rr.Transform3D(scale=[1.0, sy, 1.0]), static=True)
     filled = ds.filled.reshape(ds.grid_shape).T[::-1]
     if filled.any():  # a refined map: a light veil over the cells that show a coarser cell's orbit
@@ -415,7 +416,8 @@ def _log_map(rec, ds: Dataset):
         f"x: {a0['name']} from {a0['values'][0]:g} to {a0['values'][-1]:g} ({len(a0['values'])})\n"
         f"y: {a1['name']} from {a1['values'][0]:g} (bottom) to {a1['values'][-1]:g} (top) ({len(a1['values'])})\n"
         f"FLI colour range {scale.description}; {_ended_words(ds)}; FLI values {values}; "
-        f"{ds.reading_name} reading\n{_filled_words(ds, filled)}"
+        f"{ds.reading_name} reading" + (f" (the {stopped} chaotic cells stopped at the threshold are drawn "
+                                         f"at the top of the scale)" if stopped else "") + f"\n{_filled_words(ds, filled)}"
         f"black line: the threshold {thr:g} between neighbouring cells\n"
         f"classification: red chaotic (FLI >= {thr:g}), blue regular; black dots: borderline (FLI and sup-FLI "
         f"on opposite sides of the threshold), {int(edge.sum())} cells"), static=True)

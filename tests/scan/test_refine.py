@@ -342,6 +342,16 @@ def test_compare_refuses_two_readings_unless_asked(tmp_path, dense):
     chaotic = dense.classification() == "chaotic"
     assert (first.classification()[chaotic] == "chaotic").all()
     assert (first.steps[chaotic] < dense.steps[chaotic]).all()
+    # the figure draws the stopped orbits at the top of the scale (their FLI is the threshold) and says so
+    from nonschw_ti.products import plots
+    from nonschw_ti.products.colors import fli_scale
+
+    shown, stopped = plots.first_passage_picture(first, first.grid("fli"), fli_scale(first.threshold))
+    assert stopped == int((first.classification() == "chaotic").sum()) > 0
+    assert (shown[first.grid("fli") >= first.threshold] == fli_scale(first.threshold).vmax).all()
+    fig = plots.map_plot(first)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert f"chaotic: stopped at FLI 2 ({stopped})" in labels and "first passage" in fig.axes[0].get_title()
 
 
 def test_the_map_figure_and_recording_mark_the_filled_cells(tmp_path, refined):
