@@ -425,3 +425,17 @@ def test_a_one_axis_refined_scan_keeps_the_dense_bits_and_reads_its_own_points(t
                   side="above" if out.transitions[0]["to"] == "chaotic" else "below", state="chaotic")
     verdict = judge(claim, ref)
     assert verdict["evidence"]["n_points"] == int(ref.computed.sum())
+
+
+def test_the_map_legend_names_the_grey_cells_by_status(dense):
+    import copy
+
+    from nonschw_ti.products import plots
+
+    ds = copy.deepcopy(dense)
+    ds.arrays["status"][:20] = int(Status.CAPTURED)  # a captured corner (their FLI is NaN, as the kernels give)
+    ds.arrays["status"][20:23] = int(Status.ESCAPED)
+    ds.arrays["fli"][:23] = np.nan
+    ax = plots.map_plot(ds).axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "captured (20)" in labels and "escaped (3)" in labels
