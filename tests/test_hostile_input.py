@@ -233,7 +233,7 @@ def test_api_edge_cases_from_the_reliability_report():
     with pytest.raises(NonschwError, match="scheme = None must be a scheme name"):
         integrate(Params(), 15.0, scheme=None, until=10)
     with pytest.raises(NonschwError, match="steps is too many"):
-        integrate(Params(), 15.0, step=5e-324, until=10)
+        integrate(Params(), 15.0, step=1e-300, until=1e20)  # until/step overflows to inf
     assert list(integrate(Params(), 15.0, until=1e-10, step=1.0).steps) == [1]  # ceil(until/step), not 0
     assert list(integrate(Params(), 15.0, until=0.0, step=1.0).steps) == [0]
 

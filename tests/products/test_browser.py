@@ -263,7 +263,7 @@ def test_view_web_serves_prints_the_url_and_stops_on_ctrl_c(tmp_path):
         page = urllib.request.urlopen(url.replace("localhost", "127.0.0.1"), timeout=10).read().decode()
         assert "Rerun" in page
         proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
+        out, err = proc.communicate(timeout=120)  # a hang guard, not a speed limit (the suite loads the cores)
     finally:
         if proc.poll() is None:
             proc.kill()
