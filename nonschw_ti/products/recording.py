@@ -669,11 +669,14 @@ class WebViewer:
         KeyboardInterrupt, and leaving the context then stops rerun."""
         if threading.current_thread() is not threading.main_thread():
             return self.proc.wait()
-        previous = signal.signal(signal.SIGTERM, _interrupt)
+        # Ctrl-C stops the viewer even where this process was started with SIGINT ignored (a
+        # background job of a script), as a scan's Ctrl-C guard does
+        previous = signal.signal(signal.SIGTERM, _interrupt), signal.signal(signal.SIGINT, _interrupt)
         try:
             return self.proc.wait()
         finally:
-            signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGTERM, previous[0])
+            signal.signal(signal.SIGINT, previous[1])
 
     def stop(self) -> None:
         """Terminate rerun: its whole process group (the ``rerun`` of a virtual environment is a
