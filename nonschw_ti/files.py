@@ -116,6 +116,21 @@ def special_kind(path) -> str | None:
     return None
 
 
+def open_regular(path, flags: int, what: str) -> int:
+    """A file descriptor of ``path`` opened with ``flags`` (O_CREAT may be among them), never
+    through a symbolic link and never blocking on a FIFO: anything but a regular file there is an
+    ``OutputError`` naming it as ``what`` (one line)."""
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be used as {what} ({exc.strerror}; a symbolic link or FIFO in "
+                          f"its place?); remove it") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise OutputError(f"{path}: cannot be used as {what} (not a regular file); remove it")
+    return fd
+
+
 def _same_file(a: pathlib.Path, b: pathlib.Path) -> bool:
     try:
         return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))

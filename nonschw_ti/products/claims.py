@@ -40,8 +40,7 @@ def judge(claim, ds: Dataset, *, span: float | None = None, borderline=None) -> 
     points (its filled points repeat their neighbours' orbits)."""
     axis = ds.axes[0]
     values = np.asarray(axis["values"], dtype=np.float64)
-    filled = getattr(ds, "filled", None)  # (a stored Dataset; simpler stand-ins have every point computed)
-    keep = ds.computed if filled is not None and filled.any() else np.ones(values.size, dtype=bool)
+    keep = getattr(ds, "own_points", np.ones(values.size, dtype=bool))  # (stand-ins: every point their own)
     span = float(values.max() - values.min()) if span is None else float(span)
     values = values[keep]
     half = WINDOW * span * (1.0 + 1e-9)  # (a grid point exactly at the window's edge is inside)

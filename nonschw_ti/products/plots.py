@@ -126,7 +126,7 @@ def threshold_plot(ds, ax=None):
     if ax is None:
         fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
     axis = ds.axes[0]
-    keep = ds.computed if ds.filled.any() else np.ones(ds.n_orbits, dtype=bool)  # a refined scan: its orbits only
+    keep = ds.own_points
     x = np.asarray(axis["values"])[keep]
     fli, thr = ds.fli[keep], ds.threshold
     ax.plot(x, fli, "-", color="0.6", lw=0.8, zorder=1)

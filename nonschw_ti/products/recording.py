@@ -278,7 +278,7 @@ def _log_scan(rec, ds: Dataset) -> list:
     rec.log("scan/axis", rr.TextDocument(
         f"grid index i -> {ax['name']} = values[i], {x[0]:g} .. {x[-1]:g} ({x.size} points); "
         f"FLI >= {thr:g}: chaotic"), static=True)
-    shown = ds.computed if ds.filled.any() else np.ones(x.size, dtype=bool)  # a refined scan: its own orbits
+    shown = ds.own_points
     ok = np.isfinite(fli) & shown
     xlabel = AXIS_LABELS.get(ax["name"], ax["name"])
     read = ds.reading()

@@ -69,6 +69,12 @@ class Dataset:
         return self.present & ~self.computed
 
     @property
+    def own_points(self) -> np.ndarray:
+        """The points a 1-D plot or reading uses: a refined scan's computed ones (its filled points
+        repeat their ancestors' orbits), every point of a dense scan."""
+        return self.computed if self.filled.any() else np.ones(self.n_orbits, dtype=bool)
+
+    @property
     def reading_name(self) -> str:
         """Which FLI the classification reads: "final" (the FLI at the end of the run) or
         "first passage" (orbits stopped when the FLI first reached the threshold)."""

@@ -4,9 +4,9 @@ from __future__ import annotations
 import fcntl
 import os
 import pathlib
-import stat
 
 from ..errors import NonschwError
+from ..files import open_regular
 
 
 class LockedError(NonschwError):
@@ -23,15 +23,8 @@ class OutputLock:
 
     def __init__(self, path: pathlib.Path):
         self.path = path.with_name(path.name + ".lock")
-        try:  # never through a planted link or FIFO: the lock file is a regular file of ours or new
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
-            if not stat.S_ISREG(os.fstat(fd).st_mode):
-                os.close(fd)
-                raise OSError(0, "not a regular file")
-        except OSError as exc:
-            raise NonschwError(f"{self.path}: cannot be used as the lock file "
-                               f"({exc.strerror or 'a symbolic link'}); remove it") from None
-        self._fh = os.fdopen(fd, "a+")
+        # never through a planted link or FIFO: the lock file is a regular file of ours or new
+        self._fh = os.fdopen(open_regular(self.path, os.O_RDWR | os.O_CREAT, "the lock file"), "a+")
         try:
             fcntl.flock(self._fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -19,7 +19,6 @@ import dataclasses
 import os
 import pathlib
 import signal
-import stat
 import time
 
 import numpy as np
@@ -27,7 +26,7 @@ from tqdm import tqdm
 
 from ..engine import runtime
 from ..errors import NonschwError
-from ..files import check_folder
+from ..files import check_folder, open_regular
 from ..indicators import transitions
 from ..system import status_counts
 from . import journal, metadata
@@ -150,15 +149,7 @@ def _existing_tiles(path: pathlib.Path, spec: ScanSpec, resume: bool) -> tuple[l
 def _open_tmp(tmp: pathlib.Path):
     """The journal's temporary file, opened for writing without following a link or blocking on a
     FIFO planted in its place (a stale regular one from a crash is truncated)."""
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
-    except OSError as exc:
-        raise ScanError(f"{tmp}: cannot be written as the journal's temporary file "
-                        f"({exc.strerror}; a symbolic link or FIFO in its place?); remove it") from None
-    if not stat.S_ISREG(os.fstat(fd).st_mode):
-        os.close(fd)
-        raise ScanError(f"{tmp}: is not a regular file; remove it")
-    return os.fdopen(fd, "wb")
+    return os.fdopen(open_regular(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, "the journal's temporary file"), "wb")
 
 
 def _open_journal(fh, meta, recovered: list) -> journal.Journal:

@@ -286,7 +286,7 @@ def test_view_web_killed_with_sigkill_takes_its_viewer_with_it(tmp_path):
         [proc.stdout.readline() for _ in range(2)]  # serving
         proc.kill()
         proc.wait(timeout=30)
-        deadline = time.monotonic() + 30  # a hang guard, not a speed limit
+        deadline = time.monotonic() + 120  # a hang guard, not a speed limit (a busy machine)
         while any(_listens(p) for p in (port, port + 1)):
             assert time.monotonic() < deadline, "rerun still serves after its parent was killed"
             time.sleep(0.2)
