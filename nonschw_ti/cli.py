@@ -26,14 +26,14 @@ from ._version import __version__
 from .api import BUILD_LOG, fast_lyapunov_indicator, integrate, poincare_section
 from .engine import runtime
 from .errors import NonschwError
-from .files import check_folder, is_our_recording, is_recording
+from .files import check_folder, check_output, is_our_recording, is_recording, stored_recording_id
 from .indicators import METHODS, POINT_COLS, Section, classify
 from .integrators.schemes import SCHEMES
 from .integrators.sundman import alpha_problem
 from .products import compare, export, plots, recording, report, reproduce
 from .products import workers as product_writers
 from .scan import find_spec, load_spec, run_scan
-from .scan.journal import read_journal
+from .scan import read_dataset
 from .system import PARAM_NAMES, Params, Status, require_allowed
 
 #: --lanes help: the default comes from the runtime (halved for batches with fewer orbits per thread).
@@ -370,10 +370,12 @@ def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
             raise NonschwError(f"{bad[0]} is not a rerun recording")
         return found
     if run.suffix == ".mcap":
-        read_journal(run, tolerate_truncation=False)  # a damaged journal is refused, whatever lies beside it
+        ds = read_dataset(run, tolerate_truncation=False)  # a damaged or lying journal is refused
         rrd = run.with_suffix(".rrd")
-        fresh = rrd.exists() and is_our_recording(rrd) and rrd.stat().st_mtime >= run.stat().st_mtime
-        return [rrd if fresh else recording.export_rrd(run)]
+        if stored_recording_id(rrd) == recording.recording_id(ds) and not recording.unreadable(rrd):
+            return [rrd]  # (its id names the data it shows; and it reads whole)
+        check_output(rrd, inputs=[run], ours=is_our_recording, what="its recording")
+        return [recording.build_recording(ds, rrd)]
     if run.suffix == ".rrd" and run.is_file():
         if not is_recording(run):
             raise NonschwError(f"{run} is not a rerun recording")

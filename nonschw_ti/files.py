@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import os
 import pathlib
+import re
 import stat
 from typing import Callable, Iterable, Iterator
 
@@ -39,21 +40,38 @@ def is_recording(path: pathlib.Path) -> bool:
 APP_ID_FIELD = b"\x1a\x0c\x0a\x0a" + APP_ID
 
 
-def is_our_recording(path: pathlib.Path) -> bool:
-    """True if ``path`` is a rerun recording written by nonschw-ti: its magic, then as its first
-    message the store info whose application id is exactly ours (a mention of the name anywhere
-    else, or an id that only starts with it, does not count)."""
+def _first_message(path: pathlib.Path) -> bytes:
+    """The first message of a rerun recording (its store info) as bytes, b"" if none reads."""
     if special_kind(path) is not None:
-        return False
+        return b""
     try:
         with open(path, "rb") as fh:
             head = fh.read(4096)
     except OSError:
-        return False
+        return b""
     if not head.startswith(RRD_MAGIC) or len(head) < 28:
-        return False
+        return b""
     length = int.from_bytes(head[20:28], "little")  # (after the file header: the first message's length)
-    return APP_ID_FIELD in head[28:28 + min(length, 4096)]
+    return head[28:28 + min(length, 4096)]
+
+
+def is_our_recording(path: pathlib.Path) -> bool:
+    """True if ``path`` is a rerun recording written by nonschw-ti: its magic, then as its first
+    message the store info whose application id is exactly ours (a mention of the name anywhere
+    else, or an id that only starts with it, does not count)."""
+    return APP_ID_FIELD in _first_message(path)
+
+
+def stored_recording_id(path: pathlib.Path) -> str | None:
+    """The recording id of one of our recordings (``products.recording.recording_id``: it names
+    the data it shows), None for anything else. In the store info the id is the StoreId's
+    field 2, between its kind (field 1, a recording: 1) and our application id (field 3)."""
+    head = _first_message(path)
+    for found in re.finditer(rb"\x08\x01\x12([\x01-\x7f])", head):
+        start, length = found.end(), found.group(1)[0]
+        if head[start + length:start + length + len(APP_ID_FIELD)] == APP_ID_FIELD:
+            return head[start:start + length].decode("utf-8", "replace")
+    return None
 
 
 def png_text(data: bytes) -> dict:
@@ -200,7 +218,12 @@ def replaced_atomically(path) -> Iterator[pathlib.Path]:
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)
     os.close(fd)
     try:
-        yield tmp
+        try:
+            yield tmp
+        except OSError as exc:  # (a write's error names no file: name the product)
+            if exc.errno is None or exc.filename:
+                raise
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
         fd = os.open(tmp, os.O_RDONLY | os.O_NOFOLLOW)
         try:
             os.fsync(fd)

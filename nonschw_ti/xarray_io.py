@@ -354,8 +354,11 @@ def write_netcdf(data, path) -> pathlib.Path:
     """Write ``data`` (an ``xarray.Dataset``) as netCDF-4 to ``path`` (replaced at the end)."""
     _require("h5netcdf")
     path = pathlib.Path(path)
+    # Made in memory, then written as plain bytes: HDF5 that meets a full disk or a file-size
+    # limit while it writes a file leaves that file open and can crash the process at its exit.
+    image = data.to_netcdf(None, engine="h5netcdf", format="NETCDF4")
     with replaced_atomically(path) as tmp:
-        data.to_netcdf(tmp, engine="h5netcdf", format="NETCDF4")
+        tmp.write_bytes(image)
     return path
 
 

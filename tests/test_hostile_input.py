@@ -82,6 +82,8 @@ def test_bad_specs_exit_2_and_create_nothing(case, tmp_path):
     (["section", "--capacity", "2147483648", "--until", "40"], "must be <= 2147483647"),
     (["fli", "--samples", "1000000000000", "--until-tau", "1e4", "--alpha", "1.5", "--step", "0.04"], "must be <= 2147483647"),
     (["fli", "--samples", "2000000000", "--until-tau", "1e4", "--alpha", "1.5", "--step", "0.04"], "GiB"),
+    (["scan", "fig06a", "--tile-size", "1e30"], "--tile-size: invalid whole number: '1e30'"),
+    (["orbit", "--step", "5e-324"], "steps is too many"),  # (the smallest double: until/step is inf)
 ])
 def test_bad_options_exit_2(args, words):
     _refused(_cli(*args), words)
@@ -307,10 +309,15 @@ def test_environment_and_size_faults_are_one_line_or_run(tmp_path):
                          capture_output=True, text=True, env=env, timeout=300)
     assert run.returncode == 0, run.stderr[-500:]
     out = tmp_path / "é_out"
-    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "fli", "--until", "100", "--plot", str(out / "f.png")],
-                         capture_output=True, env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON", PYTHONIOENCODING="ascii"),
-                         timeout=300)
-    assert run.returncode in (0, 2) and b"Traceback" not in run.stderr, run.stderr[-500:]
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "fli", "--until", "100", "--samples", "20", "--plot", str(out / "f.png")],
+                         capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON", PYTHONIOENCODING="ascii"))
+    _refused(run, "\\xe9_out", "does not exist")  # the path the terminal cannot show, escaped
+    out.mkdir()
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "fli", "--until", "100", "--samples", "20", "--plot", str(out / "f.png")],
+                         capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON", PYTHONIOENCODING="ascii"))
+    assert run.returncode == 0 and (out / "f.png").stat().st_size > 1000, run.stderr
     _refused(_cli("orbit", "--threads", "5000", "--until", "10"), "threads = 5000: at most")
     with pytest.raises(NonschwError, match="can take more than 2\\^62 steps"):
         integrate(Params(), 15.0, until_tau=1e30, alpha=1.5, step=0.04)
@@ -363,3 +370,84 @@ def test_huge_values_give_one_line_without_numpys_warnings(args):
     run = _cli("orbit", *args, "--until", "10")
     _refused(run, "not a finite number")
     assert "RuntimeWarning" not in run.stderr
+
+
+def test_devices_fifos_and_their_kin_are_never_written_even_with_overwrite(tmp_path):
+    """--overwrite replaces only a regular file this package wrote: never a FIFO, a device (as
+    root, /dev/null would have been replaced), nor a symbolic link's target."""
+    journal = tmp_path / "j.mcap"
+    journal.write_bytes((pathlib.Path(__file__).parent / "data" / "fig06a.mcap").read_bytes())
+    fifo = tmp_path / "fifo.nc"
+    os.mkfifo(fifo)
+    (tmp_path / "outside").mkdir()
+    target = tmp_path / "outside" / "theirs.rrd"
+    target.write_bytes(b"theirs")
+    link = tmp_path / "link.rrd"
+    link.symlink_to(target)
+    for fmt, out, words in (("netcdf", fifo, "is a FIFO"), ("rrd", "/dev/null", "is a device"),
+                            ("netcdf", "/dev/full", "is a device"), ("rrd", link, "symbolic link")):
+        _refused(_cli("export", journal, "--format", fmt, "--out", out, "--overwrite", timeout=120), words)
+    assert fifo.is_fifo() and pathlib.Path("/dev/null").is_char_device() and target.read_bytes() == b"theirs"
+    spec = tmp_path / "h.toml"
+    spec.write_text(BASE)
+    out = tmp_path / "o"
+    out.mkdir()
+    os.mkfifo(out / "h.png")
+    _refused(_cli("scan", spec, "--out", out, "--overwrite", timeout=120), "h.png")
+    assert (out / "h.png").is_fifo() and not (out / "h.mcap").exists()
+
+
+def test_a_fifo_or_device_as_journal_spec_or_output_folder_never_blocks(tmp_path):
+    fifo = tmp_path / "fifo.mcap"
+    os.mkfifo(fifo)
+    for args in (["export", fifo, "--format", "netcdf", "--out", tmp_path / "x.nc"], ["view", fifo],
+                 ["compare", fifo, pathlib.Path(__file__).parent / "data" / "fig06a.mcap"],
+                 ["scan", "/dev/zero", "--out", tmp_path / "o"]):
+        _refused(_cli(*args, timeout=120), "is not a regular file")
+    spec = tmp_path / "h.toml"
+    spec.write_text(BASE)
+    _refused(_cli("scan", spec, "--out", fifo, timeout=120), "not a folder")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.mcap", "h.toml"]
+
+
+def test_names_too_long_and_steps_too_small_are_one_line_or_run(tmp_path):
+    spec = tmp_path / "h.toml"
+    spec.write_text(BASE)
+    _refused(_cli("scan", spec, "--out", tmp_path / ("a" * 300), "--no-plots"), "File name too long")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["h.toml"]
+    run = _cli("orbit", "--until", "1e-10", "--step", "1", "--json")  # one step (ceil), not none
+    assert run.returncode == 0, run.stderr
+    import json
+
+    assert json.loads(run.stdout)["steps"] == 1
+
+
+def test_a_home_without_room_for_the_kernel_cache_uses_a_private_one(tmp_path):
+    """A HOME where Taichi cannot keep its kernel cache (read-only; here a file, which root
+    cannot write into either) made Taichi crash the process at its exit (SIGSEGV): now the run
+    works with a private cache in the temporary folder, and says so. A cache folder there that
+    another user could write is refused (its kernels would run as us)."""
+    home = tmp_path / "home"
+    home.write_text("not a folder")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("TI_OFFLINE", "XDG_CACHE"))}
+    env.update(HOME=str(home), TMPDIR=str(tmp_path), TI_SKIP_VERSION_CHECK="ON")
+    cmd = [sys.executable, "-m", "nonschw_ti", "orbit", "--until", "10", "--json"]
+    run = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    private = tmp_path / f"nonschw-ti-ticache-{os.getuid()}"
+    assert f"using {private}" in run.stderr and private.is_dir() and private.stat().st_mode & 0o777 == 0o700
+    assert any(private.iterdir()), "the kernel went into the private cache"
+    private.chmod(0o777)
+    refused = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    _refused(refused, "is not a private folder")
+
+
+def test_a_memory_limit_with_five_thousand_threads_is_refused_not_hung():
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (3_000_000_000, resource.RLIM_INFINITY))
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "orbit", "--threads", "5000", "--until", "10"],
+                         capture_output=True, text=True, env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON"),
+                         timeout=300, preexec_fn=limit)
+    _refused(run, "threads = 5000: at most")

@@ -7,13 +7,17 @@ Taichi's banners on stdout are discarded (``nonschw_ti._taichi``) so that ``--js
 """
 from __future__ import annotations
 
+import logging
 import os
 import pathlib
+import stat
 import tempfile
 import threading
 
 from .._taichi import quiet_stdout, ti
 from ..errors import NonschwError
+
+LOG = logging.getLogger(__name__)
 
 ARCHES = ("cpu", "cuda")
 _current: dict = {"arch": None, "threads": None, "thread": None}
@@ -79,7 +83,9 @@ def _check_environment(arch: str) -> None:
     """Refuse, in one line, the Taichi environment variables that ``ti.init`` would obey over our
     arguments or fail on. TI_ARCH overrides the arch asked for (and Taichi aborts the process on
     a name it does not know): one meaning the arch asked for is dropped, any other refused. An
-    offline cache folder (TI_OFFLINE_CACHE_FILE_PATH) must be one that can be made and written."""
+    offline cache folder (TI_OFFLINE_CACHE_FILE_PATH) must be one that can be made and written;
+    where the default one (under HOME) cannot, a private one in the temporary folder is used
+    (one warning)."""
     env_arch = os.environ.get("TI_ARCH")
     if env_arch is not None:
         name = env_arch.strip().lower()
@@ -92,13 +98,47 @@ def _check_environment(arch: str) -> None:
             raise NonschwError(f"the environment's TI_ARCH={env_arch!r} {why}: unset TI_ARCH")
     cache = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
     if cache:
-        try:
-            pathlib.Path(cache).mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryFile(dir=cache):
-                pass
-        except OSError as exc:
+        problem = _unwritable(pathlib.Path(cache))
+        if problem:
             raise NonschwError(f"TI_OFFLINE_CACHE_FILE_PATH={cache!r}: Taichi cannot keep its kernel cache there "
-                               f"({exc.strerror or type(exc).__name__}); set it to a writable folder or unset it") from None
+                               f"({problem}); set it to a writable folder or unset it")
+        return
+    home = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.environ.get("HOME", ""), ".cache")
+    default = pathlib.Path(home, "taichi", "ticache")  # (where Taichi puts it then)
+    problem = _unwritable(default)
+    if problem:  # (a read-only HOME: Taichi would crash the process at its exit, writing there)
+        private = _private_cache()
+        os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = str(private)
+        LOG.warning("Taichi's kernel cache %s cannot be written (%s); using %s (set TI_OFFLINE_CACHE_FILE_PATH "
+                    "to choose)", default, problem, private)
+
+
+def _private_cache() -> pathlib.Path:
+    """A kernel cache folder of this user's own in the temporary folder: made 0700, or one that
+    exists already as a real folder owned by this user that nobody else can write (a cache
+    someone else could fill would run their code)."""
+    folder = pathlib.Path(tempfile.gettempdir(), f"nonschw-ti-ticache-{os.getuid()}")
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        info = os.lstat(folder)
+    except OSError as exc:
+        raise NonschwError(f"no folder for Taichi's kernel cache: {folder} ({exc.strerror}); set "
+                           f"TI_OFFLINE_CACHE_FILE_PATH to a writable folder") from None
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o022:
+        raise NonschwError(f"{folder} is not a private folder of this user's; set TI_OFFLINE_CACHE_FILE_PATH "
+                           f"to a writable folder for Taichi's kernel cache")
+    return folder
+
+
+def _unwritable(folder: pathlib.Path) -> str | None:
+    """Why ``folder`` cannot be made or written (the OS's words), None if it can."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
 
 
 def ensure(arch: str = "cpu", threads: int | None = None) -> dict:

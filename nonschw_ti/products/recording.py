@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import errno
+import hashlib
 import json
 import math
 import os
@@ -30,6 +31,7 @@ import sys
 import tempfile
 import time
 import urllib.parse
+import warnings
 
 import numpy as np
 
@@ -477,27 +479,44 @@ def build_recording(ds: Dataset, path) -> pathlib.Path:
         except RuntimeError as exc:  # rerun's file writer stopped (disk full, file-size limit, ...)
             raise NonschwError(f"{path.name}: the recording could not be written ({exc}; disk full or a "
                                f"file-size limit?)") from None
-        _check_complete(tmp)
+        _check_complete(tmp, path.name)
     return path
 
 
-def _check_complete(path: pathlib.Path) -> None:
-    """Read a just-written recording back to its end: a write that hit a full disk or a file-size
-    limit (which rerun's writer reports only in its log) leaves a file that does not read whole."""
+def _check_complete(path: pathlib.Path, name: str) -> None:
+    """Read a just-written recording (``path``, to become ``name``) back to its end: a write that
+    hit a full disk or a file-size limit (which rerun's writer reports only in its log) leaves a
+    file that does not read whole."""
+    problem = unreadable(path)
+    if problem:
+        raise NonschwError(f"{name}: the recording could not be written completely: it {problem} (disk full or "
+                           f"a file-size limit?)")
+
+
+def unreadable(path: pathlib.Path) -> str | None:
+    """Why the recording at ``path`` does not read to its end with rerun's reader, None if it does."""
     rr, _ = _rr()
     try:
         size = path.stat().st_size
-        n = sum(1 for _ in rr.chunk.RrdReader(str(path)).stream().to_chunks())
+        with warnings.catch_warnings():  # (rerun warns of a cut file, then raises: the error says it)
+            warnings.simplefilter("ignore")
+            n = sum(1 for _ in rr.chunk.RrdReader(str(path)).stream().to_chunks())
     except Exception as exc:  # noqa: BLE001 - rerun raises its own errors for a cut file
-        raise NonschwError(f"{path.name}: the recording could not be written completely "
-                           f"({type(exc).__name__}; disk full or a file-size limit?)") from None
-    if n == 0 or size == 0:
-        raise NonschwError(f"{path.name}: the recording came out empty (disk full or a file-size limit?)")
+        return f"does not read to its end ({type(exc).__name__})"
+    return "is empty" if n == 0 or size == 0 else None
+
+
+def recording_id(ds: Dataset) -> str:
+    """The recording id of ``ds``'s recording: its name and a digest of what the recording shows
+    (the data digest and the metadata document), so that ``view`` can tell a recording that is
+    up to date with its journal from one that is not (``files.recording_id`` reads it back)."""
+    shown = hashlib.sha256(f"{ds.digest}\n{metadata_markdown(ds)}".encode()).hexdigest()
+    return f"{ds.name[:64]}-{shown[:24]}"
 
 
 def _write_recording(ds: Dataset, path: pathlib.Path) -> None:
     rr, rrb = _rr()
-    rec = rr.RecordingStream(APP_ID, recording_id=f"{ds.name}-{ds.meta['spec_digest'][:16]}",
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id(ds),
                              make_default=False, make_thread_default=False)
     rec.save(str(path))
     rec.log("meta", rr.TextDocument(metadata_markdown(ds), media_type=rr.MediaType.MARKDOWN), static=True)

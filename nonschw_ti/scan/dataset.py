@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import math
 import pathlib
 
 import numpy as np
@@ -13,7 +15,7 @@ from ..indicators import classify, reading
 from . import journal
 from ..system import Status
 from .refine import Refine, fill
-from .spec import MAX_ORBITS
+from .spec import AXIS_NAMES, MAX_ORBITS
 
 #: Fields that journals of earlier versions lack (read as NaN there).
 OPTIONAL_FIELDS = ("sup_fli",)
@@ -291,14 +293,37 @@ def _corrupt(path, what: str):
     raise journal.JournalError(f"{path}: corrupted journal: {what}")
 
 
+def _real(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number(value) -> bool:
+    return _real(value) and math.isfinite(value)
+
+
 def _checked_meta(path, meta: dict) -> tuple[dict, int]:
-    """The resolved spec and the orbit count of a journal's meta, checked against each other."""
+    """The resolved spec and the orbit count of a journal's meta, checked against each other: the
+    spec against its digest (``ScanSpec.digest``), and the parts that readers use for their
+    types (axes of known names and finite values, numbers as parameters, a finite threshold)."""
     try:
         spec = json.loads(meta["spec_json"])
         axes = [len(a["values"]) for a in spec["axes"]]
         kind = spec["indicator"]["kind"]
-    except (ValueError, TypeError, KeyError):
+        typed = (all(a["name"] in AXIS_NAMES and isinstance(a["values"], list) and all(map(_number, a["values"]))
+                     for a in spec["axes"])
+                 and all(k in AXIS_NAMES and _real(v) for k, v in spec["params"].items())  # (r0: NaN where
+                 # the section or the axes give it)
+                 and _number(spec["indicator"]["threshold"]))
+    except (ValueError, TypeError, KeyError, AttributeError):
         _corrupt(path, "its stored spec is not a resolved spec")
+    texts = [k for k, v in meta.items() if isinstance(v, str) and "\x00" in v]
+    if texts:  # (a spec refuses them; netCDF attributes cannot hold them)
+        _corrupt(path, f"its {texts[0]} holds a NUL character")
+    blob = json.dumps(spec, sort_keys=True, separators=(",", ":")).encode()
+    if hashlib.sha256(blob).hexdigest() != meta["spec_digest"]:
+        _corrupt(path, "its stored spec does not match its digest")
+    if not typed:
+        _corrupt(path, "its stored spec holds axes, parameters or a threshold that are not numbers")
     n = int(meta["n_orbits"])
     if meta["kind"] not in KINDS or kind != meta["kind"]:
         _corrupt(path, f"kind {meta['kind']!r} (its spec says {kind!r})")

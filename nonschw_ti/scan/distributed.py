@@ -62,15 +62,21 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         return
     if not workers or workers < 1:
         raise NonschwError(f"--workers {workers!r} must be >= 1")
+    import dask
+
     security = local_security()
-    cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, host="127.0.0.1",
-                           protocol="tls", security=security, dashboard_address=None, silence_logs=40)
-    client = Client(cluster, security=security)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
+    # The scheduler and each worker also listen for plain HTTP (status pages, metrics, a proxy to
+    # the workers), on 127.0.0.1 without credentials; with no routes they answer nothing but 404.
+    # (The nannies hand this config to the worker processes they start.)
+    with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}):
+        cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, host="127.0.0.1",
+                               protocol="tls", security=security, dashboard_address=None, silence_logs=40)
+        client = Client(cluster, security=security)
+        try:
+            yield client
+        finally:
+            client.close()
+            cluster.close()
 
 
 def run_tiles(client, spec, tiles: list, *, arch: str, threads: int, stop, lanes: int | None = None,

@@ -170,12 +170,10 @@ class _Placement:
     run stopped or failing before its first tile leaves an old journal (``--overwrite``) as it was,
     and a first run leaves none."""
 
-    def __init__(self, fh, tmp: pathlib.Path, path: pathlib.Path, now: bool):
+    def __init__(self, fh, tmp: pathlib.Path, path: pathlib.Path):
         self.tmp, self.path, self.done = tmp, path, False
         info = os.fstat(fh.fileno())
         self._file = (info.st_dev, info.st_ino)
-        if now:
-            self()
 
     def check(self) -> None:
         """Refuse to go on writing a journal that is no longer where it was put: replaced, moved or
@@ -403,24 +401,34 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
         with _open_tmp(tmp) as fh, _SigintGuard(log) as guard, \
                 tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
                      desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
-            out = _open_journal(fh, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)), recovered)
-            place = _Placement(fh, tmp, path, now=bool(recovered))
+            place = _Placement(fh, tmp, path)
             try:
+                out = _open_journal(fh, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)),
+                                    recovered)
+                if recovered:  # (the copy holds what the old journal did)
+                    place()
                 tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, place, arch=arch,
                                                                 threads=threads, lanes=lanes, scheduler=scheduler,
                                                                 workers=workers)
-            except BaseException:
+                complete = stages.complete
+                n_tiles = stages.n_tiles
+                place.check()
+                out.write("/scan/meta", metadata.meta_message(
+                    spec, **meta, finished=metadata.utc_now(), complete=complete,
+                    n_tiles=n_tiles if complete else None, state="complete" if complete else "interrupted"),
+                    n_tiles + 1)
+                out.finish()
+                if not place.done:  # stopped before its first tile: an old journal stays as it was
+                    place.abandon() if path.exists() else place()
+            except OSError as exc:
                 place.abandon()  # (a journal that holds a tile stays, to be resumed)
+                if exc.errno is None or exc.filename:
+                    raise
+                kept = "the tiles written so far are kept: run again with --resume" if place.done else "nothing was kept"
+                raise ScanError(f"{path}: {exc.strerror} (errno {exc.errno}) while writing the journal; {kept}") from None
+            except BaseException:
+                place.abandon()
                 raise
-            complete = stages.complete
-            n_tiles = stages.n_tiles
-            place.check()
-            out.write("/scan/meta", metadata.meta_message(
-                spec, **meta, finished=metadata.utc_now(), complete=complete, n_tiles=n_tiles if complete else None,
-                state="complete" if complete else "interrupted"), n_tiles + 1)
-            out.finish()
-            if not place.done:  # stopped before its first tile: an old journal stays as it was
-                place.abandon() if path.exists() else place()
     return _outcome(path, spec, t_start, tiles_run=tiles_run, tiles_recovered=len(done_tiles),
                     interrupted=guard.flag, complete=complete, kernel_s=kernel_s, build_s=build_s + tiles_build_s)
 

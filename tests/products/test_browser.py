@@ -8,6 +8,7 @@ artefact in ``$TMPDIR/nonschw-ti-browser/`` (outside the repository). The browse
 skipped, with one reason, where playwright or Chromium (/usr/bin/chromium) is missing (``.ci/run``
 installs both); the tests of ``view --web`` itself (its URL, Ctrl-C, refusals) need neither.
 """
+import contextlib
 import io
 import os
 import pathlib
@@ -317,12 +318,65 @@ def test_view_web_names_a_bind_address_the_machine_lacks(tmp_path, bind, words):
     assert run.returncode == 2 and words in run.stderr and len(run.stderr.strip().splitlines()) == 1
 
 
-def test_view_web_on_the_ipv6_loopback_starts(tmp_path):
-    with socket.socket(socket.AF_INET6) as s:
+@pytest.mark.parametrize("bind, family, host", [("localhost", socket.AF_INET, "127.0.0.1"),
+                                                ("::1", socket.AF_INET6, "::1")])
+def test_view_web_on_a_loopback_name_or_ipv6_starts_serves_and_stops(tmp_path, bind, family, host):
+    """--bind localhost failed inside rerun, --bind ::1 reported "did not start" though rerun
+    listened: both start, print their address, serve the page there, and stop on Ctrl-C."""
+    with socket.socket(family) as s:
         try:
-            s.bind(("::1", 0))
+            s.bind((host, 0))
         except OSError:
-            pytest.skip("this machine has no IPv6 loopback")
+            pytest.skip(f"this machine has no {host} loopback")
     rrd = export_rrd(DATA / "fig06a.mcap", tmp_path / "fig06a.rrd")
-    with WebViewer([rrd], port=_free_port_pair(), bind="::1") as viewer:
-        assert viewer.proc.poll() is None
+    port = _free_port_pair()
+    proc = subprocess.Popen([sys.executable, "-m", "nonschw_ti", "view", str(rrd), "--web", "--bind", bind, "--port",
+                             str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON"))
+    try:
+        lines = [proc.stdout.readline() for _ in range(2)]
+        assert str(rrd) in lines[0] and f":{port}/" in lines[1], (lines, proc.stderr.read() if proc.poll() else "")
+        url = f"http://[{host}]:{port}/" if family == socket.AF_INET6 else f"http://{host}:{port}/"
+        assert "Rerun" in urllib.request.urlopen(url, timeout=10).read().decode()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)  # a hang guard, not a speed limit
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    with socket.socket(family) as s:
+        assert s.connect_ex((host, port)) != 0, "rerun still listens"
+
+
+def _rerun_processes() -> dict:
+    """{pid: command line} of the rerun processes running now."""
+    found = {}
+    for entry in pathlib.Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            except OSError:
+                continue
+            if "rerun" in cmd and ("--web-viewer" in cmd or "--serve-web" in cmd):
+                found[int(entry.name)] = cmd
+    return found
+
+
+@pytest.fixture(autouse=True)
+def no_viewer_left_behind():
+    """After each test here, no rerun viewer that it started is still running (one left at 74 %
+    CPU for 28 minutes in the hostile report). One that is gets killed, and the test fails."""
+    before = set(_rerun_processes()) if pathlib.Path("/proc").is_dir() else None
+    yield
+    if before is None:
+        return
+    deadline = time.monotonic() + 60  # (a dying viewer may take a moment on a loaded machine)
+    while True:
+        left = {pid: cmd for pid, cmd in _rerun_processes().items() if pid not in before}
+        if not left or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    for pid in left:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    assert not left, f"rerun viewers left running: {left}"

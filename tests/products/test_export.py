@@ -266,6 +266,31 @@ def test_a_zarr_store_holding_an_input_or_a_users_file_is_never_replaced(journal
     assert (attrs_only / "results.csv").exists()
 
 
+def test_zarr_exports_from_the_command_line_never_delete_the_users_files(journals, tmp_path, capsys):
+    """The hostile report's cases as a user types them, with and without --overwrite: the journal
+    inside the folder exported to, a note of the user's inside our own store."""
+    import shutil
+
+    folder = tmp_path / "results"
+    folder.mkdir()
+    inside = folder / "map.mcap"
+    shutil.copy(journals["map"], inside)
+    before = inside.read_bytes()
+    for more in ([], ["--overwrite"]):
+        code, _, err = _cli(capsys, "export", inside, "--format", "zarr", "--out", folder, *more)
+        assert code == 2 and len(err.strip().splitlines()) == 1 and inside.read_bytes() == before, err
+    store = tmp_path / "ours.zarr"
+    assert _cli(capsys, "export", journals["map"], "--format", "zarr", "--out", store)[0] == 0
+    (store / "NOTES.txt").write_text("mine")
+    kept = _snapshot(store)
+    for more in ([], ["--overwrite"]):
+        code, _, err = _cli(capsys, "export", journals["map"], "--format", "zarr", "--out", store, *more)
+        assert code == 2 and len(err.strip().splitlines()) == 1, err
+        assert _snapshot(store) == kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ours.zarr", "results"]
+    assert sorted(p.name for p in folder.iterdir()) == ["map.mcap"]
+
+
 def test_a_zarr_replacement_that_fails_keeps_the_old_store(journals, tmp_path, monkeypatch):
     import os
 

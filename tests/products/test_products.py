@@ -184,6 +184,38 @@ def test_view_prints_the_command_without_a_screen(runs):
     assert bad.returncode == 2 and "not a run folder" in bad.stderr
 
 
+def test_view_hands_out_a_recording_only_if_it_shows_its_journal_whole(tmp_path):
+    """``view J.mcap`` reuses J.rrd only when its recording id names J's data and it reads to its
+    end: a recording of other data (however new its mtime), a cut one, or one of a journal
+    changed since are made anew from the journal."""
+    import pathlib
+    import shutil
+
+    from nonschw_ti.cli import _view_targets
+    from nonschw_ti.files import stored_recording_id
+    from nonschw_ti.products.recording import recording_id, unreadable
+
+    data = pathlib.Path(__file__).parent.parent / "data"
+    run = tmp_path / "fig06a.mcap"
+    shutil.copy(data / "fig06a.mcap", run)
+    rrd = run.with_suffix(".rrd")
+    assert _view_targets(run) == [rrd]
+    made, when, fingerprint = rrd.read_bytes(), rrd.stat().st_mtime_ns, recording_fingerprint(rrd)
+    assert stored_recording_id(rrd) == recording_id(read_dataset(run))
+    assert _view_targets(run) == [rrd] and rrd.stat().st_mtime_ns == when  # up to date: reused as it is
+    stale = [export_rrd(data / "map_Q_k0.mcap", tmp_path / "other.rrd").read_bytes(),  # other data
+             made[:len(made) // 2]]  # cut: its first message (the id) is whole
+    for bad in stale:
+        rrd.write_bytes(bad)
+        os.utime(rrd, ns=(when + 10**12, when + 10**12))  # newer than the journal
+        assert _view_targets(run) == [rrd] and rrd.read_bytes() != bad
+        assert unreadable(rrd) is None and recording_fingerprint(rrd) == fingerprint
+    shutil.copy(data / "v0.1" / "fig06a.mcap", run)  # the journal changed (other bits, same name)
+    assert stored_recording_id(rrd) != recording_id(read_dataset(run))
+    _view_targets(run)
+    assert stored_recording_id(rrd) == recording_id(read_dataset(run))
+
+
 @pytest.mark.slow
 def test_reproduce_fig06a_quick_end_to_end(tmp_path):
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")

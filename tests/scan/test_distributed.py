@@ -133,7 +133,11 @@ def test_a_refined_map_on_dask_is_bit_identical_to_a_local_run(cluster, tmp_path
 
 def test_the_local_cluster_takes_no_client_without_its_credentials():
     """--workers N starts a scheduler on 127.0.0.1 with TLS and throwaway certificates: a local
-    process without them (plain TCP, or TLS without the key) cannot join and run code."""
+    process without them (plain TCP, or TLS without the key) cannot join and run code, and the
+    scheduler's and workers' HTTP listeners (no credentials there) serve no page."""
+    import urllib.error
+    import urllib.request
+
     from distributed.security import Security
 
     from nonschw_ti.scan.distributed import dask_client
@@ -146,3 +150,11 @@ def test_the_local_cluster_takes_no_client_without_its_credentials():
             with pytest.raises((OSError, TimeoutError)):  # plain TCP; TLS with a certificate of its own
                 intruder = distributed.Client(other, security=security, timeout="3s")
                 intruder.run(os.getpid)  # (not reached: code would run on the workers as the user)
+        ports = [client.scheduler_info()["services"]["dashboard"]]
+        ports += [port for port in client.run(lambda dask_worker: dask_worker.http_server.port).values()]
+        assert len(ports) == 2
+        for port in ports:  # status pages, metrics, the proxy to the workers: none served
+            for page in ("/health", "/metrics", "/info/main/workers.html", "/json/identity.json", "/proxy/1/x/y"):
+                with pytest.raises(urllib.error.HTTPError) as answer:
+                    urllib.request.urlopen(f"http://127.0.0.1:{port}{page}", timeout=10)
+                assert answer.value.code == 404, (port, page)

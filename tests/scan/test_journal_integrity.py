@@ -5,6 +5,8 @@ finished journal, every cut, and every single-byte change of a killed (cut) jour
 identical data, an exact prefix of complete tiles, or ``JournalError`` (exit 2 in the CLI, the
 file untouched) - never silent loss.
 """
+import hashlib
+import json
 import os
 import struct
 import subprocess
@@ -255,6 +257,36 @@ def _shape(msg):
     msg.grid_shape[0] = 7
 
 
+def _nul_name(msg):
+    msg.name = "a\x00b"
+
+
+def _nul_description(msg):
+    msg.description = "x\x00y"
+
+
+def _spec_json(change):
+    def wrapped(msg):
+        spec = json.loads(msg.spec_json)
+        change(spec)
+        msg.spec_json = json.dumps(spec, sort_keys=True)
+        if change is not _undigested:  # a forger who also recomputes the digest
+            msg.spec_digest = hashlib.sha256(json.dumps(spec, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return wrapped
+
+
+def _undigested(spec):
+    spec["params"]["E"] = 0.5
+
+
+def _text_values(spec):
+    spec["axes"][0]["values"] = ["1e-3"] * len(spec["axes"][0]["values"])
+
+
+def _nan_threshold(spec):
+    spec["indicator"]["threshold"] = float("nan")
+
+
 @pytest.mark.parametrize("change, words", [
     (_first_tile(_dup), "names an orbit twice"),
     (_first_tile(_short), "values of fli for 2 orbits"),
@@ -262,16 +294,32 @@ def _shape(msg):
     (_meta(_kind), "kind 'bogus'"),
     (_meta(_orbits), "1000000000 orbits, but its spec makes 8"),
     (_meta(_shape), "grid shape [7] but its spec's axes hold [8]"),
+    (_meta(_spec_json(_undigested)), "its stored spec does not match its digest"),
+    (_meta(_nul_name), "its name holds a NUL character"),
+    (_meta(_nul_description), "its description holds a NUL character"),
+    (_meta(_spec_json(_text_values)), "axes, parameters or a threshold that are not numbers"),
+    (_meta(_spec_json(_nan_threshold)), "axes, parameters or a threshold that are not numbers"),
 ])
-def test_crc_valid_journals_that_lie_are_corrupt(finished, tmp_path, change, words):
+def test_crc_valid_journals_that_lie_are_corrupt(finished, tmp_path, capsys, change, words):
     path = _forged(finished, tmp_path, change)
     with pytest.raises(JournalError, match=r"corrupted journal: .*" + words.replace("[", r"\[").replace("]", r"\]")):
         read_dataset(path)
     run = _cli("export", str(path), "--format", "netcdf", "--out", str(tmp_path / "x.nc"))
     assert run.returncode == 2 and "corrupted journal" in run.stderr and not (tmp_path / "x.nc").exists()
+    _viewed_as_corrupt(path, capsys)
 
 
-def test_section_points_of_an_orbit_that_is_not_there_are_corrupt(tmp_path):
+def _viewed_as_corrupt(path, capsys) -> None:
+    """``view`` refuses the journal in one line and makes no recording of it."""
+    from nonschw_ti.cli import main
+
+    assert main(["view", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "corrupted journal" in err[0], err
+    assert not path.with_suffix(".rrd").exists()
+
+
+def test_section_points_of_an_orbit_that_is_not_there_are_corrupt(tmp_path, capsys):
     spec = parse_spec("""name = "sec"
 [params]
 E = 0.9965
@@ -297,3 +345,6 @@ r0 = [15.0]
     path = _forged({"path": out.mcap}, tmp_path, far)
     with pytest.raises(JournalError, match="section points of orbit 1000000000"):
         read_dataset(path)
+    run = _cli("export", str(path), "--format", "rrd", "--out", str(tmp_path / "x.rrd"))
+    assert run.returncode == 2 and "corrupted journal" in run.stderr and not (tmp_path / "x.rrd").exists()
+    _viewed_as_corrupt(path, capsys)
