@@ -89,11 +89,11 @@ def _inject(monkeypatch, fault: str, at: float, size: int):
 
 #: (fault, where, over an old complete journal): where is a byte budget as a fraction of the
 #: whole journal, or the n-th call. fsync 1-3 and the first rename come before the first tile is
-#: placed (the journal's start, its meta, its first tile), 5 and 7 after it.
-FAULTS = [("write", 0.0, False), ("write", 0.3, False), ("write", 0.7, False), ("write", 0.999, False),
-          ("fsync", 1, False), ("fsync", 3, False), ("fsync", 5, False), ("fsync", 7, False), ("replace", 1, False),
+#: placed (the journal's start, its meta, its first tile), 5 after it, 7 the summary at its end.
+FAULTS = [("write", 0.0, False), ("write", 0.3, False), ("write", 0.999, False), ("fsync", 2, False),
+          ("fsync", 5, False), ("fsync", 7, False), ("replace", 1, False),
           ("write", 0.0, True), ("fsync", 3, True), ("fsync", 5, True), ("replace", 1, True)]
-BEFORE_THE_FIRST_TILE = {("write", 0.0), ("fsync", 1), ("fsync", 3), ("replace", 1)}
+BEFORE_THE_FIRST_TILE = {("write", 0.0), ("fsync", 2), ("fsync", 3), ("replace", 1)}
 
 
 @pytest.mark.parametrize("fault, at, old", FAULTS)

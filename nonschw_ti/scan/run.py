@@ -424,7 +424,8 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                 place.abandon()  # (a journal that holds a tile stays, to be resumed)
                 if exc.errno is None or exc.filename:
                     raise
-                kept = "the tiles written so far are kept: run again with --resume" if place.done else "nothing was kept"
+                kept = ("the tiles written so far are kept: run again with --resume" if place.done
+                        else "the journal there is as it was" if path.exists() else "no journal was made")
                 raise ScanError(f"{path}: {exc.strerror} (errno {exc.errno}) while writing the journal; {kept}") from None
             except BaseException:
                 place.abandon()
