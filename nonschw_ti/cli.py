@@ -358,6 +358,15 @@ def cmd_export_rrd(args) -> int:  # the older name of export --format rrd
     return 0
 
 
+def _whole(rrd: pathlib.Path) -> pathlib.Path:
+    """``rrd`` if it reads to its end, else one line (a cut recording is not handed out)."""
+    problem = recording.unreadable(rrd)
+    if problem:
+        raise NonschwError(f"{rrd}: the recording {problem} (cut short?); make it again from its journal with "
+                           f"nonschw-ti export JOURNAL --format rrd --overwrite")
+    return rrd
+
+
 def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
     """The recordings to open for a run folder, a journal (its recording, made if missing or
     stale, after the journal is checked) or a recording (checked to be one)."""
@@ -368,18 +377,23 @@ def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
         bad = [str(f) for f in found if not is_recording(f)]
         if bad:
             raise NonschwError(f"{bad[0]} is not a rerun recording")
+        for f in found:
+            _whole(f)
         return found
     if run.suffix == ".mcap":
         ds = read_dataset(run, tolerate_truncation=False)  # a damaged or lying journal is refused
         rrd = run.with_suffix(".rrd")
         if stored_recording_id(rrd) == recording.recording_id(ds) and not recording.unreadable(rrd):
             return [rrd]  # (its id names the data it shows; and it reads whole)
+        if rrd.exists() and not is_our_recording(rrd):
+            raise NonschwError(f"{rrd} exists and was not written by nonschw-ti; move it away, or make the recording "
+                               f"elsewhere with: nonschw-ti export {run} --format rrd --out OTHER.rrd")
         check_output(rrd, inputs=[run], ours=is_our_recording, what="its recording")
         return [recording.build_recording(ds, rrd)]
     if run.suffix == ".rrd" and run.is_file():
         if not is_recording(run):
             raise NonschwError(f"{run} is not a rerun recording")
-        return [run]
+        return [_whole(run)]
     raise NonschwError(f"{run}: not a run folder, .mcap or .rrd file")
 
 
@@ -397,7 +411,11 @@ def cmd_view(args) -> int:
                     print("from another machine, forward both ports first: ssh "
                           + " ".join(f"-L {p}:localhost:{p}" for p in ports) + " THIS_HOST", flush=True)
                 else:
-                    print("from another machine, put this machine's name in place of localhost (twice)", flush=True)
+                    print("from another machine, put this machine's name in place of localhost (twice)"
+                          if args.bind not in ("::1", "[::1]") else
+                          "from another machine, forward both ports first (this address is this machine's only): ssh "
+                          + " ".join(f"-L {p}:[::1]:{p}" for p in (viewer.port, viewer.grpc_port)) + " THIS_HOST",
+                          flush=True)
                 code = viewer.wait()
         except KeyboardInterrupt:
             print("nonschw-ti view: interrupted; the web viewer is stopped", file=sys.stderr)

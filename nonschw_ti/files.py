@@ -157,12 +157,13 @@ def _same_file(a: pathlib.Path, b: pathlib.Path) -> bool:
 
 
 def check_output(path, *, inputs: Iterable = (), overwrite: bool = False,
-                 ours: Callable[[pathlib.Path], bool] = lambda p: False, what: str = "--out") -> pathlib.Path:
+                 ours: Callable[[pathlib.Path], bool] = lambda p: False, what: str = "--out",
+                 hint: str = "pass --overwrite to replace it") -> pathlib.Path:
     """``path`` if a product may be written there, else ``OutputError`` (one line).
 
     Refused: an input (the same file under any name), a folder, a path below a file, a missing or
     read-only folder, a journal (an MCAP file), and an existing file that ``ours`` does not
-    recognise as one this package wrote, unless ``overwrite``."""
+    recognise as one this package wrote, unless ``overwrite`` (``hint`` says what to do then)."""
     path = pathlib.Path(path)
     for source in inputs:
         if _same_file(path, pathlib.Path(source)):
@@ -186,7 +187,7 @@ def check_output(path, *, inputs: Iterable = (), overwrite: bool = False,
         if _is_journal(path):
             raise OutputError(f"{what} {path} is a scan journal (MCAP); a product never replaces one")
         if not overwrite and not ours(path):
-            raise OutputError(f"{what} {path} exists and was not written by nonschw-ti; pass --overwrite to replace it")
+            raise OutputError(f"{what} {path} exists and was not written by nonschw-ti; {hint}")
     return path
 
 

@@ -158,7 +158,8 @@ def test_a_file_size_limit_in_scan_resume_and_export_is_one_line_and_keeps_the_o
     spec.write_text(SPEC)
     out = tmp_path / "out"
     scan = ["scan", spec, "--out", out, "--tile-size", "1", "--no-plots"]
-    _refused(_child(scan, tmp_path, limit_bytes=size // 2), "File too large")
+    line = _refused(_child(scan, tmp_path, limit_bytes=size // 2), "File too large")
+    assert "f.mcap" in line and "while writing the journal" in line and "--resume" in line, line
     _refused(_child([*scan, "--resume"], tmp_path, limit_bytes=size // 2), "File too large")
     assert sorted(p.name for p in out.iterdir()) == ["f.mcap"]
     assert _child([*scan, "--resume"], tmp_path).returncode == 0
@@ -205,5 +206,26 @@ def test_a_full_disk_in_scan_and_products_is_one_line_and_resumes(tmp_path, refe
         assert (out / "f.mcap").read_bytes() == journal
         assert recording_fingerprint(out / "f.rrd") == recording  # (kept, or made anew whole)
         assert not [p.name for p in out.iterdir() if p.name.startswith(".") or p.suffix in (".tmp", ".lock")]
+        (out / "f.png").unlink(missing_ok=True)
+        (out / "f.pdf").unlink(missing_ok=True)
+        free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
+        (disk / "ballast").write_bytes(b"\0" * max(0, free - 20 * 1024))  # about 20 KiB left: rerun's own file
+        # writer used to block for ever here
+        _refused(_child(["export", out / "f.mcap", "--format", "rrd", "--out", out / "g.rrd"], tmp_path, timeout=120),
+                 "No space left on device", "disk full")
+        assert not [p.name for p in out.iterdir() if p.name.startswith(".") or p.name == "g.rrd"]
     finally:
         subprocess.run(["umount", "-l", str(disk)], check=False)
+
+
+def test_a_crashed_runs_temporary_journal_is_removed_by_the_next_run(tmp_path, capsys, reference):
+    """A run killed before its first tile leaves NAME.mcap.tmp; the next run on the folder (it
+    holds the lock, so nobody else writes it) removes it, also when it reuses the journal."""
+    spec = tmp_path / "f.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "out"
+    assert _scan(spec, out) == 0
+    (out / "f.mcap.tmp").write_bytes(b"\x89MCAP0\r\n a crashed run's start")
+    assert _scan(spec, out) == 0  # reuses the complete journal
+    capsys.readouterr()
+    assert sorted(p.name for p in out.iterdir()) == ["f.mcap", "f.rrd"]

@@ -518,7 +518,9 @@ def _write_recording(ds: Dataset, path: pathlib.Path) -> None:
     rr, rrb = _rr()
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id(ds),
                              make_default=False, make_thread_default=False)
-    rec.save(str(path))
+    # Made in memory, then written as plain bytes: rerun's file sink that meets a full disk
+    # blocks its flush for ever (and a file-size limit only reaches its log).
+    memory = rec.memory_recording()
     rec.log("meta", rr.TextDocument(metadata_markdown(ds), media_type=rr.MediaType.MARKDOWN), static=True)
     views = []
     if ds.kind == "fli" and len(ds.axes) == 1:
@@ -535,7 +537,9 @@ def _write_recording(ds: Dataset, path: pathlib.Path) -> None:
     parts = [layout] if ds.sections or ds.samples or len(ds.axes) == 1 else [layout, rrb.TimePanel(state="hidden")]
     rec.send_blueprint(rrb.Blueprint(*parts, collapse_panels=True), make_active=True)
     rec.flush()
+    image = memory.drain_as_bytes()
     rec.disconnect()
+    path.write_bytes(image)
 
 
 def _column(rrb, views: list):

@@ -16,10 +16,11 @@ def check_product_paths(out_dir, stem: str, *, plots: bool = True, rrd: bool = T
     links, FIFOs and devices, journals, foreign files (``files.check_output``). A scan calls this
     before it runs, so that a refused product costs no computation."""
     out_dir = pathlib.Path(out_dir)
+    hint = "move it away or choose another --out (a run replaces only products of its own, --overwrite or not)"
     if rrd:
-        check_output(out_dir / f"{stem}.rrd", inputs=inputs, ours=is_our_recording, what="recording")
+        check_output(out_dir / f"{stem}.rrd", inputs=inputs, ours=is_our_recording, what="recording", hint=hint)
     for suffix in (".png", ".pdf") if plots else ():
-        check_output(out_dir / f"{stem}{suffix}", inputs=inputs, ours=is_our_figure, what="figure")
+        check_output(out_dir / f"{stem}{suffix}", inputs=inputs, ours=is_our_figure, what="figure", hint=hint)
 
 
 def check_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=None, ds=None):

@@ -19,6 +19,7 @@ import dataclasses
 import os
 import pathlib
 import signal
+import stat
 import time
 
 import numpy as np
@@ -121,7 +122,7 @@ def complete_journal_of(path: pathlib.Path, spec: ScanSpec) -> bool:
             and bool(metas[-1]["complete"]))
 
 
-def _reusable(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool, log) -> bool:
+def _reusable(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool) -> bool:
     """True when ``path`` already holds this complete scan: it is reused and its bytes stay as they
     are. A file that is not such a journal is refused unless ``resume`` or ``overwrite``."""
     if overwrite or not path.exists():
@@ -132,8 +133,6 @@ def _reusable(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool,
         if resume:
             return False  # recover() reads what can be kept, or refuses a damaged file
         raise
-    if reusable and log:
-        log(f"{path} already holds this complete scan; reusing it as it is (--overwrite recomputes)")
     if not reusable and not resume:
         raise ScanError(f"{path} exists; use --resume to continue it or --overwrite to replace it")
     return reusable
@@ -377,8 +376,13 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
     path = _output_path(spec, out_dir, int(tile_size or default_tile_size(spec, threads)))
     t_start = time.perf_counter()
     with OutputLock(path):
-        if _reusable(path, spec, resume, overwrite, log):
+        tmp = path.with_name(path.name + ".tmp")
+        if os.path.lexists(tmp) and stat.S_ISREG(os.lstat(tmp).st_mode):
+            tmp.unlink()  # a crashed run's (we hold the lock: nobody writes it); other kinds are refused below
+        if _reusable(path, spec, resume, overwrite):
             n_tiles = len(read_dataset(path).tiles)
+            if log:
+                log(f"{path} already holds this complete scan; reusing it as it is (--overwrite recomputes)")
             return _outcome(path, spec, t_start, tiles_run=0, tiles_recovered=n_tiles, interrupted=False,
                             complete=True, kernel_s=0.0)
         recovered, old_meta = _existing_tiles(path, spec, resume)
@@ -397,39 +401,39 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                 build_s = prepare_kernels(spec, arch=arch, threads=threads, lanes=lanes)
         n_done = sum(len(next(m for tp, m, _ in msgs if tp == "/scan/tile").orbit) for _, msgs in recovered)
         meta = dict(tile_size=tile_size, arch=arch, threads=threads, started=started, resumed=int(bool(recovered)))
-        tmp = path.with_name(path.name + ".tmp")
-        with _open_tmp(tmp) as fh, _SigintGuard(log) as guard, \
-                tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
-                     desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
-            place = _Placement(fh, tmp, path)
-            try:
-                out = _open_journal(fh, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)),
-                                    recovered)
-                if recovered:  # (the copy holds what the old journal did)
-                    place()
-                tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, place, arch=arch,
-                                                                threads=threads, lanes=lanes, scheduler=scheduler,
-                                                                workers=workers)
-                complete = stages.complete
-                n_tiles = stages.n_tiles
-                place.check()
-                out.write("/scan/meta", metadata.meta_message(
-                    spec, **meta, finished=metadata.utc_now(), complete=complete,
-                    n_tiles=n_tiles if complete else None, state="complete" if complete else "interrupted"),
-                    n_tiles + 1)
-                out.finish()
-                if not place.done:  # stopped before its first tile: an old journal stays as it was
-                    place.abandon() if path.exists() else place()
-            except OSError as exc:
-                place.abandon()  # (a journal that holds a tile stays, to be resumed)
-                if exc.errno is None or exc.filename:
+        place = None
+        try:
+            with _open_tmp(tmp) as fh, _SigintGuard(log) as guard, \
+                    tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
+                         desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
+                place = _Placement(fh, tmp, path)
+                try:
+                    out = _open_journal(fh, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)),
+                                        recovered)
+                    if recovered:  # (the copy holds what the old journal did)
+                        place()
+                    tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, place, arch=arch,
+                                                                    threads=threads, lanes=lanes, scheduler=scheduler,
+                                                                    workers=workers)
+                    complete = stages.complete
+                    n_tiles = stages.n_tiles
+                    place.check()
+                    out.write("/scan/meta", metadata.meta_message(
+                        spec, **meta, finished=metadata.utc_now(), complete=complete,
+                        n_tiles=n_tiles if complete else None, state="complete" if complete else "interrupted"),
+                        n_tiles + 1)
+                    out.finish()
+                    if not place.done:  # stopped before its first tile: an old journal stays as it was
+                        place.abandon() if path.exists() else place()
+                except BaseException:
+                    place.abandon()  # (a journal that holds a tile stays, to be resumed)
                     raise
-                kept = ("the tiles written so far are kept: run again with --resume" if place.done
-                        else "the journal there is as it was" if path.exists() else "no journal was made")
-                raise ScanError(f"{path}: {exc.strerror} (errno {exc.errno}) while writing the journal; {kept}") from None
-            except BaseException:
-                place.abandon()
+        except OSError as exc:  # (also from closing the file: what it still held could not be written)
+            if exc.errno is None or exc.filename or place is None:
                 raise
+            kept = ("the tiles written so far are kept: run again with --resume" if place.done
+                    else "the journal there is as it was" if path.exists() else "no journal was made")
+            raise ScanError(f"{path}: {exc.strerror} (errno {exc.errno}) while writing the journal; {kept}") from None
     return _outcome(path, spec, t_start, tiles_run=tiles_run, tiles_recovered=len(done_tiles),
                     interrupted=guard.flag, complete=complete, kernel_s=kernel_s, build_s=build_s + tiles_build_s)
 

@@ -210,6 +210,14 @@ def test_view_hands_out_a_recording_only_if_it_shows_its_journal_whole(tmp_path)
         os.utime(rrd, ns=(when + 10**12, when + 10**12))  # newer than the journal
         assert _view_targets(run) == [rrd] and rrd.read_bytes() != bad
         assert unreadable(rrd) is None and recording_fingerprint(rrd) == fingerprint
+    from nonschw_ti.errors import NonschwError
+
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "fig06a.rrd").write_bytes(made[:len(made) // 2])
+    for target in (cut, cut / "fig06a.rrd"):  # a recording given as such, or in a run folder: refused if cut
+        with pytest.raises(NonschwError, match="does not read to its end"):
+            _view_targets(target)
     shutil.copy(data / "v0.1" / "fig06a.mcap", run)  # the journal changed (other bits, same name)
     assert stored_recording_id(rrd) != recording_id(read_dataset(run))
     _view_targets(run)
