@@ -122,8 +122,10 @@ def test_a_failing_write_step_keeps_what_was_complete_and_resumes_bit_for_bit(
     assert left in ([], ["f.mcap"]), left  # no temporary file, no lock
     if old and left == ["f.mcap"] and read_dataset(out / "f.mcap", tolerate_truncation=True).tiles == []:
         pytest.fail("the old complete journal was replaced by one without a tile")
-    if old and (fault, at) in BEFORE_THE_FIRST_TILE:
-        assert code == 2 and (out / "f.mcap").read_bytes() == before
+    if old and code == 2:  # an old journal is replaced only by a complete one
+        assert (out / "f.mcap").read_bytes() == before
+    if (fault, at) in BEFORE_THE_FIRST_TILE:
+        assert code == 2
     assert _scan(spec, out, "--resume") == 0
     capsys.readouterr()
     ds = read_dataset(out / "f.mcap")

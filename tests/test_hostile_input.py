@@ -442,12 +442,16 @@ def test_a_home_without_room_for_the_kernel_cache_uses_a_private_one(tmp_path):
     _refused(refused, "is not a private folder")
 
 
-def test_a_memory_limit_with_five_thousand_threads_is_refused_not_hung():
+@pytest.mark.parametrize("limit_bytes, args, words", [
+    (3_000_000_000, ["--threads", "5000"], "threads = 5000: at most"),
+    (1_000_000_000, [], "Taichi could not start on the CPU"),  # (Taichi reserves 1 GiB: not "no such arch")
+])
+def test_a_memory_limit_is_named_not_hung(limit_bytes, args, words):
     import resource
 
     def limit():
-        resource.setrlimit(resource.RLIMIT_AS, (3_000_000_000, resource.RLIM_INFINITY))
-    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "orbit", "--threads", "5000", "--until", "10"],
+        resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, resource.RLIM_INFINITY))
+    run = subprocess.run([sys.executable, "-m", "nonschw_ti", "orbit", *args, "--until", "10"],
                          capture_output=True, text=True, env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON"),
                          timeout=300, preexec_fn=limit)
-    _refused(run, "threads = 5000: at most")
+    _refused(run, words)

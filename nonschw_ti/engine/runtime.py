@@ -158,7 +158,7 @@ def ensure(arch: str = "cpu", threads: int | None = None) -> dict:
     if (_current["arch"], _current["threads"], _current["thread"]) == (arch, threads, threading.get_ident()):
         return describe()
     _check_environment(arch)
-    ti.set_logging_level(ti.ERROR)  # e.g. "libcuda.so not found" is reported by us, in one line
+    ti.set_logging_level(ti.CRITICAL)  # e.g. "libcuda.so not found" is reported by us, in one line
     if _current["arch"] is not None:
         with quiet_stdout():
             ti.reset()
@@ -169,13 +169,18 @@ def ensure(arch: str = "cpu", threads: int | None = None) -> dict:
             # advanced_optimization=False: Taichi's own IR passes add compile time (about 2x with
             # lanes) but nothing to the speed (LLVM optimises the kernels) nor to the results
             ti.init(arch=getattr(ti, arch), default_fp=ti.f64, default_ip=ti.i32, fast_math=False,
-                    cpu_max_num_threads=threads, log_level=ti.ERROR, enable_fallback=False,
+                    cpu_max_num_threads=threads, log_level=ti.CRITICAL, enable_fallback=False,
                     advanced_optimization=False)
-        got = ti.lang.impl.current_cfg().arch
-    except Exception:  # Taichi raises various types when a backend is missing
-        got = None
+        got, why = ti.lang.impl.current_cfg().arch, None
+    except Exception as exc:  # Taichi raises various types when a backend is missing
+        got, why = None, (str(exc).strip().splitlines() or [type(exc).__name__])[-1]
+    finally:
+        ti.set_logging_level(ti.ERROR)
     if got != getattr(ti, arch):
         _current.update(arch=None, threads=None, thread=None)
+        if arch == "cpu" and why:  # (the CPU is always there: Taichi itself could not start)
+            memory = " (too little memory: a ulimit -v or a container's limit?)" if "memory" in why.lower() else ""
+            raise NonschwError(f"Taichi could not start on the CPU: {why}{memory}")
         raise NonschwError(f"arch {arch!r} is not available on this machine")
     _current.update(arch=arch, threads=threads, thread=threading.get_ident())
     return describe()

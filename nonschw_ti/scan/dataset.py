@@ -354,6 +354,14 @@ def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict) -> None:
     levels = spec["refine"]["levels"] if "refine" in spec else 0
     if not 0 <= int(d["level"] or 0) <= levels:
         _corrupt(path, f"tile {d['tile']} is of level {d['level']}, outside 0..{levels}")
+    shape = [len(a["values"]) for a in spec["axes"]]
+    per = n // int(np.prod(shape)) if shape else n
+    if not (np.array_equal(d["panel"], o // per) and np.array_equal(d["member"], o % per)):
+        _corrupt(path, f"tile {d['tile']}: its orbits' panels disagree with the spec's grid")
+    at = np.unravel_index(o // per, shape) if shape else ()
+    for axis, index in zip(spec["axes"], at):  # every orbit sits at its panel's grid point, exactly
+        if not np.array_equal(d[axis["name"]], np.asarray(axis["values"], dtype=np.float64)[index]):
+            _corrupt(path, f"tile {d['tile']}: its orbits' {axis['name']} differ from the spec's axis values")
 
 
 def _check_points(path, d: dict, n: int, fields: dict, what: str) -> None:

@@ -165,12 +165,14 @@ def _open_journal(fh, meta, recovered: list) -> journal.Journal:
 
 class _Placement:
     """Moves the new journal (``tmp``) over ``path`` atomically once it holds at least what ``path``
-    did: at once when it starts from recovered tiles (their copy), else after its first tile. So a
-    run stopped or failing before its first tile leaves an old journal (``--overwrite``) as it was,
-    and a first run leaves none."""
+    did: at once when it starts from recovered tiles (their copy); after its first tile when there
+    is no journal at ``path`` (a crash then leaves one to resume); and only once it is complete
+    when it replaces an old journal (``--overwrite``: ``keep_old``). So an old journal stays as it
+    was through any failure or interruption of the run that would replace it, and a first run that
+    fails before its first tile leaves none."""
 
-    def __init__(self, fh, tmp: pathlib.Path, path: pathlib.Path):
-        self.tmp, self.path, self.done = tmp, path, False
+    def __init__(self, fh, tmp: pathlib.Path, path: pathlib.Path, *, keep_old: bool):
+        self.tmp, self.path, self.done, self.keep_old = tmp, path, False, keep_old
         info = os.fstat(fh.fileno())
         self._file = (info.st_dev, info.st_ino)
 
@@ -187,8 +189,8 @@ class _Placement:
             raise ScanError(f"{where} was replaced, moved or deleted while the scan wrote it; stopping "
                             f"(the tiles written so far are in the file it was)")
 
-    def __call__(self) -> None:
-        if not self.done:
+    def __call__(self, *, complete: bool = False) -> None:
+        if not self.done and (complete or not self.keep_old):
             os.replace(self.tmp, self.path)
             self.done = True
 
@@ -406,7 +408,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
             with _open_tmp(tmp) as fh, _SigintGuard(log) as guard, \
                     tqdm(total=spec.n_orbits if spec.refine is None else n_done, initial=n_done, unit="orbit",
                          desc=spec.name, disable=not show_progress or None, dynamic_ncols=True, smoothing=0.1) as bar:
-                place = _Placement(fh, tmp, path)
+                place = _Placement(fh, tmp, path, keep_old=path.exists() and not recovered)
                 try:
                     out = _open_journal(fh, metadata.meta_message(spec, **meta, n_tiles=_planned_tiles(spec, stages)),
                                         recovered)
@@ -423,8 +425,13 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                         n_tiles=n_tiles if complete else None, state="complete" if complete else "interrupted"),
                         n_tiles + 1)
                     out.finish()
-                    if not place.done:  # stopped before its first tile: an old journal stays as it was
-                        place.abandon() if path.exists() else place()
+                    if not place.done and (complete or not path.exists()):
+                        place(complete=True)
+                    elif not place.done:  # an interrupted --overwrite: the old journal stays as it was
+                        place.abandon()
+                        if log and tiles_run:
+                            log(f"{path} is kept as it was: this interrupted run replaces it only once complete "
+                                f"(its {tiles_run} new tiles are discarded)")
                 except BaseException:
                     place.abandon()  # (a journal that holds a tile stays, to be resumed)
                     raise

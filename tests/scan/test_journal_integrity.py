@@ -283,6 +283,10 @@ def _text_values(spec):
     spec["axes"][0]["values"] = ["1e-3"] * len(spec["axes"][0]["values"])
 
 
+def _moved_axis(spec):  # a consistent spec (its digest recomputed) for orbits computed elsewhere
+    spec["axes"][0]["values"] = [v * 1.01 for v in spec["axes"][0]["values"]]
+
+
 def _nan_threshold(spec):
     spec["indicator"]["threshold"] = float("nan")
 
@@ -299,6 +303,7 @@ def _nan_threshold(spec):
     (_meta(_nul_description), "its description holds a NUL character"),
     (_meta(_spec_json(_text_values)), "axes, parameters or a threshold that are not numbers"),
     (_meta(_spec_json(_nan_threshold)), "axes, parameters or a threshold that are not numbers"),
+    (_meta(_spec_json(_moved_axis)), "its orbits' Q differ from the spec's axis values"),
 ])
 def test_crc_valid_journals_that_lie_are_corrupt(finished, tmp_path, capsys, change, words):
     path = _forged(finished, tmp_path, change)

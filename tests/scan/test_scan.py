@@ -273,9 +273,12 @@ def test_scan_cli_json_and_transitions(tmp_path):
         assert tr["to"] == ("chaotic" if cls[i + 1] else "regular")
 
 
-def test_overwrite_that_fails_before_its_first_tile_keeps_the_old_journal(tmp_path, reference, monkeypatch):
-    """--overwrite replaces a complete journal only once the new one holds a tile."""
+def test_overwrite_keeps_the_old_journal_until_the_new_one_is_complete(tmp_path, reference, monkeypatch):
+    """--overwrite replaces a complete journal only with a complete one: a failure in the first
+    or a later tile, or a Ctrl-C, leaves the old journal as it was and no temporary file."""
     from nonschw_ti.scan import run as scan_run
+
+    real = scan_run.compute_tile
 
     spec = parse_spec(fig6a_spec(4e5))
     path = tmp_path / "resume_test.mcap"
@@ -293,6 +296,27 @@ def test_overwrite_that_fails_before_its_first_tile_keeps_the_old_journal(tmp_pa
     with pytest.raises(RuntimeError):
         run_scan(spec, fresh, tile_size=TILE, show_progress=False)
     assert not (fresh / "resume_test.mcap").exists()  # a failed first run leaves no journal
+    calls = []
+
+    def later(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise RuntimeError("the machine failed in the third tile")
+        return real(*args, **kwargs)
+    monkeypatch.setattr(scan_run, "compute_tile", later)
+    with pytest.raises(RuntimeError, match="third tile"):
+        run_scan(spec, tmp_path, overwrite=True, tile_size=TILE, show_progress=False)
+    assert path.read_bytes() == before and not (tmp_path / "resume_test.mcap.tmp").exists()
+
+    def interrupted(*args, **kwargs):
+        calls.append(1)
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: this tile is finished, then the run stops
+        return real(*args, **kwargs)
+    monkeypatch.setattr(scan_run, "compute_tile", interrupted)
+    told = []
+    out = run_scan(spec, tmp_path, overwrite=True, tile_size=TILE, show_progress=False, log=told.append)
+    assert not out.complete and path.read_bytes() == before and not (tmp_path / "resume_test.mcap.tmp").exists()
+    assert any("is kept as it was" in line for line in told), told
     monkeypatch.undo()
     out = run_scan(spec, tmp_path, overwrite=True, tile_size=TILE, show_progress=False)
     assert out.complete and read_dataset(path).digest == reference.digest
