@@ -406,16 +406,7 @@ def cmd_view(args) -> int:
                 print(f"serving {', '.join(map(str, targets))} in rerun's web viewer (Ctrl-C stops it); open",
                       flush=True)
                 print(f"  {viewer.url}", flush=True)
-                if args.bind in ("127.0.0.1", "localhost"):
-                    ports = (viewer.port, viewer.grpc_port)
-                    print("from another machine, forward both ports first: ssh "
-                          + " ".join(f"-L {p}:localhost:{p}" for p in ports) + " THIS_HOST", flush=True)
-                else:
-                    print("from another machine, put this machine's name in place of localhost (twice)"
-                          if args.bind not in ("::1", "[::1]") else
-                          "from another machine, forward both ports first (this address is this machine's only): ssh "
-                          + " ".join(f"-L {p}:[::1]:{p}" for p in (viewer.port, viewer.grpc_port)) + " THIS_HOST",
-                          flush=True)
+                print(viewer.remote_hint(), flush=True)
                 code = viewer.wait()
         except KeyboardInterrupt:
             print("nonschw-ti view: interrupted; the web viewer is stopped", file=sys.stderr)

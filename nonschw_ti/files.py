@@ -27,7 +27,10 @@ class OutputError(NonschwError):
 
 
 def is_recording(path: pathlib.Path) -> bool:
-    """True if ``path`` starts like a rerun recording (.rrd)."""
+    """True if ``path`` is a regular file (links followed) that starts like a rerun recording
+    (.rrd); a FIFO or a device is not opened (it could block, or never end)."""
+    if not _regular(path):
+        return False
     try:
         with open(path, "rb") as fh:
             return fh.read(len(RRD_MAGIC)) == RRD_MAGIC
@@ -107,7 +110,16 @@ def is_our_figure(path: pathlib.Path) -> bool:
     return head.startswith(b"\x89PNG\r\n\x1a\n") and png_text(head).get("Software") == APP_ID.decode()
 
 
+def _regular(path) -> bool:
+    try:
+        return stat.S_ISREG(os.stat(path).st_mode)
+    except OSError:
+        return False
+
+
 def _is_journal(path: pathlib.Path) -> bool:
+    if not _regular(path):
+        return False
     try:
         with open(path, "rb") as fh:
             return fh.read(len(MCAP_MAGIC)) == MCAP_MAGIC

@@ -371,8 +371,21 @@ def write_zarr(data, path) -> pathlib.Path:
     tmp = _temporary(path)
     options = {"zarr_format": 2} if int(zarr.__version__.split(".")[0]) >= 3 else {}
     old = path.with_name(f".{path.name}.old-{os.getpid()}")
+    # Made in memory, then written file by file here: zarr's own writers meeting a full disk or a
+    # file-size limit name no file and can leave files behind after the error.
+    entries: dict = {}
+    store = zarr.storage.MemoryStore(store_dict=entries) if options else entries
+    data.to_zarr(store, mode="w", consolidated=True, **options)
     try:
-        data.to_zarr(tmp, mode="w", consolidated=True, **options)
+        for key, value in sorted(entries.items()):
+            where = tmp.joinpath(*key.split("/"))
+            where.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                where.write_bytes(value.to_bytes() if hasattr(value, "to_bytes") else bytes(value))
+            except OSError as exc:
+                if exc.errno is None or exc.filename:
+                    raise
+                raise OSError(exc.errno, exc.strerror, str(path)) from None
         if path.exists() or path.is_symlink():
             os.replace(path, old)  # the old store kept, by another name, until the new one is in place
         os.replace(tmp, path)

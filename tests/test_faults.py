@@ -166,15 +166,23 @@ def test_a_file_size_limit_in_scan_resume_and_export_is_one_line_and_keeps_the_o
     assert sorted(p.name for p in out.iterdir()) == ["f.mcap"]
     assert _child([*scan, "--resume"], tmp_path).returncode == 0
     assert read_dataset(out / "f.mcap").digest == digest
-    for fmt in ("rrd", "netcdf"):
-        product = out / ("f.rrd" if fmt == "rrd" else "f.nc")
+    for fmt, name in (("rrd", "f.rrd"), ("netcdf", "f.nc"), ("zarr", "f.zarr")):
+        product = out / name
         made = _child(["export", out / "f.mcap", "--format", fmt, "--out", product], tmp_path)
         assert made.returncode == 0, made.stderr
-        whole = product.read_bytes()
+        whole = _contents(product)
+        biggest = max(len(b) for _, b in whole) if fmt == "zarr" else len(whole)
         _refused(_child(["export", out / "f.mcap", "--format", fmt, "--out", product, "--overwrite"], tmp_path,
-                        limit_bytes=len(whole) // 2), product.name)
-        assert product.read_bytes() == whole
-    assert sorted(p.name for p in out.iterdir()) == ["f.mcap", "f.nc", "f.rrd"]
+                        limit_bytes=biggest // 2), product.name)
+        assert _contents(product) == whole
+    assert sorted(p.name for p in out.iterdir()) == ["f.mcap", "f.nc", "f.rrd", "f.zarr"]
+
+
+def _contents(path: pathlib.Path):
+    """A file's bytes, or a folder's files and their bytes."""
+    if path.is_dir():
+        return sorted((str(p.relative_to(path)), p.read_bytes()) for p in path.rglob("*") if p.is_file())
+    return path.read_bytes()
 
 
 def _mount_tmpfs(where: pathlib.Path, size: str) -> None:

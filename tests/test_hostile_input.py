@@ -407,7 +407,14 @@ def test_a_fifo_or_device_as_journal_spec_or_output_folder_never_blocks(tmp_path
     spec = tmp_path / "h.toml"
     spec.write_text(BASE)
     _refused(_cli("scan", spec, "--out", fifo, timeout=120), "not a folder")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.mcap", "h.toml"]
+    run = tmp_path / "run"  # a FIFO named like a recording in a run folder, beside a good one
+    run.mkdir()
+    from nonschw_ti.products.recording import export_rrd
+
+    export_rrd(pathlib.Path(__file__).parent / "data" / "fig06a.mcap", run / "good.rrd")
+    os.mkfifo(run / "other.rrd")
+    _refused(_cli("view", run, "--print-only", timeout=120), "other.rrd is not a rerun recording")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.mcap", "h.toml", "run"]
 
 
 def test_names_too_long_and_steps_too_small_are_one_line_or_run(tmp_path):

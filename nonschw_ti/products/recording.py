@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import errno
 import hashlib
+import ipaddress
 import json
 import math
 import os
@@ -662,10 +663,28 @@ class WebViewer:
                 "--port", str(self.grpc_port), "--bind", self.bind]
 
     @property
+    def host(self) -> str:
+        """The host of the page's address: localhost where that reaches the viewer (127.0.0.1, ::1,
+        every interface), else the one address it listens on."""
+        if self.bind in ("127.0.0.1", "::1", "0.0.0.0", "::"):
+            return "localhost"
+        return f"[{self.bind}]" if ":" in self.bind else self.bind
+
+    @property
     def url(self) -> str:
         """The page to open (on this machine, or wherever both ports are forwarded to)."""
-        proxy = urllib.parse.quote(f"rerun+http://localhost:{self.grpc_port}/proxy", safe="")
-        return f"http://localhost:{self.port}/?url={proxy}"
+        proxy = urllib.parse.quote(f"rerun+http://{self.host}:{self.grpc_port}/proxy", safe="")
+        return f"http://{self.host}:{self.port}/?url={proxy}"
+
+    def remote_hint(self) -> str:
+        """How to open the page from another machine."""
+        if self.bind in ("0.0.0.0", "::"):
+            return "from another machine, put this machine's name in place of localhost (twice)"
+        if not ipaddress.ip_address(self.bind).is_loopback:
+            return f"from another machine, open the same address (the viewer listens on {self.bind} only)"
+        target = "localhost" if self.bind == "127.0.0.1" else self.host
+        return ("from another machine, forward both ports first: ssh "
+                + " ".join(f"-L {p}:{target}:{p}" for p in (self.port, self.grpc_port)) + " THIS_HOST")
 
     def __enter__(self) -> "WebViewer":
         for port in (self.port, self.grpc_port):

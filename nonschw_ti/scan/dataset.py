@@ -13,7 +13,7 @@ from .. import xarray_io
 from ..errors import NonschwError
 from ..indicators import classify, reading
 from . import journal
-from ..system import Status
+from ..system import PARAM_NAMES, Status
 from .refine import Refine, fill
 from .spec import AXIS_NAMES, MAX_ORBITS
 
@@ -362,6 +362,10 @@ def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict) -> None:
     for axis, index in zip(spec["axes"], at):  # every orbit sits at its panel's grid point, exactly
         if not np.array_equal(d[axis["name"]], np.asarray(axis["values"], dtype=np.float64)[index]):
             _corrupt(path, f"tile {d['tile']}: its orbits' {axis['name']} differ from the spec's axis values")
+    scanned = {a["name"] for a in spec["axes"]}
+    for name in PARAM_NAMES:  # and has the spec's parameters elsewhere
+        if name not in scanned and not np.all(d[name] == float(spec["params"][name])):
+            _corrupt(path, f"tile {d['tile']}: its orbits' {name} differ from the spec's {name}")
 
 
 def _check_points(path, d: dict, n: int, fields: dict, what: str) -> None:

@@ -384,7 +384,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
         if _reusable(path, spec, resume, overwrite):
             n_tiles = len(read_dataset(path).tiles)
             if log:
-                log(f"{path} already holds this complete scan; reusing it as it is (--overwrite recomputes)")
+                log(f"{path} already holds this complete scan; reusing it as it is (scan --overwrite recomputes)")
             return _outcome(path, spec, t_start, tiles_run=0, tiles_recovered=n_tiles, interrupted=False,
                             complete=True, kernel_s=0.0)
         recovered, old_meta = _existing_tiles(path, spec, resume)

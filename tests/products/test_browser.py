@@ -319,7 +319,8 @@ def test_view_web_names_a_bind_address_the_machine_lacks(tmp_path, bind, words):
 
 
 @pytest.mark.parametrize("bind, family, host", [("localhost", socket.AF_INET, "127.0.0.1"),
-                                                ("::1", socket.AF_INET6, "::1")])
+                                                ("::1", socket.AF_INET6, "::1"),
+                                                ("127.0.0.2", socket.AF_INET, "127.0.0.2")])
 def test_view_web_on_a_loopback_name_or_ipv6_starts_serves_and_stops(tmp_path, bind, family, host):
     """--bind localhost failed inside rerun, --bind ::1 reported "did not start" though rerun
     listened: both start, print their address, serve the page there, and stop on Ctrl-C."""
@@ -336,6 +337,8 @@ def test_view_web_on_a_loopback_name_or_ipv6_starts_serves_and_stops(tmp_path, b
     try:
         lines = [proc.stdout.readline() for _ in range(2)]
         assert str(rrd) in lines[0] and f":{port}/" in lines[1], (lines, proc.stderr.read() if proc.poll() else "")
+        if host == "127.0.0.2":  # an address that localhost does not reach: the printed one is it
+            assert lines[1].strip().startswith(f"http://127.0.0.2:{port}/?url="), lines
         url = f"http://[{host}]:{port}/" if family == socket.AF_INET6 else f"http://{host}:{port}/"
         assert "Rerun" in urllib.request.urlopen(url, timeout=10).read().decode()
         proc.send_signal(signal.SIGINT)

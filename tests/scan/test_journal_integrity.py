@@ -287,6 +287,10 @@ def _moved_axis(spec):  # a consistent spec (its digest recomputed) for orbits c
     spec["axes"][0]["values"] = [v * 1.01 for v in spec["axes"][0]["values"]]
 
 
+def _moved_param(spec):
+    spec["params"]["E"] = 0.99
+
+
 def _nan_threshold(spec):
     spec["indicator"]["threshold"] = float("nan")
 
@@ -304,6 +308,7 @@ def _nan_threshold(spec):
     (_meta(_spec_json(_text_values)), "axes, parameters or a threshold that are not numbers"),
     (_meta(_spec_json(_nan_threshold)), "axes, parameters or a threshold that are not numbers"),
     (_meta(_spec_json(_moved_axis)), "its orbits' Q differ from the spec's axis values"),
+    (_meta(_spec_json(_moved_param)), "its orbits' E differ from the spec's E"),
 ])
 def test_crc_valid_journals_that_lie_are_corrupt(finished, tmp_path, capsys, change, words):
     path = _forged(finished, tmp_path, change)
