@@ -221,6 +221,18 @@ def check_folder(folder, *, what: str = "--out", create: bool = True) -> pathlib
 
 
 @contextlib.contextmanager
+def naming_errors(path) -> Iterator[None]:
+    """Within the block, an operating system's error that names no file (a write's: disk full, a
+    file-size limit) is raised again naming ``path``, the product being written."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.errno is None or exc.filename:
+            raise
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
+
+
+@contextlib.contextmanager
 def replaced_atomically(path) -> Iterator[pathlib.Path]:
     """The one way a product file is written: the block writes the yielded temporary path (a new
     file, made here with O_EXCL and O_NOFOLLOW in ``path``'s own folder), which is then synced
@@ -231,12 +243,8 @@ def replaced_atomically(path) -> Iterator[pathlib.Path]:
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)
     os.close(fd)
     try:
-        try:
+        with naming_errors(path):
             yield tmp
-        except OSError as exc:  # (a write's error names no file: name the product)
-            if exc.errno is None or exc.filename:
-                raise
-            raise OSError(exc.errno, exc.strerror, str(path)) from None
         fd = os.open(tmp, os.O_RDONLY | os.O_NOFOLLOW)
         try:
             os.fsync(fd)

@@ -37,7 +37,7 @@ import numpy as np
 
 from ._version import __version__
 from .errors import NonschwError
-from .files import replaced_atomically
+from .files import naming_errors, replaced_atomically
 from .system import PARAM_NAMES, STATE_NAMES, Status
 
 #: The ``producer`` global attribute of every file written here (how our files are recognised).
@@ -380,12 +380,8 @@ def write_zarr(data, path) -> pathlib.Path:
         for key, value in sorted(entries.items()):
             where = tmp.joinpath(*key.split("/"))
             where.parent.mkdir(parents=True, exist_ok=True)
-            try:
+            with naming_errors(path):
                 where.write_bytes(value.to_bytes() if hasattr(value, "to_bytes") else bytes(value))
-            except OSError as exc:
-                if exc.errno is None or exc.filename:
-                    raise
-                raise OSError(exc.errno, exc.strerror, str(path)) from None
         if path.exists() or path.is_symlink():
             os.replace(path, old)  # the old store kept, by another name, until the new one is in place
         os.replace(tmp, path)

@@ -63,6 +63,17 @@ def recording_fingerprint(path) -> str:
     return json.dumps(read_recording(path), sort_keys=True, default=str)
 
 
+def snapshot(path):
+    """A file's bytes, or a folder's files (relative names) and their bytes: to show a product
+    or a Zarr store untouched."""
+    import pathlib
+
+    path = pathlib.Path(path)
+    if path.is_dir():
+        return sorted((str(p.relative_to(path)), p.read_bytes()) for p in path.rglob("*") if p.is_file())
+    return path.read_bytes()
+
+
 def params_toml(params: Params = FIG1, **starts: float) -> str:
     """The [params] table of a spec: E, L, Q, k0..k3 of ``params`` and the starts given (r0, pr0)."""
     values = {**{name: getattr(params, name) for name in system.PARAM_NAMES}, **starts}

@@ -18,7 +18,7 @@ from nonschw_ti import cli
 from nonschw_ti.scan import read_dataset
 from nonschw_ti.scan import run as scan_run
 
-from conftest import fig6a_spec, recording_fingerprint
+from conftest import fig6a_spec, recording_fingerprint, snapshot
 
 SPEC = fig6a_spec(2e3, num=4, name="f")
 DATA = pathlib.Path(__file__).parent / "data"
@@ -170,19 +170,12 @@ def test_a_file_size_limit_in_scan_resume_and_export_is_one_line_and_keeps_the_o
         product = out / name
         made = _child(["export", out / "f.mcap", "--format", fmt, "--out", product], tmp_path)
         assert made.returncode == 0, made.stderr
-        whole = _contents(product)
+        whole = snapshot(product)
         biggest = max(len(b) for _, b in whole) if fmt == "zarr" else len(whole)
         _refused(_child(["export", out / "f.mcap", "--format", fmt, "--out", product, "--overwrite"], tmp_path,
                         limit_bytes=biggest // 2), product.name)
-        assert _contents(product) == whole
+        assert snapshot(product) == whole
     assert sorted(p.name for p in out.iterdir()) == ["f.mcap", "f.nc", "f.rrd", "f.zarr"]
-
-
-def _contents(path: pathlib.Path):
-    """A file's bytes, or a folder's files and their bytes."""
-    if path.is_dir():
-        return sorted((str(p.relative_to(path)), p.read_bytes()) for p in path.rglob("*") if p.is_file())
-    return path.read_bytes()
 
 
 def _mount_tmpfs(where: pathlib.Path, size: str) -> None:

@@ -2,7 +2,6 @@
 bit-identical float64 values; ``nonschw-ti export`` refuses what it must and replaces only its
 own products; the map colour scale is one, shared by the figure and the recording."""
 import json
-import pathlib
 import subprocess
 import sys
 
@@ -19,7 +18,7 @@ from nonschw_ti.products.recording import read_recording  # noqa: E402
 from nonschw_ti.scan import find_spec, load_spec, parse_spec, read_dataset, run_scan  # noqa: E402
 from nonschw_ti.xarray_io import PRODUCER, is_our_netcdf, is_our_zarr  # noqa: E402
 
-from conftest import FIG1, params_toml  # noqa: E402
+from conftest import FIG1, params_toml, snapshot  # noqa: E402
 
 SECTION_SPEC = """
 name = "sections_x"
@@ -142,12 +141,6 @@ def _cli(capsys, *argv):
     return code, captured.out, captured.err
 
 
-def _snapshot(path: pathlib.Path):
-    if path.is_dir():
-        return sorted((str(p.relative_to(path)), p.read_bytes()) for p in path.rglob("*") if p.is_file())
-    return path.read_bytes()
-
-
 def test_export_writes_beside_the_journal_and_replaces_only_its_own(journals, capsys, tmp_path):
     journal = tmp_path / "copy.mcap"
     journal.write_bytes(journals["map"].read_bytes())
@@ -195,13 +188,13 @@ def test_export_refusals_exit_2_with_one_line_and_touch_nothing(journals, capsys
         bad = tmp_path / "bad.mcap"
         bad.write_text("no journal")
         journal, target = bad, tmp_path / "bad.nc"
-    before = _snapshot(target) if target.exists() else None
+    before = snapshot(target) if target.exists() else None
     journal_bytes = journal.read_bytes()
     code, out, err = _cli(capsys, "export", journal, "--format", fmt, "--out", target, *extra)
     assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert err.startswith("nonschw-ti export: error: ")
     assert journal.read_bytes() == journal_bytes
-    assert (_snapshot(target) if target.exists() else None) == before
+    assert (snapshot(target) if target.exists() else None) == before
     assert not list(tmp_path.glob(".*.part-*"))
 
 
@@ -282,11 +275,11 @@ def test_zarr_exports_from_the_command_line_never_delete_the_users_files(journal
     store = tmp_path / "ours.zarr"
     assert _cli(capsys, "export", journals["map"], "--format", "zarr", "--out", store)[0] == 0
     (store / "NOTES.txt").write_text("mine")
-    kept = _snapshot(store)
+    kept = snapshot(store)
     for more in ([], ["--overwrite"]):
         code, _, err = _cli(capsys, "export", journals["map"], "--format", "zarr", "--out", store, *more)
         assert code == 2 and len(err.strip().splitlines()) == 1, err
-        assert _snapshot(store) == kept
+        assert snapshot(store) == kept
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ours.zarr", "results"]
     assert sorted(p.name for p in folder.iterdir()) == ["map.mcap"]
 
