@@ -15,6 +15,7 @@ reproduce) -> ``cli``, ``bench``.
 """
 from typing import TYPE_CHECKING
 
+from ._lazy import lazy_names
 from ._version import __version__
 
 if TYPE_CHECKING:  # the same names for static tools (type checkers, the API reference)
@@ -24,29 +25,7 @@ if TYPE_CHECKING:  # the same names for static tools (type checkers, the API ref
     from .integrators.schemes import SCHEMES, Scheme, get_scheme
     from .system import PARAM_NAMES, STATE_NAMES, Params, Status, hamiltonian, initial_states
 
-#: The public names and the modules they live in, imported on first use (PEP 562): importing
-#: one submodule (e.g. ``nonschw_ti.peer_heyoka`` in a worker process) does not import Taichi.
-_EXPORTS = {
-    "api": ("OrbitResult", "fast_lyapunov_indicator", "integrate", "poincare_section", "propagate"),
-    "errors": ("DeformationError", "ForbiddenOrbitError", "NonschwError"),
-    "indicators": ("FLI_THRESHOLD", "Section", "SectionPoints", "classify"),
-    "integrators.schemes": ("SCHEMES", "Scheme", "get_scheme"),
-    "system": ("PARAM_NAMES", "STATE_NAMES", "Params", "Status", "hamiltonian", "initial_states"),
-}
-_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
-
-__all__ = ["__version__", *_WHERE]
-
-
-def __getattr__(name: str):
-    if name not in _WHERE:
-        raise AttributeError(f"module 'nonschw_ti' has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+#: The names above, imported on first use (PEP 562): importing one submodule (e.g.
+#: ``nonschw_ti.peer_heyoka`` in a worker process) does not import Taichi.
+__getattr__, __dir__, _names = lazy_names(__name__, __file__)
+__all__ = ["__version__", *_names]

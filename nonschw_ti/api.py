@@ -11,7 +11,6 @@ explicit states (any point of phase space) with the Taichi kernels of ``nonschw_
 from __future__ import annotations
 
 import dataclasses
-import logging
 import math
 import time
 from typing import Callable, Mapping, Sequence
@@ -288,10 +287,7 @@ def _progress_report(progress, until_tau, y, st, steps, target, tau_end):
     return report
 
 
-#: Where ``propagate`` says which kernel it builds and how long that took (records with the extra
-#: fields ``phase`` = "start" | "done", ``kernel`` and, when done, ``seconds``); the command line
-#: prints them as one line.
-BUILD_LOG = logging.getLogger("nonschw_ti.build")
+BUILD_LOG = runtime.BUILD_LOG
 
 
 def _build(config: KernelConfig, zero_launch: Callable[[], None]) -> float:

@@ -27,6 +27,7 @@ from .engine import runtime
 from .indicators import classify
 from .integrators import reference
 from .integrators.schemes import SCHEMES
+from .peer_heyoka import PEERS
 from .scan import compute_tile, find_spec, load_spec, parse_spec, run_scan
 from .system import Params, initial_states
 
@@ -495,7 +496,6 @@ def format_compile(rows: list[dict]) -> list[str]:
 PEER_ALPHA, PEER_ALPHA_STEP = 1.5, 0.04
 #: The issue's target for ours (alpha = 3/2) / heyoka (tol 1e-12), wall time
 PEER_TARGET = 0.5
-PEERS = ("heyoka",)
 
 
 def fig06a_alpha_spec(alpha: float = PEER_ALPHA, step: float = PEER_ALPHA_STEP, preset: str | None = "quick"):

@@ -19,22 +19,16 @@ import subprocess
 import sys
 import threading
 
-from tqdm import tqdm
-
-from . import bench, startup
 from ._version import __version__
-from .api import BUILD_LOG, fast_lyapunov_indicator, integrate, poincare_section
 from .engine import runtime
+from .engine.runtime import BUILD_LOG
 from .errors import NonschwError
 from .files import check_folder, check_output, is_our_recording, is_recording, stored_recording_id
-from .indicators import METHODS, POINT_COLS, Section, classify
 from .integrators.schemes import SCHEMES
-from .integrators.sundman import alpha_problem
-from .products import compare, export, plots, recording, report, reproduce
-from .products import workers as product_writers
-from .scan import find_spec, load_spec, run_scan
-from .scan import read_dataset
 from .system import PARAM_NAMES, Params, Status, require_allowed
+
+#: What a command needs beyond parsing is imported when it runs (a fresh ``orbit`` does not
+#: import the scans, the products or the benchmarks): ``from .x import y`` inside each command.
 
 #: --lanes help: the default comes from the runtime (halved for batches with fewer orbits per thread).
 LANES_HELP = (f"orbits per CPU thread, carried as SIMD lanes (default {runtime.DEFAULT_LANES}, fewer when a thread "
@@ -85,6 +79,23 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+class _Methods:
+    """The FLI methods as argparse choices, read from the indicator registry when first asked
+    (the registry holds Taichi functions: parsing a command that has no --method imports no Taichi)."""
+
+    def __contains__(self, name) -> bool:
+        return name in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+    @staticmethod
+    def _names() -> tuple[str, ...]:
+        from .indicators import METHODS
+
+        return METHODS
+
+
 def _add_params(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("parameters (defaults: Fig. 1 of Zhang et al. 2022)")
     defaults = Params()
@@ -131,6 +142,8 @@ class _LazyBar:
 
     def update(self, done: int, total: int) -> None:
         if self.bar is None:
+            from tqdm import tqdm
+
             self.bar = tqdm(total=0, unit="step", unit_scale=True, desc=self.desc, disable=None, leave=False,
                             file=sys.stderr)
         self.bar.total = total
@@ -181,6 +194,8 @@ def _build_lines(args):
 
 
 def cmd_orbit(args) -> int:
+    from .api import integrate
+
     params = _params_from(args)
     require_allowed(params, args.r0, theta0=args.theta0, pr0=args.pr0)
     bar, update = _progress_bar("orbit")
@@ -220,6 +235,10 @@ def _require_start(params: Params, args, r0: float) -> None:
 
 
 def cmd_fli(args) -> int:
+    from .api import fast_lyapunov_indicator
+    from .indicators import classify
+    from .products import plots
+
     if args.plot and args.samples is None:  # (before any work)
         raise NonschwError("--plot needs --samples N (the FLI curve is drawn from the samples)")
     if args.plot:
@@ -263,6 +282,10 @@ def cmd_fli(args) -> int:
 
 
 def cmd_section(args) -> int:
+    from .api import poincare_section
+    from .indicators import POINT_COLS, Section
+    from .products import plots
+
     params = _params_from(args)
     if len(args.r0) == 1:
         _require_start(params, args, args.r0[0])
@@ -303,6 +326,17 @@ def cmd_section(args) -> int:
 
 
 def cmd_scan(args) -> int:
+    from .products import workers as product_writers
+
+    with product_writers.Writers() as writers:  # (first: it warms up while this process imports and builds)
+        return _scan(args, writers)
+
+
+def _scan(args, writers) -> int:
+    from .integrators.sundman import alpha_problem
+    from .products import reproduce
+    from .scan import find_spec, load_spec, run_scan
+
     spec = load_spec(find_spec(args.spec), args.preset)
     if args.alpha is not None:
         if alpha_problem(args.alpha):
@@ -316,13 +350,12 @@ def cmd_scan(args) -> int:
     plots_too = not args.no_plots
     if pathlib.Path(args.out).is_dir():  # products that could not be written are refused before the run
         reproduce.check_product_paths(args.out, spec.name, plots=plots_too)
-    with product_writers.Writers() as writers:
-        outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
-                           threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
-                           scheduler=args.scheduler, workers=args.workers)
-        result = outcome.as_json()
-        if outcome.complete or outcome.interrupted:
-            result.update(writers.write(outcome.mcap, plots=plots_too))
+    outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
+                       threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
+                       scheduler=args.scheduler, workers=args.workers)
+    result = outcome.as_json()
+    if outcome.complete or outcome.interrupted:
+        result.update(writers.write(outcome.mcap, plots=plots_too))
     if args.json:
         print(json.dumps(result))
     else:
@@ -347,12 +380,16 @@ def cmd_scan(args) -> int:
 
 
 def cmd_export(args) -> int:
+    from .products import export
+
     path = export.export_journal(args.journal, args.format, args.out, overwrite=args.overwrite)
     print(path)
     return 0
 
 
 def cmd_export_rrd(args) -> int:  # the older name of export --format rrd
+    from .products import export
+
     path = export.export_journal(args.run, "rrd", args.out, overwrite=args.overwrite)
     print(path)
     return 0
@@ -360,6 +397,8 @@ def cmd_export_rrd(args) -> int:  # the older name of export --format rrd
 
 def _whole(rrd: pathlib.Path) -> pathlib.Path:
     """``rrd`` if it reads to its end, else one line (a cut recording is not handed out)."""
+    from .products import recording
+
     problem = recording.unreadable(rrd)
     if problem:
         raise NonschwError(f"{rrd}: the recording {problem} (cut short?); make it again from its journal with "
@@ -370,6 +409,9 @@ def _whole(rrd: pathlib.Path) -> pathlib.Path:
 def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
     """The recordings to open for a run folder, a journal (its recording, made if missing or
     stale, after the journal is checked) or a recording (checked to be one)."""
+    from .products import recording
+    from .scan import read_dataset
+
     if run.is_dir():
         found = sorted(run.glob("*.rrd"))
         if not found:
@@ -398,6 +440,8 @@ def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
 
 
 def cmd_view(args) -> int:
+    from .products import recording
+
     targets = _view_targets(pathlib.Path(args.run))
     if args.web:
         viewer = recording.WebViewer(targets, port=args.port, bind=args.bind)
@@ -425,6 +469,8 @@ def cmd_view(args) -> int:
 
 
 def cmd_claims(args) -> int:
+    from .products import report
+
     log = (lambda msg: print(f"nonschw-ti claims: {msg}", file=sys.stderr))
     figures = [f.strip() for f in args.figures.split(",") if f.strip()] if args.figures is not None else None
     rep = report.build(args.preset, args.out, investigate_failures=args.investigate, threads=args.threads,
@@ -449,6 +495,8 @@ def cmd_claims(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
+    from .products import reproduce
+
     log = (lambda msg: print(f"nonschw-ti reproduce: {msg}", file=sys.stderr))
     rows = reproduce.reproduce(args.figure, preset=args.preset, out_dir=args.out, arch=args.arch, threads=args.threads,
                      plots=not args.no_plots, show_progress=not args.json, log=log)
@@ -457,6 +505,8 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_compare(args) -> int:
+    from .products import compare
+
     if not (args.rtol >= 0.0):
         raise NonschwError(f"--rtol {args.rtol!r} must be >= 0")
     a, b, comparison = compare.compare_files(args.a, args.b, args.rtol, readings_differ=args.readings_differ)
@@ -468,6 +518,8 @@ def cmd_compare(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    from . import bench, startup
+
     if args.atlas and not args.map:
         raise NonschwError("--atlas goes with --map")
     if args.map:
@@ -534,7 +586,7 @@ def _fli_parser(sub) -> None:
     _add_params(p)
     _add_start(p)
     _add_integrator(p, step=4.0, until=2e6)
-    p.add_argument("--method", choices=METHODS, default="two-particle",
+    p.add_argument("--method", choices=_Methods(), default="two-particle", metavar="METHOD",
                    help="two-particle (the paper's, default) or tangent (exact tangent map; adds MEGNO)")
     p.add_argument("--d0", type=_finite, default=1e-8, help="two-particle separation (default 1e-8)")
     p.add_argument("--threshold", type=_finite, default=6.0, help="FLI >= threshold reads as chaotic (default 6)")
@@ -583,7 +635,9 @@ def _scan_parser(sub) -> None:
 def _export_parser(sub) -> None:
     p = sub.add_parser("export", help="write a stored run as netCDF, Zarr (for xarray) or a rerun recording")
     p.add_argument("journal", help="a run's .mcap")
-    p.add_argument("--format", choices=tuple(export.FORMATS), default=None,
+    from .products.export import FORMATS
+
+    p.add_argument("--format", choices=tuple(FORMATS), default=None,
                    help="netcdf (.nc), zarr (.zarr folder) or rrd (default: from the --out suffix)")
     p.add_argument("--out", default=None, help="the file or store to write (default: beside the .mcap, "
                                                "with the format's suffix)")
@@ -660,7 +714,9 @@ def _bench_parser(sub) -> None:
                    help="kernel rates only (skip the compile-time, accuracy, FLI-cost and scan tables)")
     p.add_argument("--baseline", metavar="SCRIPT", default=None,
                    help="also run a C baseline script printing one JSON line of one-thread rates")
-    p.add_argument("--peer", choices=bench.PEERS, default=None,
+    from .peer_heyoka import PEERS
+
+    p.add_argument("--peer", choices=PEERS, default=None,
                    help="also run a peer integrator on the fig06a quick points (heyoka: pip install nonschw-ti[peer])")
     p.add_argument("--peer-until", type=_finite, default=None, metavar="W",
                    help="end time in w of the peer comparison (default: the spec's 2e6; smaller for a quick look)")

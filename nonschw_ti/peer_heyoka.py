@@ -47,6 +47,8 @@ from .system import hamiltonian
 
 #: How to install the optional peer.
 INSTALL_HINT = "pip install nonschw-ti[peer]"
+#: The peers ``bench --peer`` can run (this module's one).
+PEERS = ("heyoka",)
 #: w between two distance checks (and |H + 1/2| samples); see the module docstring.
 CHUNK_W = 1000.0
 #: The tolerances the bench reports.

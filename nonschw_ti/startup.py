@@ -8,6 +8,10 @@ itself (``kernel_s`` of a scan, ``wall_s`` of orbit/fli: the stepping). The fixe
 wall - work: starting Python, imports, building kernels and writing the outputs (figures, the
 recording). Each scan writes into a fresh folder, so that no run reuses an earlier journal.
 
+Python's bytecode of this package is compiled once before the cases, as ``pip install`` does
+(``installed_env``): the costs are those of an installed package, also where the environment
+sets PYTHONDONTWRITEBYTECODE.
+
 The peer: the fig06a quick points with heyoka (``peer_heyoka``, tol 1e-12, one process per
 core) as fresh processes too, cold (empty heyoka disk cache) and warm, against our fig06a quick
 at alpha = 3/2 (sigma = 0.04 to tau = 2e6) as a fresh ``nonschw-ti scan``; the readings
@@ -55,8 +59,19 @@ def _run(argv: list[str], env: dict) -> tuple[float, dict]:
     return wall, json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _case_row(label: str, args: list[str], cache: str, scratch: Path, phase: str) -> dict:
-    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=cache, TI_SKIP_VERSION_CHECK="ON")
+def installed_env(pycache: Path) -> dict:
+    """The environment of a fresh command as installed: this package's bytecode compiled once
+    into ``pycache`` (as ``pip install`` compiles it), even where PYTHONDONTWRITEBYTECODE is set
+    (which would have every process compile the package's modules from source again)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(pycache)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(Path(__file__).parent)], env=env,
+                   stdout=subprocess.DEVNULL, check=True, timeout=TIMEOUT_S)
+    return env
+
+
+def _case_row(label: str, args: list[str], cache: str, scratch: Path, phase: str, env: dict) -> dict:
+    env = dict(env, TI_OFFLINE_CACHE_FILE_PATH=cache, TI_SKIP_VERSION_CHECK="ON")
     argv = [sys.executable, "-m", "nonschw_ti", *args, "--json"]
     if args[0] == "scan":
         argv += ["--out", str(scratch / f"{len(list(scratch.iterdir()))}-{phase}")]
@@ -66,8 +81,9 @@ def _case_row(label: str, args: list[str], cache: str, scratch: Path, phase: str
             "work_s": work, "fixed_s": wall - work, "mcap": out.get("mcap")}
 
 
-def startup_table(cases=CASES) -> list[dict]:
-    """Every case cold then warm (module doc), each in its own fresh offline cache."""
+def startup_table(cases=CASES, env: dict | None = None) -> list[dict]:
+    """Every case cold then warm (module doc), each in its own fresh offline cache; ``env``: the
+    processes' environment (default ``installed_env`` in a temporary folder)."""
     from .bench import fig06a_alpha_text
 
     rows = []
@@ -77,11 +93,12 @@ def startup_table(cases=CASES) -> list[dict]:
         alpha_spec.write_text(fig06a_alpha_text())
         scratch = root / "out"
         scratch.mkdir()
+        env = installed_env(root / "pycache") if env is None else env
         for label, args in cases:
             args = [str(alpha_spec) if a == "{alpha_spec}" else a for a in args]
             cache = tempfile.mkdtemp(prefix="ticache-", dir=tmp)
             for phase in ("cold", "warm"):
-                row = _case_row(label, args, cache, scratch, phase)
+                row = _case_row(label, args, cache, scratch, phase, env)
                 if row["mcap"]:
                     row["fli"] = _scan_fli(row.pop("mcap"))
                 rows.append(row)
@@ -95,9 +112,10 @@ def _scan_fli(mcap: str) -> list:
     return [None if not np.isfinite(v) else float(v) for v in np.asarray(ds.fli, dtype=np.float64)]
 
 
-def heyoka_fresh(tol: float = PEER_TOL) -> list[dict] | None:
+def heyoka_fresh(tol: float = PEER_TOL, env: dict | None = None) -> list[dict] | None:
     """heyoka on the fig06a quick points as fresh processes, cold then warm (a heyoka disk cache
-    of its own); None when heyoka is not installed."""
+    of its own; ``env``: the processes' environment, default this one); None when heyoka is not
+    installed."""
     from . import peer_heyoka as ph
 
     if ph.import_heyoka() is None:
@@ -106,7 +124,7 @@ def heyoka_fresh(tol: float = PEER_TOL) -> list[dict] | None:
     with tempfile.TemporaryDirectory(prefix="nonschw-heyoka-cache-") as cache:
         for phase in ("cold", "warm"):
             argv = [sys.executable, "-m", "nonschw_ti.peer_heyoka", "--tol", repr(tol), "--cache", cache]
-            wall, out = _run(argv, dict(os.environ))
+            wall, out = _run(argv, dict(os.environ if env is None else env))
             rows.append({"cache": phase, "wall_s": wall, "tol": tol, "work_s": out["wall_s"],
                          "compile_s": out["compile_s"], "processes": out["processes"],
                          "batch_size": out["batch_size"], "fli": out["fli"], "heyoka": out["heyoka"]})
@@ -123,13 +141,15 @@ def _readings_differ(ours, theirs, threshold: float) -> tuple[int, int]:
 
 
 def run_startup(peer: bool = True) -> dict:
-    rows = startup_table()
+    with tempfile.TemporaryDirectory(prefix="nonschw-startup-pycache-") as pycache:
+        env = installed_env(Path(pycache))
+        rows = startup_table(env=env)
+        hy = heyoka_fresh(env=env) if peer else None
     result = {"cases": rows, "targets": []}
     for row in rows:
         limit = WARM_FIXED_TARGET if row["cache"] == "warm" else COLD_FIXED_TARGET
         result["targets"].append({"target": f"{row['case']}, {row['cache']} cache: fixed cost <= {limit:g} s",
                                   "value": row["fixed_s"], "met": bool(row["fixed_s"] <= limit)})
-    hy = heyoka_fresh() if peer else None
     result["heyoka"] = hy
     if hy:
         ours = {r["cache"]: r for r in rows if r["case"].endswith("alpha = 3/2")}
@@ -146,8 +166,8 @@ def run_startup(peer: bool = True) -> dict:
 
 
 def format_startup(result: dict) -> str:
-    lines = ["fresh processes (python -m nonschw_ti ... --json): wall from outside; build = building and loading "
-             "kernels; work = the stepping; fixed = wall - work",
+    lines = ["fresh processes (python -m nonschw_ti ... --json, bytecode compiled as pip install does): wall from "
+             "outside; build = building and loading kernels; work = the stepping; fixed = wall - work",
              f"{'case':34} {'cache':5} {'wall s':>7} {'build s':>7} {'work s':>7} {'fixed s':>7}"]
     for r in result["cases"]:
         lines.append(f"{r['case']:34} {r['cache']:5} {r['wall_s']:7.2f} {r['build_s']:7.2f} {r['work_s']:7.2f} "

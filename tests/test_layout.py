@@ -14,7 +14,7 @@ PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "nonschw_ti"
 
 #: Lowest first. Each entry names the top-level modules / subpackages of ``nonschw_ti`` in a layer.
 LAYERS = (
-    ("errors", "_version", "_taichi", "_children", "files"),
+    ("errors", "_version", "_taichi", "_children", "_lazy", "files"),
     ("system",),
     ("integrators",),
     ("indicators",),

@@ -1,4 +1,4 @@
-"""Lazy, explicit Taichi initialisation (never at import).
+"""Lazy, explicit Taichi initialisation (never at import; importing this module does not import Taichi).
 
 ``ensure(arch, threads)`` initialises Taichi once in the calling thread with float64,
 ``fast_math=False`` and a fixed CPU thread count; asking again for the same (arch, threads)
@@ -14,10 +14,13 @@ import stat
 import tempfile
 import threading
 
-from .._taichi import quiet_stdout, ti
 from ..errors import NonschwError
 
 LOG = logging.getLogger(__name__)
+#: Where ``api.propagate`` says which kernel it builds and how long that took (records with the
+#: extra fields ``phase`` = "start" | "done", ``kernel`` and, when done, ``seconds``); the command
+#: line prints them as one line.
+BUILD_LOG = logging.getLogger("nonschw_ti.build")
 
 ARCHES = ("cpu", "cuda")
 _current: dict = {"arch": None, "threads": None, "thread": None}
@@ -158,6 +161,8 @@ def ensure(arch: str = "cpu", threads: int | None = None) -> dict:
     if (_current["arch"], _current["threads"], _current["thread"]) == (arch, threads, threading.get_ident()):
         return describe()
     _check_environment(arch)
+    from .._taichi import quiet_stdout, ti  # (imported here: the command line reads this module without Taichi)
+
     ti.set_logging_level(ti.CRITICAL)  # e.g. "libcuda.so not found" is reported by us, in one line
     if _current["arch"] is not None:
         with quiet_stdout():

@@ -14,8 +14,6 @@ import os
 import pathlib
 
 from .. import files, xarray_io
-from ..scan.dataset import read_dataset
-from . import recording
 
 #: {format: the suffix of its default output, beside the journal}.
 FORMATS = {"netcdf": ".nc", "zarr": ".zarr", "rrd": ".rrd"}
@@ -76,6 +74,9 @@ def check_destination(journal, fmt: str, out, overwrite: bool) -> pathlib.Path:
 def export_journal(journal, fmt: str | None = None, out=None, *, overwrite: bool = False) -> pathlib.Path:
     """Write ``journal`` (a finished scan's MCAP) as netCDF, Zarr or a rerun recording; returns
     the path written. Refusals and unreadable journals raise one-line ``NonschwError`` s."""
+    from ..scan.dataset import read_dataset  # (here: the command line reads FORMATS without the readers)
+    from . import recording
+
     fmt = format_for(fmt, out)
     path = check_destination(journal, fmt, out, overwrite)
     ds = read_dataset(journal, tolerate_truncation=False)

@@ -341,6 +341,7 @@ def export_figures(ds, out_dir=None) -> list:
     for suffix in (".png", ".pdf"):
         path = out_dir / f"{ds.path.stem}{suffix}"
         _write(fig, path)
+        fig.set_layout_engine("none")  # (the PDF keeps the PNG's layout: one layout pass, not two)
         paths.append(path)
     _pyplot().close(fig)
     return paths

@@ -6,7 +6,7 @@ import time
 
 from ..errors import NonschwError, did_you_mean
 from ..files import check_output, is_our_figure, is_our_recording
-from ..scan import load_spec, read_dataset, run_scan, shipped_specs_dir
+from ..scan import load_spec, read_dataset, shipped_specs_dir
 from .plots import export_figures
 from .recording import build_recording
 
@@ -65,6 +65,8 @@ def reproduce(which: str, *, preset: str | None = "quick", out_dir="figures", ar
               threads: int | None = None, plots: bool = True, show_progress: bool = True, log=None) -> list[dict]:
     """Run each chosen spec (continuing an existing journal of the same spec) and write its
     products; returns one row per figure: name, orbits, wall_s, transitions, files."""
+    from ..scan import run_scan  # (Taichi: not imported where only products are written)
+
     rows = []
     for path in figure_specs(which):
         spec = load_spec(path, preset)

@@ -1,14 +1,16 @@
 """The products of a run written by a helper process started before the run, warmed up while it computes.
 
 A command that will write a run's products (the .rrd and the PNG/PDF figure) starts one helper
-process (``Writers``) before it computes. The helper imports rerun-sdk and matplotlib and writes
-a throwaway recording and figure into memory (their first use costs about as much as their
-import: 0.5 s for rerun's archetypes, 0.3 s for matplotlib's fonts and backends) while the
-command builds kernels and steps orbits, then waits for one request on its standard input. Once
-the run is stored, the command checks every output path (``reproduce.check_products``) and hands
-the journal's path to the helper, which writes the products. A helper that is missing or fails
-unexpectedly is replaced by the same writer in the command's own process, so the products never
-depend on it; a refused output (a bad path, a foreign file) is reported as it would be in-process.
+process (``Writers``) first, before it imports Taichi. While the command builds kernels and
+steps orbits, the helper imports the writers, rerun-sdk and matplotlib, and logs a throwaway
+recording into memory (rerun's first use costs about as much as its import), then waits for one
+request on its standard input. It draws no throwaway figure: that cost 0.5 s of a core the run
+needs and saved 0.1 s of the real figure. It imports no pandas either (``_WithoutPandas``).
+Once the run is stored, the command checks every output path (``reproduce.check_products``) and
+hands the journal's path to the helper, which writes the products, answers, and exits without
+tearing rerun and matplotlib down (0.3 s). A helper that is missing or fails unexpectedly is
+replaced by the same writer in the command's own process, so the products never depend on it;
+a refused output (a bad path, a foreign file) is reported as it would be in-process.
 
 The helper cannot outlive the command: it exits at the end of its standard input (the command
 closing it, or dying), on Linux also by a parent-death signal, and ``Writers.close`` ends it
@@ -18,7 +20,7 @@ if it is still running.
 """
 from __future__ import annotations
 
-import io
+import importlib.abc
 import json
 import os
 import subprocess
@@ -32,7 +34,7 @@ WRITE_TIMEOUT_S = 600.0
 
 
 def _warm_up() -> None:
-    """Import and first use of the writers' libraries, on throwaway data kept in memory."""
+    """Import the writers' libraries and use rerun once, on throwaway data kept in memory."""
     import numpy as np
 
     from . import reproduce  # noqa: F401  (the writers and their checks)
@@ -50,21 +52,26 @@ def _warm_up() -> None:
     rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(rrb.Spatial2DView(origin="points"),
                                                     rrb.TextDocumentView(origin="text"))))
     sink.drain_as_bytes()
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(2.0, 2.0), constrained_layout=True)
-    mesh = ax.pcolormesh(np.zeros((2, 2)))
-    fig.colorbar(mesh, ax=ax)
-    ax.plot([0, 1], [0, 1], "x", label="warm-up")
-    ax.legend(fontsize="x-small")
-    ax.set_title("warm-up", fontsize=9)
-    for fmt in ("png", "pdf"):
-        fig.savefig(io.BytesIO(), format=fmt, dpi=150)
-    plt.close(fig)
+    _pyplot()
+    import matplotlib.backends.backend_pdf  # noqa: F401  (the PDF writer's imports; a throwaway figure
+    # would cost 0.5 s of a core the run needs and save 0.1 s of the real one)
+
+
+class _WithoutPandas(importlib.abc.MetaPathFinder):
+    """Makes ``import pandas`` fail in the helper: pyarrow imports pandas on its first array
+    (rerun's first log; 0.27 s), only to recognise pandas objects, and nothing the helper writes
+    holds any (``test_workers`` checks its products against the command's own)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "pandas" or name.startswith("pandas."):
+            raise ModuleNotFoundError(f"{name} is not imported by the products' helper", name=name)
+        return None
 
 
 def main() -> int:
     """The helper: warm up, then write the products of the run named on stdin (one JSON line
     {"mcap": PATH, "plots": bool}); answer one JSON line {"ok": {...}} or {"refused": "one line"}."""
+    sys.meta_path.insert(0, _WithoutPandas())
     try:
         _warm_up()
     except Exception:  # pragma: no cover - a failed warm-up only costs the time it saves
@@ -160,4 +167,6 @@ class Writers:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    sys.stdout.flush()
+    os._exit(code)  # (the products are written and answered for: no teardown of rerun and matplotlib, 0.3 s)

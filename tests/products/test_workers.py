@@ -85,3 +85,20 @@ def test_the_helper_exits_when_nothing_is_asked():
     proc = subprocess.run([workers.sys.executable, "-m", "nonschw_ti.products.workers"], input="",
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and proc.stdout == ""
+
+
+def test_products_and_the_command_line_are_written_and_parsed_without_taichi(stored, tmp_path):
+    """The helper reads the journal and writes the products without importing Taichi (0.3 s of a
+    core the run needs), and the command line parses a scan without it (the helper is started
+    before the command imports Taichi)."""
+    copy = tmp_path / stored.name
+    copy.write_bytes(stored.read_bytes())
+    code = ("import sys\n"
+            "from nonschw_ti.products.reproduce import write_products\n"
+            f"out = write_products({str(copy)!r})\n"
+            "from nonschw_ti import cli\n"
+            "cli.build_parser().parse_args(['scan', 'fig06a', '--preset', 'quick'])\n"
+            "print(sorted(out), 'taichi' in sys.modules)\n")
+    proc = subprocess.run([workers.sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["['figures',", "'rrd']", "False"]
