@@ -24,6 +24,7 @@ from .engine import runtime
 from .engine.runtime import BUILD_LOG
 from .errors import NonschwError
 from .files import check_folder, check_output, is_our_recording, is_recording, stored_recording_id
+from .indicators import METHODS, declared_outputs
 from .integrators.schemes import SCHEMES
 from .system import PARAM_NAMES, Params, Status, require_allowed
 
@@ -77,23 +78,6 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str):  # one line, exit 2
         self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-class _Methods:
-    """The FLI methods as argparse choices, read from the indicator registry when first asked
-    (the registry holds Taichi functions: parsing a command that has no --method imports no Taichi)."""
-
-    def __contains__(self, name) -> bool:
-        return name in self._names()
-
-    def __iter__(self):
-        return iter(self._names())
-
-    @staticmethod
-    def _names() -> tuple[str, ...]:
-        from .indicators import METHODS
-
-        return METHODS
 
 
 def _add_params(p: argparse.ArgumentParser) -> None:
@@ -257,8 +241,8 @@ def cmd_fli(args) -> int:
     if res.status[0] == Status.FORBIDDEN:
         raise NonschwError(f"r0 = {args.r0!r}: the two-particle neighbour at r0 + d0 = {args.r0 + args.d0!r} "
                            "is a forbidden start")
-    out = {"fli": _json_float(res.fli[0]), "lyapunov": _json_float(res.lyapunov[0]),
-           "megno": _json_float(res.megno[0]) if res.megno is not None else None,
+    out = {**{name: (_json_float(res.outputs[name][0]) if name in res.outputs else None)
+              for name in declared_outputs()},  # (every declared output; null where this method has none)
            "status": res.status_labels[0], "steps": int(res.steps[0]), "wall_s": res.wall_s,
            "build_s": res.build_s}
     if args.samples is not None:
@@ -586,7 +570,7 @@ def _fli_parser(sub) -> None:
     _add_params(p)
     _add_start(p)
     _add_integrator(p, step=4.0, until=2e6)
-    p.add_argument("--method", choices=_Methods(), default="two-particle", metavar="METHOD",
+    p.add_argument("--method", choices=METHODS, default="two-particle",
                    help="two-particle (the paper's, default) or tangent (exact tangent map; adds MEGNO)")
     p.add_argument("--d0", type=_finite, default=1e-8, help="two-particle separation (default 1e-8)")
     p.add_argument("--threshold", type=_finite, default=6.0, help="FLI >= threshold reads as chaotic (default 6)")

@@ -38,6 +38,7 @@ import numpy as np
 from ._version import __version__
 from .errors import NonschwError
 from .files import naming_errors, replaced_atomically
+from .indicators import declared_outputs
 from .system import PARAM_NAMES, STATE_NAMES, Status
 
 #: The ``producer`` global attribute of every file written here (how our files are recognised).
@@ -45,14 +46,11 @@ PRODUCER = "nonschw-ti"
 #: The status flag for an orbit that is not in the journal (its tile was never written).
 NOT_RUN = -1
 
-#: {variable: (long_name, units or None)} for the columns, section points and samples. The
-#: deformation is h(r) = k0 + k1/r + k2/r^2 + k3/r^3 (so k_n has units M^n); E and L are per
-#: unit rest mass, Q = qB per unit rest mass.
+#: {variable: (long_name, units or None)} for the columns, section points and samples (the
+#: indicator outputs describe themselves: ``indicators.contract.Output``). The deformation is
+#: h(r) = k0 + k1/r + k2/r^2 + k3/r^3 (so k_n has units M^n); E and L are per unit rest mass,
+#: Q = qB per unit rest mass.
 VARIABLES = {
-    "fli": ("fast Lyapunov indicator", "1"),
-    "lyapunov": ("Lyapunov exponent per unit w", "1/M"),
-    "megno": ("mean MEGNO <Y>", "1"),
-    "sup_fli": ("largest FLI over the run", "1"),
     "status": ("orbit status", None),
     "steps": ("steps taken", None),
     "w": ("final w (evolution parameter)", "M"),
@@ -113,7 +111,9 @@ def _xr():
 
 
 def _attrs(name: str, prefix: str = "", table: dict = VARIABLES) -> dict:
-    long_name, units = table.get(name) or VARIABLES.get(name, (name, None))
+    output = declared_outputs().get(name)
+    described = (output.long_name, output.units) if output is not None else None
+    long_name, units = table.get(name) or described or VARIABLES.get(name, (name, None))
     out = {"long_name": f"{prefix}{long_name}"}
     if units is not None:
         out["units"] = units

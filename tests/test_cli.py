@@ -103,9 +103,10 @@ def test_fli_cli_classifies_fig1_orbits_with_both_methods():
             out = run("fli", "--r0", r0, "--until", "2e6", "--method", method, "--json")
             assert out.returncode == 0, out.stderr
             data = json.loads(out.stdout)
-            assert set(data) == {"fli", "lyapunov", "megno", "status", "steps", "wall_s", "build_s"}
+            assert set(data) == {"fli", "lyapunov", "megno", "sup_fli", "status", "steps", "wall_s", "build_s"}
             assert data["status"] == "ok" and data["steps"] == 500_000
             assert (data["megno"] is None) == (method == "two-particle")
+            assert data["fli"] <= data["sup_fli"]
             got[r0] = data["fli"]
         assert got["15"] < 6 < got["50"], (method, got)
 

@@ -5,78 +5,83 @@ Carriers (choose one with ``indicator=``): ``two_particle`` (the paper's FLI), `
 what they read): ``sup_fli``. Also the Poincare ``section`` (an event in the kernel) and
 ``reading`` (threshold classification, transitions along a scan).
 
-A new indicator is one module with an ``INDICATOR`` row and one entry in ``_REGISTERED``.
+A new indicator is one module with an ``INDICATOR`` row (its outputs declared there, ``Output``)
+and one entry in ``REGISTRY`` (``register`` checks that its outputs can be stored).
 
-Importing this package does not import Taichi (``reading`` is NumPy); the rest is imported on first use.
+Importing this package does not import Taichi: an indicator module imports it only where it
+builds its hooks (``contract``), and the section event is imported on first use.
 """
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
 from .._lazy import lazy_names
+from ..errors import NonschwError, did_you_mean
+from . import sup_fli, tangent_map, two_particle
+from .contract import PLAIN, HookContext, Hooks, Indicator, Output
 from .reading import FLI_THRESHOLD, classify, reading, transitions
 
-if TYPE_CHECKING:  # imported on first use (``_lazy``): the carriers, the contract and the section
-    # event are Taichi functions, and reading a stored run (``reading``) needs none of them
-    from . import contract, section, sup_fli, tangent_map, two_particle
-    from .contract import PLAIN, HookContext, Hooks, Indicator
+if TYPE_CHECKING:  # imported on first use (``_lazy``): the section event holds Taichi functions
     from .section import POINT_COLS, Section, SectionPoints
 
-_names_getattr, __dir__, _ = lazy_names(__name__, __file__)
-#: The indicator modules, in the registry's order.
-_REGISTERED = ("two_particle", "tangent_map", "sup_fli")
+__getattr__, __dir__, _ = lazy_names(__name__, __file__)
 
-REGISTRY: dict[str, "Indicator"]
-"""Every indicator by name, carriers and observers (made from ``_REGISTERED`` on first use)."""
-METHODS: tuple[str, ...]
-"""The FLI methods (the carriers) a run can choose."""
-
-
-def __getattr__(name: str):
-    if name in ("REGISTRY", "METHODS"):
-        return _registry()[name]
-    return _names_getattr(name)
-
-
-_MADE: dict = {}
-
-
-def _registry() -> dict:
-    """REGISTRY (every indicator by name, carriers and observers) and METHODS (the FLI methods,
-    carriers, a run can choose), made once from the modules' ``INDICATOR`` rows."""
-    if not _MADE:
-        rows = [importlib.import_module(f".{m}", __name__).INDICATOR for m in _REGISTERED]
-        _MADE["REGISTRY"] = {row.name: row for row in rows}
-        _MADE["METHODS"] = tuple(row.name for row in rows if row.role == "carrier")
-    return _MADE
+#: Every indicator by name, carriers and observers.
+REGISTRY: dict[str, Indicator] = {ind.name: ind for ind in (two_particle.INDICATOR, tangent_map.INDICATOR,
+                                                              sup_fli.INDICATOR)}
+#: The FLI methods (carriers) a run can choose.
+METHODS: tuple[str, ...] = tuple(name for name, ind in REGISTRY.items() if ind.role == "carrier")
 
 
 def carrier(name: str | None) -> Indicator:
     """The carrier called ``name`` (None: plain stepping); unknown names get the nearest one."""
-    from ..errors import NonschwError, did_you_mean
-    from .contract import PLAIN
-
     if name is None:
         return PLAIN
-    methods = _registry()["METHODS"]
-    ind = _registry()["REGISTRY"].get(name)
+    ind = REGISTRY.get(name)
     if ind is None or ind.role != "carrier":
-        raise NonschwError(f"unknown FLI method {name!r}{did_you_mean(name, methods)}; allowed: {', '.join(methods)}")
+        raise NonschwError(f"unknown FLI method {name!r}{did_you_mean(name, METHODS)}; allowed: {', '.join(METHODS)}")
     return ind
 
 
 def observers_for(carrier_row: Indicator) -> tuple[Indicator, ...]:
     """Every registered observer that ``carrier_row`` provides the inputs of, in registry order."""
-    return tuple(ind for ind in _registry()["REGISTRY"].values()
-                 if ind.role == "observer" and set(ind.requires) <= set(carrier_row.outputs))
+    return tuple(ind for ind in REGISTRY.values()
+                 if ind.role == "observer" and set(ind.requires) <= set(carrier_row.output_names))
 
 
 def outputs_of(name: str | None) -> tuple[str, ...]:
-    """The per-orbit outputs a run with carrier ``name`` produces (its own and its observers')."""
+    """The names of the per-orbit outputs a run with carrier ``name`` produces (its own and its observers')."""
     row = carrier(name)
-    return row.outputs + tuple(o for ob in observers_for(row) for o in ob.outputs)
+    return row.output_names + tuple(o for ob in observers_for(row) for o in ob.output_names)
 
 
-__all__ = ["FLI_THRESHOLD", "HookContext", "Hooks", "Indicator", "METHODS", "PLAIN", "POINT_COLS", "REGISTRY",
-           "Section", "SectionPoints", "carrier", "classify", "observers_for", "outputs_of", "reading", "transitions"]
+def declared_outputs(rows=None) -> dict[str, Output]:
+    """Every output of the registered indicators (or of ``rows``) by name, in registry order;
+    ``NonschwError`` for one that could not be stored: a name declared twice differently, or a
+    journal field number two outputs share."""
+    found: dict[str, Output] = {}
+    fields: dict[int, str] = {}
+    for row in REGISTRY.values() if rows is None else rows:
+        for out in row.outputs:
+            known = found.get(out.name)
+            if known is not None and known != out:
+                raise NonschwError(f"indicator {row.name}: output {out.name!r} is declared differently by another "
+                                   f"indicator ({known} vs {out})")
+            if known is None and out.field in fields:
+                raise NonschwError(f"indicator {row.name}: output {out.name!r} takes journal field {out.field}, "
+                                   f"which is {fields[out.field]!r}'s")
+            found[out.name], fields[out.field] = out, out.name
+    return found
+
+
+def register(row: Indicator) -> Indicator:
+    """Add ``row`` to REGISTRY (replacing one of the same name) once its outputs can be stored
+    (``declared_outputs``); returns it."""
+    declared_outputs([r for name, r in REGISTRY.items() if name != row.name] + [row])
+    REGISTRY[row.name] = row
+    return row
+
+
+__all__ = ["FLI_THRESHOLD", "HookContext", "Hooks", "Indicator", "METHODS", "Output", "PLAIN", "POINT_COLS",
+           "REGISTRY", "Section", "SectionPoints", "carrier", "classify", "declared_outputs", "observers_for",
+           "outputs_of", "reading", "register", "transitions"]

@@ -35,6 +35,9 @@ Hooks are written without branches on values (``ti.select``, ``lanemath``'s func
 libm calls): the kernel calls them with every value either an f64 or a ti.Vector of W orbits
 (SIMD lanes), and a lane that must not change is restored by the kernel afterwards.
 
+An indicator module imports Taichi only where it builds its hooks (inside ``make_hooks``): its
+row, its outputs and its NumPy side are read without Taichi (by the readers of stored runs).
+
 On the NumPy side, ``start(state, params, d0)`` gives the companion's start and which orbits can
 start, and ``finish(acc, steps, sigma, ok)`` turns the final accumulators into the stored outputs
 (NaN where the orbit's status is not ok).
@@ -45,13 +48,52 @@ from typing import Callable
 
 import numpy as np
 
-from .._taichi import ti
-from ..integrators.flows import classify_step
-from ..integrators.lanemath import full_like
-
 ROLES = ("carrier", "observer")
+#: How an output reads against a threshold: chaotic above it, below it, or no reading.
+READINGS = ("above", "below", None)
+#: The journal field numbers of the outputs of 0.1 and 0.2 (fli, lyapunov, megno; sup_fli); a
+#: new output takes a number from FIRST_FREE_FIELD up, once and for ever.
+LEGACY_FIELDS = (16, 17, 18, 26)
+FIRST_FREE_FIELD = 100
 #: Width of the per-orbit companion state ``aux`` (a neighbour state; a deviation vector uses 4).
 AUX_WIDTH = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class Output:
+    """One per-orbit result, declared once by the indicator that produces it: the journal's
+    field, the stored dataset's array, the xarray/netCDF variable and its attributes, ``compare``
+    and the command line's JSON are made from this.
+
+    Attributes:
+        name: the name everywhere (``OrbitResult.outputs``, the journal, ``Dataset.arrays``, xarray).
+        long_name, units: its description (CF attributes; units in M = 1, None if it has none).
+        field: its field number in the journal's ScanTile message (LEGACY_FIELDS or from
+            FIRST_FREE_FIELD up), never reused for another output.
+        chaotic: how it reads against a threshold ("above": chaotic at or above it, "below"), or None.
+        since: the package version whose journals first hold it (older journals read as NaN).
+    """
+
+    name: str
+    long_name: str
+    units: str | None
+    field: int
+    chaotic: str | None = None
+    since: str = "0.1"
+
+    def __post_init__(self) -> None:
+        if not self.name.isidentifier():
+            raise ValueError(f"output {self.name!r}: the name must be an identifier (it is a journal field)")
+        if self.field not in LEGACY_FIELDS and self.field < FIRST_FREE_FIELD:
+            raise ValueError(f"output {self.name}: journal field {self.field} is taken; new outputs take "
+                             f"{FIRST_FREE_FIELD} and up")
+        if self.chaotic not in READINGS:
+            raise ValueError(f"output {self.name}: chaotic = {self.chaotic!r} is not one of {READINGS}")
+
+
+#: The outputs the FLI carriers share (the FLI of Froeschle, Lega & Gonczi 1997 and lambda).
+FLI = Output("fli", "fast Lyapunov indicator", "1", 16, chaotic="above")
+LYAPUNOV = Output("lyapunov", "Lyapunov exponent per unit w", "1/M", 17)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,7 +127,7 @@ class Indicator:
         role: "carrier" or "observer".
         columns: its accumulator columns, in order.
         initial: the columns' values at the start (default: all 0).
-        outputs: the per-orbit results it produces (``OrbitResult`` fields: fli, lyapunov, megno, sup_fli).
+        outputs: the per-orbit results it produces, each an ``Output`` declaration.
         make_hooks: ``make_hooks(ctx: HookContext) -> Hooks``.
         finish: ``finish(acc: dict[column, (N,)], steps (N,), sigma (N,), ok (N,)) -> {output: (N,)}``.
         start: carriers with a companion: ``start(state (N, 5), params (N, 7), d0) -> (aux (N, 5), ok (N,))``.
@@ -97,7 +139,7 @@ class Indicator:
     name: str
     role: str
     columns: tuple[str, ...]
-    outputs: tuple[str, ...]
+    outputs: tuple[Output, ...]
     make_hooks: Callable
     finish: Callable
     start: Callable | None = None
@@ -110,6 +152,8 @@ class Indicator:
     def __post_init__(self) -> None:
         if self.role not in ROLES:
             raise ValueError(f"indicator {self.name}: role {self.role!r} not in {ROLES}")
+        if not all(isinstance(o, Output) for o in self.outputs):
+            raise ValueError(f"indicator {self.name}: outputs must be Output declarations")
         if self.initial and len(self.initial) != len(self.columns):
             raise ValueError(f"indicator {self.name}: {len(self.initial)} initial values for "
                              f"{len(self.columns)} columns")
@@ -120,15 +164,23 @@ class Indicator:
         return tuple(self.initial) if self.initial else (0.0,) * len(self.columns)
 
     @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(o.name for o in self.outputs)
+
+    @property
     def has_fli(self) -> bool:
-        return "fli" in self.outputs
+        return "fli" in self.output_names
 
     @property
     def has_megno(self) -> bool:
-        return "megno" in self.outputs
+        return "megno" in self.output_names
 
 
 def _plain_hooks(ctx: HookContext) -> Hooks:
+    from .._taichi import ti
+    from ..integrators.flows import classify_step
+    from ..integrators.lanemath import full_like
+
     @ti.func
     def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
         v = [full_like(y[0], 0.0) for _ in ti.static(range(4))]  # (no deviation vector: plain steps)

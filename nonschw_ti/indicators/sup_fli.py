@@ -12,11 +12,15 @@ per step).
 
 import numpy as np
 
-from .._taichi import ti
-from .contract import HookContext, Hooks, Indicator, masked
+from .contract import HookContext, Hooks, Indicator, Output, masked
+
+#: The largest FLI of the run (in journals since 0.2).
+SUP_FLI = Output("sup_fli", "largest FLI over the run", "1", 26, chaotic="above", since="0.2")
 
 
 def make_hooks(ctx: HookContext) -> Hooks:
+    from .._taichi import ti
+
     col = ctx.offset
 
     @ti.func
@@ -31,7 +35,7 @@ def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> d
 
 
 INDICATOR = Indicator(
-    name="sup-fli", role="observer", columns=("sup_fli",), outputs=("sup_fli",), requires=("fli",),
+    name="sup-fli", role="observer", columns=("sup_fli",), outputs=(SUP_FLI,), requires=("fli",),
     make_hooks=make_hooks, finish=finish,
     summary="the largest FLI reached over the run (insensitive to the phase of a regular orbit)",
     citation="Froeschle, Lega & Gonczi, Celest. Mech. 67 (1997) 41")

@@ -18,13 +18,12 @@ import math
 
 import numpy as np
 
-from .._taichi import ti
-from ..integrators.flows import classify_step
-from ..integrators.lanemath import log_pos
 from ..system import hamiltonian_gradient
-from .contract import HookContext, Hooks, Indicator, masked
+from .contract import FLI, LYAPUNOV, HookContext, Hooks, Indicator, Output, masked
 
 LN10 = math.log(10.0)
+#: The mean MEGNO <Y> (Cincotta, Giordano & Simo 2003): 2 for quasi-periodic orbits.
+MEGNO = Output("megno", "mean MEGNO <Y>", "1", 18)
 
 
 def tangent_start(state, params):
@@ -51,6 +50,10 @@ def start(state, params, d0):
 
 
 def make_hooks(ctx: HookContext) -> Hooks:
+    from .._taichi import ti
+    from ..integrators.flows import classify_step
+    from ..integrators.lanemath import log_pos
+
     lg, s1, sy, fl, pk = (ctx.offset + j for j in range(5))  # log_growth, megno_s1, megno_sum_y, fli, fli_peak
 
     @ti.func
@@ -101,6 +104,6 @@ def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> d
 
 INDICATOR = Indicator(
     name="tangent", role="carrier", columns=("log_growth", "megno_s1", "megno_sum_y", "fli", "fli_peak"),
-    outputs=("fli", "lyapunov", "megno"), make_hooks=make_hooks, finish=finish, start=start,
+    outputs=(FLI, LYAPUNOV, MEGNO), make_hooks=make_hooks, finish=finish, start=start,
     summary="FLI, lambda and MEGNO from the exact tangent map of the scheme (no d0)",
     citation="Froeschle, Lega & Gonczi, Celest. Mech. 67 (1997) 41; Cincotta, Giordano & Simo, Physica D 182 (2003) 151")

@@ -13,11 +13,8 @@ import math
 
 import numpy as np
 
-from .._taichi import ti
-from ..integrators.flows import classify_step
-from ..integrators.lanemath import full_like, log_pos, log_pos_np
 from ..system import p_theta_squared
-from .contract import HookContext, Hooks, Indicator, masked
+from .contract import FLI, LYAPUNOV, HookContext, Hooks, Indicator, masked
 
 #: The neighbour is pulled back once its distance reaches this (Zhang et al. 2022).
 PULL_BACK = 0.1
@@ -38,15 +35,6 @@ def neighbour_states(state, params, d0):
     return nb, ok
 
 
-@ti.func
-def distance4(a: ti.template(), b: ti.template()):
-    """Euclidean distance in (r, theta, p_r, p_theta) (lanes: per lane)."""
-    d2 = (a[0] - b[0]) * (a[0] - b[0])
-    for c in ti.static(range(1, 4)):
-        d2 += (a[c] - b[c]) * (a[c] - b[c])
-    return ti.sqrt(d2)
-
-
 def make_hooks(ctx: HookContext) -> Hooks:
     """Branch-free hooks (every value may be W lanes): the pull-back is a select, the logarithm
     ``lanemath.log_pos`` (no libm call). Per step the carrier keeps the distance ratio d/d0 and
@@ -60,7 +48,19 @@ def make_hooks(ctx: HookContext) -> Hooks:
     tests/indicators/test_contract.py), every pull-back adds log10(d/d0) >= log10(0.1/d0) > 0 to
     log_growth, and within a stretch between pull-backs the ratio is below 0.1/d0 until the
     pull-back's own step, so no earlier stretch reaches the current log_growth."""
+    from .._taichi import ti
+    from ..integrators.flows import classify_step
+    from ..integrators.lanemath import full_like, log_pos
+
     lg, rt, pk = ctx.offset, ctx.offset + 1, ctx.offset + 2  # columns: log_growth, ratio, ratio_peak
+
+    @ti.func
+    def distance4(a: ti.template(), b: ti.template()):
+        """Euclidean distance in (r, theta, p_r, p_theta) (lanes: per lane)."""
+        d2 = (a[0] - b[0]) * (a[0] - b[0])
+        for c in ti.static(range(1, 4)):
+            d2 += (a[c] - b[c]) * (a[c] - b[c])
+        return ti.sqrt(d2)
 
     @ti.func
     def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
@@ -95,6 +95,8 @@ def make_hooks(ctx: HookContext) -> Hooks:
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:
+    from ..integrators.lanemath import log_pos_np  # (with the kernel's logarithm; lanemath holds Taichi functions)
+
     w = steps * sigma
     with np.errstate(all="ignore"):
         value = acc["log_growth"] + log_pos_np(acc["ratio"]) / LN10  # = the kernel's fli(acc), bit for bit
@@ -104,7 +106,8 @@ def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> d
 
 
 INDICATOR = Indicator(
-    name="two-particle", role="carrier", columns=("log_growth", "ratio", "ratio_peak"), initial=(0.0, 1.0, 1.0), outputs=("fli", "lyapunov"),
+    name="two-particle", role="carrier", columns=("log_growth", "ratio", "ratio_peak"), initial=(0.0, 1.0, 1.0),
+    outputs=(FLI, LYAPUNOV),
     steps_per_step=2,
     make_hooks=make_hooks, finish=finish, start=neighbour_states,
     summary="FLI from a neighbour orbit at distance d0, pulled back at d >= 0.1 (the paper's method)",

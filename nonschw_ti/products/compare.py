@@ -11,9 +11,16 @@ import dataclasses
 import numpy as np
 
 from ..errors import NonschwError
+from ..indicators import declared_outputs
 from ..scan.dataset import Dataset, read_dataset
 
-QUANTITIES = ("fli", "sup_fli", "lyapunov", "megno", "w", "tau", "max_dj", "final_dj", "steps", "crossings")
+#: The per-orbit quantities compared besides the indicator outputs (``quantities``).
+RUN_QUANTITIES = ("w", "tau", "max_dj", "final_dj", "steps", "crossings")
+
+
+def quantities() -> tuple[str, ...]:
+    """What is compared per orbit: every declared indicator output, then RUN_QUANTITIES."""
+    return tuple(declared_outputs()) + RUN_QUANTITIES
 
 
 @dataclasses.dataclass
@@ -71,7 +78,7 @@ def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_diff
     both = a.computed & b.computed
     rows = []
     exact = True
-    for q in QUANTITIES:
+    for q in quantities():
         x, y = a.arrays[q][both].astype(np.float64), b.arrays[q][both].astype(np.float64)
         nan_mismatch = np.isnan(x) != np.isnan(y)
         fin = ~np.isnan(x) & ~np.isnan(y)

@@ -11,16 +11,25 @@ import numpy as np
 
 from .. import xarray_io
 from ..errors import NonschwError
-from ..indicators import classify, reading
+from ..indicators import classify, declared_outputs, reading
 from . import journal
 from ..system import PARAM_NAMES, Status
 from .refine import Refine, fill
 from .spec import AXIS_NAMES, MAX_ORBITS
 
-#: Fields that journals of earlier versions lack (read as NaN there).
-OPTIONAL_FIELDS = ("sup_fli",)
-ORBIT_FIELDS = ("fli", "sup_fli", "lyapunov", "megno", "status", "steps", "w", "tau", "max_dj", "final_dj", "crossings",
-                "r0", "pr0", "E", "L", "Q", "k0", "k1", "k2", "k3", "panel", "member")
+#: The per-orbit fields of a tile besides the indicator outputs (``orbit_fields``).
+RUN_FIELDS = ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings", "r0", "pr0", "E", "L", "Q", "k0",
+              "k1", "k2", "k3", "panel", "member")
+
+
+def orbit_fields() -> tuple[str, ...]:
+    """The per-orbit arrays of a dataset: every declared indicator output, then RUN_FIELDS."""
+    return tuple(declared_outputs()) + RUN_FIELDS
+
+
+def optional_fields() -> tuple[str, ...]:
+    """The outputs that journals of earlier versions may lack (declared ``since`` after 0.1): NaN there."""
+    return tuple(name for name, out in declared_outputs().items() if out.since != "0.1")
 
 
 @dataclasses.dataclass
@@ -30,7 +39,7 @@ class Dataset:
     Attributes:
         path, meta (the last /scan/meta as a dict), spec (the resolved spec as a dict),
         n_orbits, present (N,) bool: orbits whose tile is in the file;
-        per-orbit arrays (N,) named as in ``ORBIT_FIELDS`` (NaN / -1 where not present);
+        per-orbit arrays (N,) named as in ``orbit_fields()`` (NaN / -1 where not present);
         sections: {orbit: {r, p_r, w, tau, dJ, theta, p_theta, crossings}};
         samples: {orbit: {w, tau, dJ, r, theta, p_r, p_theta, fli, megno, scheme, step}};
         tiles: sorted tile indices present; truncated: the file was cut short;
@@ -247,7 +256,8 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
         raise journal.JournalError(f"{path}: holds no /scan/meta; not a scan journal")
     meta = journal.message_arrays(metas[-1])
     spec, n = _checked_meta(path, meta)
-    arrays = {k: np.full(n, np.nan) for k in ORBIT_FIELDS}
+    fields, optional = orbit_fields(), optional_fields()
+    arrays = {k: np.full(n, np.nan) for k in fields}
     for k in ("status", "steps", "crossings", "panel", "member"):
         arrays[k] = np.full(n, -1, dtype=np.int64)
     present = np.zeros(n, dtype=bool)
@@ -257,9 +267,9 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
         if topic == "/scan/tile":
             d = journal.message_arrays(msg)
             o = d["orbit"]
-            _check_tile(path, d, n, present, spec)
-            for k in ORBIT_FIELDS:
-                if d[k].size or o.size == 0 or k not in OPTIONAL_FIELDS:
+            _check_tile(path, d, n, present, spec, fields, optional)
+            for k in fields:
+                if d[k].size or o.size == 0 or k not in optional:
                     arrays[k][o] = d[k]  # (a field added later is empty in older journals: it stays NaN)
             present[o] = True
             computed_level[o] = int(d["level"] or 0)
@@ -338,7 +348,7 @@ def _checked_meta(path, meta: dict) -> tuple[dict, int]:
     return spec, n
 
 
-def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict) -> None:
+def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict, fields, optional) -> None:
     """A /scan/tile message is consistent: its orbits in range and new, every column as long as
     them (a field added later may be empty), statuses known, a refined map's level in range."""
     o = d["orbit"]
@@ -346,8 +356,8 @@ def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict) -> None:
         _corrupt(path, f"tile {d['tile']} names orbits outside 0..{n - 1}")
     if np.unique(o).size != o.size or present[o].any():
         _corrupt(path, f"tile {d['tile']} names an orbit twice")
-    for k in ORBIT_FIELDS:
-        if d[k].size != o.size and not (k in OPTIONAL_FIELDS and d[k].size == 0):
+    for k in fields:
+        if d[k].size != o.size and not (k in optional and d[k].size == 0):
             _corrupt(path, f"tile {d['tile']}: {d[k].size} values of {k} for {o.size} orbits")
     if not set(np.unique(d["status"]).tolist()) <= KNOWN_STATUS:
         _corrupt(path, f"tile {d['tile']} holds an unknown status code")

@@ -47,7 +47,8 @@ _F = descriptor_pb2.FieldDescriptorProto
 _TYPES = {"double": _F.TYPE_DOUBLE, "int64": _F.TYPE_INT64, "int32": _F.TYPE_INT32,
           "string": _F.TYPE_STRING, "bool": _F.TYPE_BOOL}
 
-#: message name -> [(field, type, repeated)]
+#: message name -> [(field, type, repeated)], numbered 1, 2, ... in order; ScanTile's fields are
+#: numbered apart (``_SCAN_TILE``) and the indicator outputs join it from their declarations.
 SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
     "ScanMeta": [
         ("name", "string", False), ("kind", "string", False), ("description", "string", False),
@@ -60,17 +61,6 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
         ("threads", "int64", False), ("started", "string", False), ("finished", "string", False),
         ("complete", "bool", False), ("state", "string", False), ("resumed", "int64", False),
         ("lanes", "int64", False),  # since 0.2 (orbits per CPU thread); 0 in journals of 0.1
-    ],
-    "ScanTile": [
-        ("tile", "int64", False), ("orbit", "int64", True), ("panel", "int64", True), ("member", "int64", True),
-        ("E", "double", True), ("L", "double", True), ("Q", "double", True), ("k0", "double", True),
-        ("k1", "double", True), ("k2", "double", True), ("k3", "double", True), ("r0", "double", True),
-        ("pr0", "double", True), ("axis0", "double", True), ("axis1", "double", True),
-        ("fli", "double", True), ("lyapunov", "double", True), ("megno", "double", True),
-        ("status", "int32", True), ("steps", "int64", True), ("w", "double", True), ("tau", "double", True),
-        ("max_dj", "double", True), ("final_dj", "double", True), ("crossings", "int64", True),
-        ("sup_fli", "double", True),  # since 0.2; absent (empty) in journals of 0.1
-        ("level", "int64", False),  # since 0.3: the level of a refined map (scan.refine); unset (0) otherwise
     ],
     "SectionPoints": [
         ("tile", "int64", False), ("orbit", "int64", False), ("panel", "int64", False), ("member", "int64", False),
@@ -88,6 +78,18 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
     "TileTiming": [("tile", "int64", False), ("orbits", "int64", False), ("wall_s", "double", False),
                    ("finished", "string", False), ("kernel_s", "double", False), ("worker", "string", False)],
 }
+#: The ScanTile fields that are not indicator outputs, with their numbers (the outputs keep theirs:
+#: fli 16, lyapunov 17, megno 18, sup_fli 26, new ones from 100; ``indicators.contract.Output``).
+_SCAN_TILE: list[tuple[str, str, bool, int]] = [
+    ("tile", "int64", False, 1), ("orbit", "int64", True, 2), ("panel", "int64", True, 3),
+    ("member", "int64", True, 4), ("E", "double", True, 5), ("L", "double", True, 6), ("Q", "double", True, 7),
+    ("k0", "double", True, 8), ("k1", "double", True, 9), ("k2", "double", True, 10), ("k3", "double", True, 11),
+    ("r0", "double", True, 12), ("pr0", "double", True, 13), ("axis0", "double", True, 14),
+    ("axis1", "double", True, 15), ("status", "int32", True, 19), ("steps", "int64", True, 20),
+    ("w", "double", True, 21), ("tau", "double", True, 22), ("max_dj", "double", True, 23),
+    ("final_dj", "double", True, 24), ("crossings", "int64", True, 25),
+    ("level", "int64", False, 27),  # since 0.3: the level of a refined map (scan.refine); unset (0) otherwise
+]
 TOPICS = {"/scan/meta": "ScanMeta", "/scan/tile": "ScanTile", "/section/points": "SectionPoints",
           "/orbit/samples": "OrbitSamples", "/scan/timing": "TileTiming"}
 DATA_TOPICS = ("/scan/tile", "/section/points", "/orbit/samples")
@@ -103,26 +105,60 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 LIBRARY = "nonschw-ti"
 
 
-def _file_descriptor() -> descriptor_pb2.FileDescriptorProto:
-    fd = descriptor_pb2.FileDescriptorProto(name="nonschw_ti/v1/scan.proto", package=PACKAGE, syntax="proto3")
-    for msg_name, fields in SCHEMAS.items():
-        m = fd.message_type.add(name=msg_name)
-        for number, (fname, ftype, repeated) in enumerate(fields, start=1):
-            m.field.add(name=fname, number=number, type=_TYPES[ftype],
-                        label=_F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL)
-    return fd
+def _numbered(schemas: dict) -> dict[str, list[tuple[str, str, bool, int]]]:
+    """Every message's fields with their numbers: ScanTile's own and its outputs' (sorted), the
+    others' in order."""
+    from ..indicators import declared_outputs
+
+    tile = _SCAN_TILE + [(o.name, "double", True, o.field) for o in declared_outputs().values()]
+    names, numbers = [f[0] for f in tile], [f[3] for f in tile]
+    if len(set(names)) != len(names) or len(set(numbers)) != len(numbers):
+        clash = sorted({n for n in names if names.count(n) > 1} | {str(n) for n in numbers if numbers.count(n) > 1})
+        raise NonschwError(f"an indicator output cannot be stored in the journal: {', '.join(clash)} is a field "
+                           f"of ScanTile already (indicators.contract.Output)")
+    out = {name: [(f, t, r, i) for i, (f, t, r) in enumerate(fields, start=1)] for name, fields in schemas.items()}
+    out["ScanTile"] = sorted(tile, key=lambda f: f[3])
+    return out
 
 
-_POOL = descriptor_pool.DescriptorPool()
-_FILE = _POOL.Add(_file_descriptor())
-MESSAGES = {name: message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"{PACKAGE}.{name}"))
-            for name in SCHEMAS}
+_MADE: dict = {}
+
+
+def _made() -> tuple[dict, dict]:
+    """(numbered fields, protobuf classes) for the outputs declared now, made once per set."""
+    from ..indicators import declared_outputs
+
+    key = tuple((o.name, o.field) for o in declared_outputs().values())
+    if key not in _MADE:
+        numbered = _numbered(SCHEMAS)
+        fd = descriptor_pb2.FileDescriptorProto(name="nonschw_ti/v1/scan.proto", package=PACKAGE, syntax="proto3")
+        for msg_name, fields in numbered.items():
+            m = fd.message_type.add(name=msg_name)
+            for fname, ftype, repeated, number in fields:
+                m.field.add(name=fname, number=number, type=_TYPES[ftype],
+                            label=_F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL)
+        pool = descriptor_pool.DescriptorPool()
+        pool.Add(fd)
+        _MADE[key] = (numbered, {name: message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{PACKAGE}.{name}"))
+                                 for name in numbered})
+    return _MADE[key]
+
+
+def schemas() -> dict[str, list[tuple[str, str, bool, int]]]:
+    """{message: [(field, type, repeated, number)]} for the indicators registered now (an
+    indicator registered later joins the journals written after it)."""
+    return _made()[0]
+
+
+def messages() -> dict:
+    """{message: its protobuf class} for the indicators registered now (``schemas``)."""
+    return _made()[1]
 
 
 def new_message(schema: str, /, **fields):
     """A message of ``schema`` with fields set from numpy arrays, lists or scalars."""
-    msg = MESSAGES[schema]()
-    spec = {f: (t, rep) for f, t, rep in SCHEMAS[schema]}
+    msg = messages()[schema]()
+    spec = {f: (t, rep) for f, t, rep, _ in schemas()[schema]}
     for key, value in fields.items():
         ftype, repeated = spec[key]
         if repeated:
@@ -143,7 +179,7 @@ def message_arrays(msg) -> dict:
     the journal's own (older) schema lacks reads as empty."""
     out = {}
     known = {f.name for f in msg.DESCRIPTOR.fields}
-    for fname, ftype, repeated in SCHEMAS[type(msg).DESCRIPTOR.name]:
+    for fname, ftype, repeated, _ in schemas()[type(msg).DESCRIPTOR.name]:
         value = getattr(msg, fname) if fname in known else ([] if repeated else None)
         if repeated and ftype == "double":
             out[fname] = np.array(value, dtype=np.float64)
@@ -166,7 +202,7 @@ class Journal:
         self._writer.start(profile="protobuf", library=f"{LIBRARY} {__version__}")
         self._channels = {}
         for topic, name in TOPICS.items():
-            schema_id = register_schema(self._writer, MESSAGES[name])
+            schema_id = register_schema(self._writer, messages()[name])
             self._channels[topic] = self._writer.register_channel(topic=topic, message_encoding="protobuf",
                                                                   schema_id=schema_id)
         self._sequence = 0

@@ -26,6 +26,8 @@ import stat
 import numpy as np
 
 from ..errors import NonschwError, did_you_mean
+from ..indicators import METHODS
+from ..indicators.two_particle import PULL_BACK
 from ..integrators.schemes import SCHEMES, get_scheme
 from ..system import PARAM_NAMES, Params
 from .refine import Refine
@@ -385,9 +387,6 @@ def _check_steps(path, span: float, step: float, where: str) -> None:
 
 def _indicator_table(path, ind: dict, over: dict) -> dict:
     """[indicator]: kind, method, d0, threshold, samples."""
-    from ..indicators import METHODS  # (Taichi functions: imported only where a spec is parsed)
-    from ..indicators.two_particle import PULL_BACK
-
     _check_keys(path, "indicator", ind, INDICATOR_KEYS)
     kind = _string(path, "indicator.kind", ind.get("kind", "fli"), KINDS)
     d0 = _number(path, "indicator.d0", ind.get("d0", 1e-8), positive=True)

@@ -13,7 +13,7 @@ import numpy as np
 from ..api import MAX_STEPS, check_buffers, propagate
 from ..engine import runtime
 from ..errors import NonschwError
-from ..indicators import REGISTRY, Section
+from ..indicators import Section, declared_outputs
 from ..indicators.section import POINT_COLS
 from ..system import h, initial_states, min_time_factor
 from . import journal
@@ -21,10 +21,13 @@ from .spec import ScanSpec
 
 #: Default orbit-steps of work per tile (a few seconds on one core).
 TILE_WORK = 2e7
-#: The per-orbit indicator outputs a tile stores: those of the registered indicators that the
-#: ScanTile message has a field for (fli, lyapunov, megno, sup_fli).
-STORED_OUTPUTS = tuple(dict.fromkeys(o for row in REGISTRY.values() for o in row.outputs
-                                     if o in {f for f, _, _ in journal.SCHEMAS["ScanTile"]}))
+
+
+def stored_outputs() -> tuple[str, ...]:
+    """The per-orbit indicator outputs a tile stores: every output of the registered indicators
+    (NaN where the run has no such indicator); one that cannot be stored is an error
+    (``indicators.declared_outputs``), never dropped."""
+    return tuple(declared_outputs())
 
 
 def tile_orbits(tile: int, tile_size: int, n_orbits: int) -> np.ndarray:
@@ -80,7 +83,7 @@ def default_tile_size(spec: ScanSpec, threads: int) -> int:
 def _empty_result(orbits, panel, member, params, r0, pr0, status) -> dict:
     n = orbits.size
     return {"orbit": orbits, "panel": panel, "member": member, "params": params, "r0": r0, "pr0": pr0,
-            **{name: np.full(n, np.nan) for name in STORED_OUTPUTS},
+            **{name: np.full(n, np.nan) for name in stored_outputs()},
             "status": status.astype(np.int32), "steps": np.zeros(n, np.int64), "w": np.zeros(n),
             "tau": np.full(n, np.nan), "max_dj": np.full(n, np.nan), "final_dj": np.full(n, np.nan),
             "crossings": np.zeros(n, np.int64), "sections": None, "samples": None, "kernel_s": 0.0,
@@ -97,9 +100,8 @@ def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float) -> None:
     out["tau"][idx] = np.where(np.isfinite(res.max_dJ), res.state[:, 4], np.nan)
     out["max_dj"][idx] = res.max_dJ
     out["final_dj"][idx] = res.final_dJ
-    for name in STORED_OUTPUTS:
-        if getattr(res, name) is not None:
-            out[name][idx] = getattr(res, name)
+    for name, values in res.outputs.items():
+        out[name][idx] = values
     if res.section is not None:
         out["crossings"][idx] = res.section.crossings
         for k, i in enumerate(idx):
@@ -183,7 +185,7 @@ def _tile_record(spec: ScanSpec, tile: int, result: dict):
             "k3": p[:, 6], "r0": result["r0"], "pr0": result["pr0"]}
     names = [a.name for a in spec.axes]
     axis_vals = {f"axis{j}": cols[names[j]] if j < len(names) else [] for j in range(2)}
-    per_orbit = STORED_OUTPUTS + ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
+    per_orbit = stored_outputs() + ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
     return journal.new_message("ScanTile", tile=tile, orbit=result["orbit"], panel=result["panel"],
                                member=result["member"], **cols, **axis_vals, **{k: result[k] for k in per_orbit},
                                level=result.get("level"))

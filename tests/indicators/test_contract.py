@@ -3,12 +3,15 @@
 The sup-FLI (``indicators.sup_fli``) was written through the contract; a test-defined observer
 (the least FLI of the run) shows that a registry row alone reaches the results.
 """
+import dataclasses
+
 import numpy as np
 import pytest
 
 from nonschw_ti import fast_lyapunov_indicator, indicators, integrate
+from nonschw_ti.errors import NonschwError
 from nonschw_ti._taichi import ti
-from nonschw_ti.indicators import REGISTRY, Hooks, Indicator
+from nonschw_ti.indicators import REGISTRY, Hooks, Indicator, Output
 from nonschw_ti.indicators.contract import masked
 
 from conftest import FIG1
@@ -72,7 +75,8 @@ def _least_fli_row() -> Indicator:
             acc[col] = ti.select((k == 1) | (fli < acc[col]), fli, acc[col])
         return Hooks(observe=observe)
 
-    return Indicator(name="least-fli", role="observer", columns=("least_fli",), outputs=("least_fli",),
+    return Indicator(name="least-fli", role="observer", columns=("least_fli",),
+                     outputs=(Output("least_fli", "least FLI after the first step", "1", 900, since="0.3"),),
                      requires=("fli",), make_hooks=make_hooks,
                      finish=lambda acc, steps, sigma, ok: {"least_fli": masked(acc["least_fli"], ok)},
                      summary="the least FLI after the first step (a test row)", citation="this test")
@@ -89,6 +93,54 @@ def test_a_registry_row_alone_adds_an_indicator(monkeypatch):
     monkeypatch.delitem(REGISTRY, "least-fli")
     np.testing.assert_array_equal(res.fli, plain.fli)
     assert "least_fli" not in integrate(FIG1, 15.0, indicator="tangent", until=400.0, step=4.0).outputs
+
+
+def test_a_registered_output_reaches_every_store_without_another_edit(monkeypatch, tmp_path, capsys):
+    """A test-defined observer with a new output, registered here alone, is stored by a scan and
+    read back by read_dataset, to_xarray, the netCDF file, compare and the CLI's JSON."""
+    import json
+
+    xr = pytest.importorskip("xarray")
+    from nonschw_ti import cli
+    from nonschw_ti.products.compare import compare_files
+    from nonschw_ti.scan import parse_spec, read_dataset, run_scan
+
+    from conftest import fig6a_spec
+
+    monkeypatch.setitem(REGISTRY, "least-fli", None)  # (a placeholder: monkeypatch removes the entry afterwards)
+    indicators.register(_least_fli_row())
+    out = run_scan(parse_spec(fig6a_spec(2e4, name="least", num=5)), tmp_path, show_progress=False)
+    ds = read_dataset(out.mcap)
+    least, fli = ds.arrays["least_fli"], ds.arrays["fli"]
+    ok = np.isfinite(fli)
+    assert ok.any() and np.all(least[ok] <= fli[ok]) and np.all(np.isfinite(least[ok]))
+    data = ds.to_xarray()
+    assert data["least_fli"].attrs["long_name"] == "least FLI after the first step"
+    np.testing.assert_array_equal(data["least_fli"].values.ravel(), least)
+    nc = tmp_path / "least.nc"
+    from nonschw_ti import xarray_io
+
+    xarray_io.write_netcdf(data, nc)
+    with xr.open_dataset(nc) as back:
+        np.testing.assert_array_equal(back["least_fli"].values.ravel(), least)
+    rows = {r["quantity"]: r for r in compare_files(out.mcap, out.mcap, 0.0)[2].rows}
+    assert rows["least_fli"]["n_differ"] == 0
+    assert cli.main(["fli", "--until", "2000", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed["least_fli"] is not None and printed["least_fli"] <= printed["fli"]
+
+
+def test_an_output_that_cannot_be_stored_is_refused_at_registration(monkeypatch):
+    monkeypatch.setitem(REGISTRY, "least-fli", None)
+    row = _least_fli_row()
+    taken = dataclasses.replace(row, outputs=(Output("least_fli", "least FLI", "1", 26),))  # (sup_fli's field)
+    with pytest.raises(NonschwError, match="field 26"):
+        indicators.register(taken)
+    other = dataclasses.replace(row, outputs=(Output("fli", "another FLI", "1", 901),))  # (fli, declared otherwise)
+    with pytest.raises(NonschwError, match="declared differently"):
+        indicators.register(other)
+    with pytest.raises(ValueError, match="taken"):
+        Output("least_fli", "least FLI", "1", 30)  # (below 100: ScanTile's own fields)
 
 
 def test_unknown_method_names_the_nearest():
