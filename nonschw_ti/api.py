@@ -19,7 +19,8 @@ import numpy as np
 
 from . import indicators, xarray_io
 from .engine import batch, history, runtime
-from .engine.kernel import KernelConfig, accumulator_layout, accumulator_start, orbit_kernel
+from .engine.kernel import ARRAYS as KERNEL_ARRAYS
+from .engine.kernel import KernelConfig, accumulator_layout, accumulator_start, launch_options, orbit_kernel
 from .engine.kernel import describe as describe_kernel
 from .engine.kernel import is_built as kernel_built
 from .engine.kernel import mark_built
@@ -384,6 +385,9 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
 
     per_orbit = {"state": y, "params": p, "sigma": s, "target": target, "steps": steps, "status": st,
                  "max_dj": max_dj, "final_dj": final_dj, "aux": aux_arr, "acc": acc, "tau_end": tau_end}
+    settings = dict(d0=float(d0), theta_s=sec["theta_s"], direction=sec["direction"], sec_tol=sec["tol"],
+                    sec_iter=sec["max_iter"], hist_stride=hist["stride"], hist_dtau=hist["dtau"],
+                    dj_stride=int(dj_stride), escape_radius=float(escape_radius), stop_fli=float(stop_fli))
 
     def launch(n_launch: int, order: np.ndarray, run: bool = True) -> None:
         # the live orbits by groups of W lanes; the padding repeats the last one with no steps to do
@@ -394,11 +398,10 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         g = {name: batch.group(padded_target if name == "target" else a[rows] if a.shape[0] == n else a, lanes)
              for name, a in per_orbit.items()}
         n_groups = rows.size // lanes if run else 0
-        kernel(batch.group(rows, lanes), n_groups, g["state"], g["params"], g["sigma"], g["target"], g["steps"],
-               g["status"], g["max_dj"], g["final_dj"], g["aux"], g["acc"], float(d0),
-               sec["sec"], sec["sec_count"], sec["theta_s"], sec["direction"], sec["tol"], sec["max_iter"],
-               hist["hist"], hist["hist_count"], hist["stride"], hist["dtau"], g["tau_end"], n_launch, int(dj_stride),
-               float(escape_radius), float(stop_fli), batch.blocks_for(n_groups, desc["threads"]))
+        arrays = {**g, "orbit": batch.group(rows, lanes), "sec": sec["sec"], "sec_count": sec["sec_count"],
+                  "hist": hist["hist"], "hist_count": hist["hist_count"]}
+        kernel(n_groups, *(arrays[name] for name in KERNEL_ARRAYS),
+               launch_options(**settings, n_launch=n_launch, n_blocks=batch.blocks_for(n_groups, desc["threads"])))
         for name in ("state", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc"):
             if run and per_orbit[name].shape[0] == n:
                 batch.unpack(per_orbit[name], order, g[name])

@@ -30,6 +30,7 @@ among the threads.
 """
 
 import dataclasses
+import inspect
 
 import numpy as np
 
@@ -52,6 +53,22 @@ runtime.on_reset(_built.clear)
 
 f64nd3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32nd1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+
+#: A launch's scalar settings, one struct argument of the kernel (``launch_options``): the
+#: two-particle d0; the section's plane, direction, tolerance and iterations; the history's stride
+#: and proper-time spacing; the steps of this launch; the |H + 1/2| stride; the escape radius; the
+#: FLI that stops an orbit; and the blocks the groups are spread over (``batch.blocks_for``).
+LaunchOptions = ti.types.struct(
+    d0=ti.f64, theta_s=ti.f64, direction=ti.f64, sec_tol=ti.f64, sec_iter=ti.i32, hist_stride=ti.i64,
+    hist_dtau=ti.f64, n_launch=ti.i32, dj_stride=ti.i32, escape_radius=ti.f64, stop_fli=ti.f64, n_blocks=ti.i32)
+#: The kernel's per-orbit arrays, in the order of its arguments (the ``buf`` of ``make_orbit_runner``).
+ARRAYS = ("orbit", "state", "params", "sigma", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc",
+          "sec", "sec_count", "hist", "hist_count", "tau_end")
+
+
+def launch_options(**values):
+    """The ``LaunchOptions`` struct of one launch (every field by name)."""
+    return LaunchOptions(**values)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,16 +219,17 @@ def make_events(L, W: int, n_acc: int, record_section, write_row, with_section: 
 
     @ti.func
     def events(idx, keep, record, prev: ti.template(), y: ti.template(), p: ti.template(), s, k,
-               k_new, dj, a: ti.template(), sec: ti.template(), sec_count: ti.template(), theta_s: ti.f64,
-               direction: ti.f64, sec_tol: ti.f64, sec_iter: ti.i32, hist: ti.template(), hist_count: ti.template()):
+               k_new, dj, a: ti.template(), buf: ti.template(), opt: ti.template()):
         if ti.static(with_section):
-            record_section(idx, keep, prev, y, p, s, k, sec, sec_count, theta_s, direction, sec_tol, sec_iter)
+            record_section(idx, keep, prev, y, p, s, k, buf["sec"], buf["sec_count"], opt.theta_s, opt.direction,
+                           opt.sec_tol, opt.sec_iter)
         if ti.static(with_history):
             for l in ti.static(range(W)):
                 if L.lane(keep & record, l) != 0:
                     yl = [L.lane(y[c], l) for c in ti.static(range(5))]
                     al = [L.lane(a[c], l) for c in ti.static(range(n_acc))]
-                    write_row(L.lane(idx, l), hist, hist_count, L.lane(k_new, l), L.lane(s, l), yl, L.lane(dj, l), al)
+                    write_row(L.lane(idx, l), buf["hist"], buf["hist_count"], L.lane(k_new, l), L.lane(s, l), yl,
+                              L.lane(dj, l), al)
     return events
 
 
@@ -219,13 +237,12 @@ def make_due(L, W: int, due):
     """``rows_due(...)``: per lane, whether this step writes a history row (0/1 lanes)."""
 
     @ti.func
-    def rows_due(idx, y: ti.template(), k_new, reached, tgt, hist_count: ti.template(), hist_stride: ti.i64,
-                 hist_dtau: ti.f64):
+    def rows_due(idx, y: ti.template(), k_new, reached, tgt, buf: ti.template(), opt: ti.template()):
         record = L.ints(0)
         for l in ti.static(range(W)):
             yl = [L.lane(y[c], l) for c in ti.static(range(5))]
-            rl = due(L.lane(idx, l), yl, L.lane(k_new, l), L.lane(reached, l), L.lane(tgt, l), hist_count,
-                     hist_stride, hist_dtau)
+            rl = due(L.lane(idx, l), yl, L.lane(k_new, l), L.lane(reached, l), L.lane(tgt, l), buf["hist_count"],
+                     opt.hist_stride, opt.hist_dtau)
             if ti.static(W == 1):
                 record = rl
             else:
@@ -239,20 +256,19 @@ def make_store(has_aux: bool, width: int):
 
     @ti.func
     def store(g, y: ti.template(), ya: ti.template(), a: ti.template(), k, code, mx, tgt, p: ti.template(),
-              state: ti.template(), aux: ti.template(), acc: ti.template(), steps: ti.template(),
-              status: ti.template(), max_dj: ti.template(), final_dj: ti.template(), target: ti.template()):
+              buf: ti.template()):
         for c in ti.static(range(5)):
-            state[g, c] = y[c]
+            buf["state"][g, c] = y[c]
         if ti.static(has_aux):
             for c in ti.static(range(AUX_WIDTH)):
-                aux[g, c] = ya[c]
+                buf["aux"][g, c] = ya[c]
         for c in ti.static(range(width)):
-            acc[g, c] = a[c]
-        steps[g] = k
-        status[g] = code
-        max_dj[g] = mx
-        final_dj[g] = ti.abs(hamiltonian(y, p) + 0.5)
-        target[g] = tgt
+            buf["acc"][g, c] = a[c]
+        buf["steps"][g] = k
+        buf["status"][g] = code
+        buf["max_dj"][g] = mx
+        buf["final_dj"][g] = ti.abs(hamiltonian(y, p) + 0.5)
+        buf["target"][g] = tgt
     return store
 
 
@@ -292,26 +308,23 @@ def make_orbit_runner(config: KernelConfig):
     with_events, with_history = config.section or config.history, config.history
 
     @ti.func
-    def run(g: ti.i32, orbit: ti.template(), state: ti.template(), params: ti.template(), sigma: ti.template(),
-            target: ti.template(), steps: ti.template(), status: ti.template(), max_dj: ti.template(),
-            final_dj: ti.template(), aux: ti.template(), acc: ti.template(), d0: ti.f64, sec: ti.template(),
-            sec_count: ti.template(), theta_s: ti.f64, direction: ti.f64, sec_tol: ti.f64, sec_iter: ti.i32,
-            hist: ti.template(), hist_count: ti.template(), hist_stride: ti.i64, hist_dtau: ti.f64,
-            tau_end: ti.template(), n_launch: ti.i32, dj_stride: ti.i32, escape_radius: ti.f64, stop_fli: ti.f64):
+    def run(g: ti.i32, buf: ti.template(), opt: ti.template()):
+        """Group g through one launch: ``buf`` the kernel's arrays by name (ARRAYS), ``opt`` its
+        LaunchOptions."""
         # group g's lanes, one vector per quantity (padding lanes have no steps to do: never written back)
-        idx = orbit[g]
-        y = [state[g, c] for c in ti.static(range(5))]
-        p = [params[g, c] for c in ti.static(range(7))]
+        idx = buf["orbit"][g]
+        y = [buf["state"][g, c] for c in ti.static(range(5))]
+        p = [buf["params"][g, c] for c in ti.static(range(7))]
         ya = [y[c] * 0.0 for c in ti.static(range(AUX_WIDTH))]  # the carrier's companion
         a = [y[0] * 0.0 for _ in ti.static(range(n_acc))]  # the indicators' accumulators
         if ti.static(has_aux):
             for c in ti.static(range(AUX_WIDTH)):
-                ya[c] = aux[g, c]
+                ya[c] = buf["aux"][g, c]
         for c in ti.static(range(width)):
-            a[c] = acc[g, c]
-        s, k, mx, t_end, tgt = sigma[g], steps[g], max_dj[g], tau_end[g], target[g]
-        todo = ti.min(ti.cast(n_launch, ti.i64), tgt - k)
-        code = status[g]
+            a[c] = buf["acc"][g, c]
+        s, k, mx, t_end, tgt = buf["sigma"][g], buf["steps"][g], buf["max_dj"][g], buf["tau_end"][g], buf["target"][g]
+        todo = ti.min(ti.cast(opt.n_launch, ti.i64), tgt - k)
+        code = buf["status"][g]
         live = ti.select(todo > 0, 1, 0)
         for t in range(ti.cast(L.maxof(todo), ti.i32)):
             act = live & ti.select(t < todo, 1, 0)
@@ -319,20 +332,20 @@ def make_orbit_runner(config: KernelConfig):
                 break
             prev, prev_aux = [y[c] for c in ti.static(range(5))], [ya[c] for c in ti.static(range(AUX_WIDTH))]
             prev_acc = [a[c] for c in ti.static(range(n_acc))]
-            code_s = ch.advance(y, ya, p, s, escape_radius)
+            code_s = ch.advance(y, ya, p, s, opt.escape_radius)
             k_new = k + 1
             reached = ti.select(y[4] >= t_end, 1, 0)  # the reference orbit's proper time ends the run
             record = L.ints(0)
             if ti.static(with_history):
-                record = rows_due(idx, y, k_new, reached, tgt, hist_count, hist_stride, hist_dtau)
-            need = act & ti.select(code_s == 0, 1, 0) & (record | reached | ti.select((t + 1) % dj_stride == 0, 1, 0)
+                record = rows_due(idx, y, k_new, reached, tgt, buf, opt)
+            need = act & ti.select(code_s == 0, 1, 0) & (record | reached | ti.select((t + 1) % opt.dj_stride == 0, 1, 0)
                                                           | ti.select(t + 1 == todo, 1, 0))
             dj = y[0] * 0.0 - 1.0
             if L.anyof(need):
                 h = ti.abs(hamiltonian(y, p) + 0.5)
                 dj = ti.select(need != 0, h, dj)
                 code_s = ti.select((need != 0) & ~(h < ti.math.inf), 5, code_s)
-            code_s = ti.select(code_s == 0, ch.update(y, ya, a, k_new, d0), code_s)
+            code_s = ti.select(code_s == 0, ch.update(y, ya, a, k_new, opt.d0), code_s)
             if ti.static(len(per_step) > 0):
                 now = ch.fli(a)
                 for j in ti.static(range(len(per_step))):
@@ -346,12 +359,11 @@ def make_orbit_runner(config: KernelConfig):
             code = ti.select((act != 0) & (code_s != 0), code_s, code)
             mx = ti.select((keep != 0) & (dj >= 0.0), ti.max(mx, dj), mx)
             if ti.static(with_events):
-                events(idx, keep, record, prev, y, p, s, k, k_new, dj, a, sec, sec_count, theta_s, direction, sec_tol,
-                       sec_iter, hist, hist_count)
+                events(idx, keep, record, prev, y, p, s, k, k_new, dj, a, buf, opt)
             k = ti.select(keep != 0, k_new, k)
             stop = reached
             if ti.static(with_stop):
-                stop = stop | ti.select(ch.fli(a) >= stop_fli, 1, 0)
+                stop = stop | ti.select(ch.fli(a) >= opt.stop_fli, 1, 0)
             stop = keep & stop
             tgt = ti.select(stop != 0, k, tgt)  # (a padding lane never keeps a step: stop is 0 there)
             live = live & (1 - (act & ti.select(code_s != 0, 1, 0))) & (1 - stop)
@@ -359,16 +371,16 @@ def make_orbit_runner(config: KernelConfig):
             top = ch.peak(a)
             for j in ti.static(range(len(settling))):
                 settling[j].settle(a, top)
-        store(g, y, ya, a, k, code, mx, tgt, p, state, aux, acc, steps, status, max_dj, final_dj, target)
+        store(g, y, ya, a, k, code, mx, tgt, p, buf)
     return run
 
 
 def orbit_kernel(config: KernelConfig):
     """The batch kernel for ``config`` (compiled on first use, cached until Taichi is reset).
 
-    Its orbit arrays are by groups of W lanes (``lane_types``, ``batch.group``): ``orbit`` (the
-    orbits' rows, for the per-orbit section and history buffers), state, params, sigma, target,
-    steps, status, max_dj, final_dj, aux, acc and tau_end."""
+    Called as ``kernel(n_groups, *arrays, options)``: the arrays in the order of ARRAYS, the orbit
+    arrays by groups of W lanes (``lane_types``, ``batch.group``; ``orbit`` holds the orbits'
+    rows, for the per-orbit section and history buffers), and one ``launch_options`` struct."""
     if config.key in _cache:
         return _cache[config.key]
     run = make_orbit_runner(config)
@@ -376,23 +388,25 @@ def orbit_kernel(config: KernelConfig):
     nd = lane_types(int(config.lanes))
     f1, f2, i1, l1 = nd["f1"], nd["f2"], nd["i1"], nd["l1"]
 
-    @ti.kernel
-    def advance(orbit: i1, n_groups: ti.i32, state: f2, params: f2, sigma: f1, target: l1, steps: l1, status: i1,
-                max_dj: f1, final_dj: f1, aux: f2, acc: f2, d0: ti.f64, sec: f64nd3, sec_count: i32nd1,
-                theta_s: ti.f64, direction: ti.f64, sec_tol: ti.f64, sec_iter: ti.i32, hist: f64nd3,
-                hist_count: i32nd1, hist_stride: ti.i64, hist_dtau: ti.f64, tau_end: f1, n_launch: ti.i32,
-                dj_stride: ti.i32, escape_radius: ti.f64, stop_fli: ti.f64, n_blocks: ti.i32):
+    def advance(n_groups: ti.i32, orbit: i1, state: f2, params: f2, sigma: f1, target: l1, steps: l1, status: i1,
+                max_dj: f1, final_dj: f1, aux: f2, acc: f2, sec: f64nd3, sec_count: i32nd1, hist: f64nd3,
+                hist_count: i32nd1, tau_end: f1, opt: LaunchOptions):
         n_iter = n_groups
         if ti.static(spread):
-            n_iter = BLOCK * n_blocks
+            n_iter = BLOCK * opt.n_blocks
         for j in range(n_iter):
             g = j
             if ti.static(spread):
-                g = (j % BLOCK) * n_blocks + j // BLOCK
-            if g < n_groups:
-                run(g, orbit, state, params, sigma, target, steps, status, max_dj, final_dj, aux, acc, d0, sec,
-                    sec_count, theta_s, direction, sec_tol, sec_iter, hist, hist_count, hist_stride, hist_dtau,
-                    tau_end, n_launch, dj_stride, escape_radius, stop_fli)
+                g = (j % BLOCK) * opt.n_blocks + j // BLOCK
+            if g < n_groups:  # (the arrays by name: a dict made while compiling, not a variable)
+                run(g, {"orbit": orbit, "state": state, "params": params, "sigma": sigma, "target": target,
+                        "steps": steps, "status": status, "max_dj": max_dj, "final_dj": final_dj, "aux": aux,
+                        "acc": acc, "sec": sec, "sec_count": sec_count, "hist": hist, "hist_count": hist_count,
+                        "tau_end": tau_end}, opt)
 
+    names = tuple(inspect.signature(advance).parameters)
+    if names != ("n_groups", *ARRAYS, "opt"):  # pragma: no cover - a guard for whoever edits the signature
+        raise RuntimeError(f"the kernel's arguments {names} are not n_groups, ARRAYS, opt")
+    advance = ti.kernel(advance)
     _cache[config.key] = advance
     return advance
