@@ -1,5 +1,6 @@
 """Probe kernels: one sub-flow, or one whole step, applied with or without its tangent map to a
-batch of states (N, 5) and deviation vectors (N, 4) - for the finite-difference Jacobian tests."""
+batch of states (N, 5) and K deviation vectors each (N, 4K) - for the finite-difference Jacobian
+tests and the test that K vectors move as K single ones."""
 
 from .._taichi import ti
 from ..errors import NonschwError
@@ -7,7 +8,7 @@ from ..integrators.composer import FlowSet, make_step
 from ..integrators.flows import PAPER, vec5, vec7
 from ..integrators.schemes import Scheme
 from ..integrators.sundman import alpha_flows
-from ..integrators.tangent import PAPER_TANGENT, vec4
+from ..integrators.tangent import PAPER_TANGENT
 from . import runtime
 
 #: What ``probe_kernel`` can apply: the sub-flows A..G, D..G fused, or a whole step of a scheme.
@@ -27,7 +28,9 @@ def _operation(flows: FlowSet, name: str, scheme: Scheme | None, fused: bool):
     return {"A": flows.kick, "B": flows.drift, "C": flows.radial, "DG": flows.angular_all}[name]
 
 
-def _probe_from(plain, tangent):
+def _probe_from(plain, tangent, vectors: int):
+    vecs = ti.types.vector(4 * vectors, ti.f64)
+
     @ti.kernel
     def probe(state: ti.types.ndarray(dtype=ti.f64, ndim=2), vec: ti.types.ndarray(dtype=ti.f64, ndim=2),
               params: ti.types.ndarray(dtype=ti.f64, ndim=2), s: ti.f64, with_tangent: ti.i32):
@@ -35,8 +38,8 @@ def _probe_from(plain, tangent):
             y = vec5(0.0)
             for c in ti.static(range(5)):
                 y[c] = state[i, c]
-            v = vec4(0.0)
-            for c in ti.static(range(4)):
+            v = vecs(0.0)
+            for c in ti.static(range(4 * vectors)):
                 v[c] = vec[i, c]
             p = vec7(0.0)
             for c in ti.static(range(7)):
@@ -47,22 +50,25 @@ def _probe_from(plain, tangent):
                 plain(y, v, p, s)
             for c in ti.static(range(5)):
                 state[i, c] = y[c]
-            for c in ti.static(range(4)):
+            for c in ti.static(range(4 * vectors)):
                 vec[i, c] = v[c]
     return probe
 
 
-def probe_kernel(name: str, scheme: Scheme | None = None, fused: bool = False, alpha: float | None = None):
+def probe_kernel(name: str, scheme: Scheme | None = None, fused: bool = False, alpha: float | None = None,
+                 vectors: int = 1):
     """``probe(state, vec, params, s, with_tangent)``: applies the sub-flow ``name`` (one of
     ``PROBE_FLOWS``; "step" needs a ``scheme``) of the paper's flows, or of the alpha-flows when
-    ``alpha`` is given, updating state (N, 5) and, with the tangent map, vec (N, 4) in place."""
+    ``alpha`` is given, updating state (N, 5) and, with the tangent map, the ``vectors`` deviation
+    vectors of each orbit, vec (N, 4 * vectors), in place."""
     if name not in PROBE_FLOWS:
         raise NonschwError(f"unknown probe {name!r}; allowed: {', '.join(PROBE_FLOWS)}")
     if name == "step" and scheme is None:
         raise NonschwError("probe 'step' needs a scheme")
-    key = (name, scheme.stages if scheme is not None else None, bool(fused), alpha)
+    key = (name, scheme.stages if scheme is not None else None, bool(fused), alpha, int(vectors))
     if key not in _cache:
         plain, tangent = (PAPER, PAPER_TANGENT) if alpha is None else (alpha_flows(float(alpha), False),
                                                                         alpha_flows(float(alpha), True))
-        _cache[key] = _probe_from(_operation(plain, name, scheme, fused), _operation(tangent, name, scheme, fused))
+        _cache[key] = _probe_from(_operation(plain, name, scheme, fused), _operation(tangent, name, scheme, fused),
+                                  int(vectors))
     return _cache[key]

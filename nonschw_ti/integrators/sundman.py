@@ -135,10 +135,11 @@ def radial_flow(c: float, beta: float):
             r = r0 * ti.exp(k)
             p = p0 * r0 / r
             if ti.static(tangent):
-                dr = ti.exp(k) * v[0] + r * c * s * (p0 * v[0] + r0 * v[2])
-                dp = (r0 / r) * v[2] + p * (v[0] / r0 - dr / r)
-                v[0] = dr
-                v[2] = dp
+                for q in ti.static(range(0, len(v), 4)):  # (each deviation vector v[q:q + 4])
+                    dr = ti.exp(k) * v[q] + r * c * s * (p0 * v[q] + r0 * v[q + 2])
+                    dp = (r0 / r) * v[q + 2] + p * (v[q] / r0 - dr / r)
+                    v[q] = dr
+                    v[q + 2] = dp
             y[0] = r
             y[2] = p
             return r
@@ -155,11 +156,12 @@ def radial_flow(c: float, beta: float):
         r = b_inv(base)
         p = p0 * ratio_hb(r0 / r)
         if ti.static(tangent):
-            dB = (e * r_e1(r0) + e * c * s * p0 * 0.5 * beta * r_hb1(r0)) * v[0] + e * c * s * r_hb(r0) * v[2]
-            dr = r / (e * base) * dB
-            dp = ratio_hb(r0 / r) * v[2] + p * 0.5 * beta * (v[0] / r0 - dr / r)
-            v[0] = dr
-            v[2] = dp
+            for q in ti.static(range(0, len(v), 4)):
+                dB = (e * r_e1(r0) + e * c * s * p0 * 0.5 * beta * r_hb1(r0)) * v[q] + e * c * s * r_hb(r0) * v[q + 2]
+                dr = r / (e * base) * dB
+                dp = ratio_hb(r0 / r) * v[q + 2] + p * 0.5 * beta * (v[q] / r0 - dr / r)
+                v[q] = dr
+                v[q + 2] = dp
         y[0] = r
         y[2] = p
         out = base
@@ -186,10 +188,11 @@ def make_flows(alpha: float):
             w_rr = a * (a - 1.0) * ra2 * V + 2.0 * a * ra1 * V_r + ra * V_rr
             w_rt = a * ra1 * V_t + ra * V_rt
             w_tt = ra * V_tt
-            dr = v[0]
-            dth = v[1]
-            v[2] -= s * (w_rr * dr + w_rt * dth)
-            v[3] -= s * (w_rt * dr + w_tt * dth)
+            for q in ti.static(range(0, len(v), 4)):
+                dr = v[q]
+                dth = v[q + 1]
+                v[q + 2] -= s * (w_rr * dr + w_rt * dth)
+                v[q + 3] -= s * (w_rt * dr + w_tt * dth)
         y[2] -= s * (ra * V_r + a * ra1 * V)
         y[3] -= s * ra * V_t
         y[4] += s * g * ra
@@ -214,10 +217,11 @@ def make_flows(alpha: float):
                 if ti.static(tangent):
                     g2p += 0.5 * cn * (2.0 + j - a) * (a - 3.0 - j) * powers[j][2](r)
             if ti.static(tangent):
-                dr = v[0]
-                dpt = v[3]
-                v[1] += s * (g1 * dpt - 2.0 * pt * g2 * dr)
-                v[2] += s * (2.0 * pt * g2 * dpt + pt * pt * g2p * dr)
+                for q in ti.static(range(0, len(v), 4)):
+                    dr = v[q]
+                    dpt = v[q + 3]
+                    v[q + 1] += s * (g1 * dpt - 2.0 * pt * g2 * dr)
+                    v[q + 2] += s * (2.0 * pt * g2 * dpt + pt * pt * g2p * dr)
             y[1] += s * pt * g1
             y[2] += s * pt * pt * g2
         return flow

@@ -2,7 +2,9 @@
 
 Each ``*_tan`` function advances the state ``y`` exactly as its twin in ``integrators.flows``
 (same operations, so a tangent run follows the same orbit bit for bit) and the deviation
-``v`` = (dr, dtheta, dp_r, dp_theta) by the Jacobian of that flow at the old state. Composed in
+``v`` = (dr, dtheta, dp_r, dp_theta) by the Jacobian of that flow at the old state; ``v`` may hold
+K such vectors one after the other (4K values), each advanced by the same Jacobian, computed
+once (a vector's operations do not depend on K: K = 1 is the single vector). Composed in
 the order of the scheme, they give the exact tangent map of the splitting scheme, which is
 symplectic like the scheme itself.
 
@@ -71,17 +73,19 @@ def h1_derivatives(y: ti.template(), p: ti.template()):
 def flow_A_tan(y: ti.template(), v: ti.template(), p: ti.template(), s):
     """Kick A and its Jacobian (minus the Hessian of H1 in (r, theta)); see the module doc."""
     _g, _V, _V_r, _V_t, v_rr, v_rt, v_tt = h1_derivatives(y, p)
-    dr = v[0]
-    dth = v[1]
-    v[2] -= s * (v_rr * dr + v_rt * dth)
-    v[3] -= s * (v_rt * dr + v_tt * dth)
+    for q in ti.static(range(0, len(v), 4)):  # (each deviation vector v[q:q + 4])
+        dr = v[q]
+        dth = v[q + 1]
+        v[q + 2] -= s * (v_rr * dr + v_rt * dth)
+        v[q + 3] -= s * (v_rt * dr + v_tt * dth)
     flow_A(y, p, s)
 
 
 @ti.func
 def flow_B_tan(y: ti.template(), v: ti.template(), s):
     """Drift B and its Jacobian: dr += s dp_r."""
-    v[0] += s * v[2]
+    for q in ti.static(range(0, len(v), 4)):
+        v[q] += s * v[q + 2]
     flow_B(y, s)
 
 
@@ -96,11 +100,12 @@ def flow_C_tan(y: ti.template(), v: ti.template(), s):
     prn = pr * c * isr
     rn = c * c
     ir = isr * isr
-    db = 1.5 * (1.0 / isr + s * pr * ir * isr) * v[0] - 3.0 * s * isr * v[2]
-    drn = (2.0 / 3.0) * (rn / b) * db
-    dprn = c * isr * v[2] + 0.5 * prn * (drn / rn - v[0] * ir)
-    v[0] = drn
-    v[2] = dprn
+    for q in ti.static(range(0, len(v), 4)):
+        db = 1.5 * (1.0 / isr + s * pr * ir * isr) * v[q] - 3.0 * s * isr * v[q + 2]
+        drn = (2.0 / 3.0) * (rn / b) * db
+        dprn = c * isr * v[q + 2] + 0.5 * prn * (drn / rn - v[q] * ir)
+        v[q] = drn
+        v[q + 2] = dprn
     y[2] = prn
     y[0] = rn
     return ti.select(ok, b, ti.min(b, 0.0))  # (a cube root that did not converge: a plunge, as in flow_C)
@@ -114,10 +119,11 @@ def flow_n_tan(y: ti.template(), v: ti.template(), c, m: ti.template(), s):
     rm = r * r
     for _ in ti.static(range(2, m)):
         rm = rm * r
-    dr = v[0]
-    dpt = v[3]
-    v[1] += s * c * (dpt / rm - m * pt * dr / (rm * r))
-    v[2] += s * 0.5 * m * c * (2.0 * pt * dpt / (rm * r) - (m + 1) * pt * pt * dr / (rm * r * r))
+    for q in ti.static(range(0, len(v), 4)):
+        dr = v[q]
+        dpt = v[q + 3]
+        v[q + 1] += s * c * (dpt / rm - m * pt * dr / (rm * r))
+        v[q + 2] += s * 0.5 * m * c * (2.0 * pt * dpt / (rm * r) - (m + 1) * pt * pt * dr / (rm * r * r))
     flow_n(y, c, m, s)
 
 
@@ -132,10 +138,11 @@ def flow_DG_tan(y: ti.template(), v: ti.template(), p: ti.template(), s):
     g1 = ir2 * ((1.0 + k0) + ir * (k1 + ir * (k2 + ir * k3)))
     g2 = ir2 * ir * ((1.0 + k0) + ir * (1.5 * k1 + ir * (2.0 * k2 + ir * 2.5 * k3)))
     g2p = -ir2 * ir2 * (3.0 * (1.0 + k0) + ir * (6.0 * k1 + ir * (10.0 * k2 + ir * 15.0 * k3)))
-    dr = v[0]
-    dpt = v[3]
-    v[1] += s * (g1 * dpt - 2.0 * pt * g2 * dr)
-    v[2] += s * (2.0 * pt * g2 * dpt + pt * pt * g2p * dr)
+    for q in ti.static(range(0, len(v), 4)):
+        dr = v[q]
+        dpt = v[q + 3]
+        v[q + 1] += s * (g1 * dpt - 2.0 * pt * g2 * dr)
+        v[q + 2] += s * (2.0 * pt * g2 * dpt + pt * pt * g2p * dr)
     flow_DG(y, p, s)
 
 

@@ -93,3 +93,23 @@ def test_tangent_start_is_on_the_energy_surface():
         e[i] = 1e-6
         fd = (system.hamiltonian(y + e, p) - system.hamiltonian(y - e, p)) / 2e-6
         np.testing.assert_allclose(grad[:, i], fd, rtol=1e-6, atol=1e-10)
+
+
+@pytest.mark.parametrize("alpha", [None, 1.5])
+@pytest.mark.parametrize("fused", [False, True])
+def test_k_deviation_vectors_move_as_k_single_ones_bit_for_bit(alpha, fused):
+    """One S4 step carrying K = 3 deviation vectors (one Jacobian per sub-flow for all of them)
+    gives each vector, and the state, exactly what a step carrying that vector alone gives."""
+    from nonschw_ti.engine.probes import probe_kernel
+
+    runtime.ensure("cpu", runtime.describe()["threads"])
+    y, p = _points()[1]
+    start = np.random.default_rng(7).standard_normal((1, 12))
+    states, vecs = y[None].copy(), start.copy()
+    probe_kernel("step", SCHEMES["S4"], fused, alpha, vectors=3)(states, vecs, p[None].copy(), 4.0, 1)
+    assert not np.array_equal(vecs, start)
+    for q in range(3):
+        one_y, one_v = y[None].copy(), start[:, 4 * q:4 * q + 4].copy()
+        probe_kernel("step", SCHEMES["S4"], fused, alpha)(one_y, one_v, p[None].copy(), 4.0, 1)
+        np.testing.assert_array_equal(one_y, states)
+        np.testing.assert_array_equal(one_v, vecs[:, 4 * q:4 * q + 4])
