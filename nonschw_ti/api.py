@@ -244,22 +244,23 @@ def _check_options(indicator, d0, escape_radius, dj_stride, samples) -> None:
 
 
 def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarray]:
-    """The carrier's companion states (N, 5) and the accumulators at their start (N, width); orbits whose
-    companion cannot start (a forbidden neighbour) get status FORBIDDEN. Dummies without one."""
+    """The carrier's companion states (N, aux_width) and the accumulators at their start (N, width);
+    orbits whose companion cannot start (a forbidden neighbour) get status FORBIDDEN. Dummies
+    without one. Given companions keep their first aux_width columns (deviation vectors may come
+    as (N, 5), as 0.1 took them)."""
     layout, width = accumulator_layout(indicator)
     carrier = layout[0][0]
     if carrier.start is None:
-        return np.zeros((1, 5)), np.zeros((1, max(1, width)))
+        return np.zeros((1, 1)), np.zeros((1, max(1, width)))
     n = y.shape[0]
     with np.errstate(all="ignore"):
         if aux is None:
             aux, ok = carrier.start(y, p, d0)
             status[(status == Status.OK) & ~ok] = Status.FORBIDDEN
-        elif indicator == "tangent":  # given deviation vectors (N, 4) or (N, 5)
-            vec = np.asarray(aux, dtype=np.float64)[:, :4]
-            aux = np.zeros((n, 5))
-            aux[:, :4] = vec
-    return np.ascontiguousarray(np.array(aux, dtype=np.float64).reshape(n, 5)), accumulator_start(indicator, n)
+        else:
+            aux = np.asarray(aux, dtype=np.float64)[:, :carrier.aux_width]
+    aux = np.array(aux, dtype=np.float64).reshape(n, carrier.aux_width)
+    return np.ascontiguousarray(aux), accumulator_start(indicator, n)
 
 
 def _indicator_outputs(indicator, acc, steps, sigma, ok) -> dict:

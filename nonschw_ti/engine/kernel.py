@@ -37,7 +37,7 @@ import numpy as np
 from .. import indicators
 from .._taichi import ti
 from ..indicators import section as section_event
-from ..indicators.contract import AUX_WIDTH, HookContext
+from ..indicators.contract import HookContext
 from ..integrators.composer import make_step
 from ..integrators.flows import PAPER, hamiltonian
 from ..integrators.schemes import Scheme
@@ -251,7 +251,7 @@ def make_due(L, W: int, due):
     return rows_due
 
 
-def make_store(has_aux: bool, width: int):
+def make_store(aux_width: int, width: int):
     """``store(...)``: write group g's lanes back (the padding lanes too: ``batch.unpack`` skips them)."""
 
     @ti.func
@@ -259,9 +259,8 @@ def make_store(has_aux: bool, width: int):
               buf: ti.template()):
         for c in ti.static(range(5)):
             buf["state"][g, c] = y[c]
-        if ti.static(has_aux):
-            for c in ti.static(range(AUX_WIDTH)):
-                buf["aux"][g, c] = ya[c]
+        for c in ti.static(range(aux_width)):
+            buf["aux"][g, c] = ya[c]
         for c in ti.static(range(width)):
             buf["acc"][g, c] = a[c]
         buf["steps"][g] = k
@@ -272,7 +271,7 @@ def make_store(has_aux: bool, width: int):
     return store
 
 
-def make_restore(n_acc: int):
+def make_restore(aux_width: int, n_acc: int):
     """``restore(...)``: the lanes that did not keep this step go back to their last good state."""
 
     @ti.func
@@ -280,7 +279,7 @@ def make_restore(n_acc: int):
                 prev_aux: ti.template(), prev_acc: ti.template()):
         for c in ti.static(range(5)):
             y[c] = ti.select(keep != 0, y[c], prev[c])
-        for c in ti.static(range(AUX_WIDTH)):
+        for c in ti.static(range(aux_width)):
             ya[c] = ti.select(keep != 0, ya[c], prev_aux[c])
         for c in ti.static(range(n_acc)):
             a[c] = ti.select(keep != 0, a[c], prev_acc[c])
@@ -301,10 +300,11 @@ def make_orbit_runner(config: KernelConfig):
     per_step = tuple(h for h in hooks[1:] if h.observe is not None)  # these read fli(acc) every step
     settling = tuple(h for h in hooks[1:] if h.settle is not None)  # these read peak(acc) per launch
     with_stop = bool(config.stop_at_fli) and carrier.has_fli
-    has_aux, n_acc = carrier.start is not None, max(1, width)
+    aux_width, n_acc = carrier.aux_width, max(1, width)
+    has_aux = aux_width > 0
     due, write_row = history.make_hooks(ch, carrier.has_fli, carrier.has_megno)
     events = make_events(L, W, n_acc, section_event.make_hooks(step, L, W), write_row, config.section, config.history)
-    rows_due, store, restore = make_due(L, W, due), make_store(has_aux, width), make_restore(n_acc)
+    rows_due, store, restore = make_due(L, W, due), make_store(aux_width, width), make_restore(aux_width, n_acc)
     with_events, with_history = config.section or config.history, config.history
 
     @ti.func
@@ -315,11 +315,8 @@ def make_orbit_runner(config: KernelConfig):
         idx = buf["orbit"][g]
         y = [buf["state"][g, c] for c in ti.static(range(5))]
         p = [buf["params"][g, c] for c in ti.static(range(7))]
-        ya = [y[c] * 0.0 for c in ti.static(range(AUX_WIDTH))]  # the carrier's companion
+        ya = [buf["aux"][g, c] for c in ti.static(range(aux_width))]  # the carrier's companion
         a = [y[0] * 0.0 for _ in ti.static(range(n_acc))]  # the indicators' accumulators
-        if ti.static(has_aux):
-            for c in ti.static(range(AUX_WIDTH)):
-                ya[c] = buf["aux"][g, c]
         for c in ti.static(range(width)):
             a[c] = buf["acc"][g, c]
         s, k, mx, t_end, tgt = buf["sigma"][g], buf["steps"][g], buf["max_dj"][g], buf["tau_end"][g], buf["target"][g]
@@ -330,7 +327,7 @@ def make_orbit_runner(config: KernelConfig):
             act = live & ti.select(t < todo, 1, 0)
             if not L.anyof(act):
                 break
-            prev, prev_aux = [y[c] for c in ti.static(range(5))], [ya[c] for c in ti.static(range(AUX_WIDTH))]
+            prev, prev_aux = [y[c] for c in ti.static(range(5))], [ya[c] for c in ti.static(range(aux_width))]
             prev_acc = [a[c] for c in ti.static(range(n_acc))]
             code_s = ch.advance(y, ya, p, s, opt.escape_radius)
             k_new = k + 1

@@ -8,8 +8,8 @@ It is either
 - an **observer**, which reads the carrier's FLI (e.g. the sup-FLI); every registered
   observer whose ``requires`` the carrier provides runs with it.
 
-Per orbit, the kernel keeps an ``aux`` state of 5 floats (the carrier's companion) and an
-accumulator vector; each indicator owns the ``columns`` of it that start at its ``offset``
+Per orbit, the kernel keeps an ``aux`` state of the carrier's ``aux_width`` floats (its companion:
+5 for a neighbour orbit, 4K for K deviation vectors) and an accumulator vector; each indicator owns the ``columns`` of it that start at its ``offset``
 (starting at ``initial``, default 0). The hooks are ``ti.func``s built by ``make_hooks(ctx)``
 for a ``HookContext``:
 
@@ -55,8 +55,6 @@ READINGS = ("above", "below", None)
 #: new output takes a number from FIRST_FREE_FIELD up, once and for ever.
 LEGACY_FIELDS = (16, 17, 18, 26)
 FIRST_FREE_FIELD = 100
-#: Width of the per-orbit companion state ``aux`` (a neighbour state; a deviation vector uses 4).
-AUX_WIDTH = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -130,7 +128,9 @@ class Indicator:
         outputs: the per-orbit results it produces, each an ``Output`` declaration.
         make_hooks: ``make_hooks(ctx: HookContext) -> Hooks``.
         finish: ``finish(acc: dict[column, (N,)], steps (N,), sigma (N,), ok (N,)) -> {output: (N,)}``.
-        start: carriers with a companion: ``start(state (N, 5), params (N, 7), d0) -> (aux (N, 5), ok (N,))``.
+        start: carriers with a companion: ``start(state (N, 5), params (N, 7), d0) -> (aux (N, aux_width), ok (N,))``.
+        aux_width: carriers: the floats of the companion state (5: a neighbour orbit; 4K: K
+            deviation vectors, which the tangent maps carry, ``integrators.tangent``; 0: none).
         requires: observers: the carrier outputs they read (e.g. ("fli",)).
         steps_per_step: carriers: scheme steps per orbit step (2: the orbit and a neighbour orbit).
         summary: one line for docs and ``--help``; citation: where the definition comes from.
@@ -143,6 +143,7 @@ class Indicator:
     make_hooks: Callable
     finish: Callable
     start: Callable | None = None
+    aux_width: int = 0
     requires: tuple[str, ...] = ()
     initial: tuple[float, ...] = ()
     steps_per_step: int = 1
@@ -154,6 +155,8 @@ class Indicator:
             raise ValueError(f"indicator {self.name}: role {self.role!r} not in {ROLES}")
         if not all(isinstance(o, Output) for o in self.outputs):
             raise ValueError(f"indicator {self.name}: outputs must be Output declarations")
+        if (self.start is None) != (self.aux_width == 0):
+            raise ValueError(f"indicator {self.name}: a companion needs both a start and an aux_width")
         if self.initial and len(self.initial) != len(self.columns):
             raise ValueError(f"indicator {self.name}: {len(self.initial)} initial values for "
                              f"{len(self.columns)} columns")

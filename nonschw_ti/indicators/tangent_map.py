@@ -43,9 +43,8 @@ def tangent_start(state, params):
 
 
 def start(state, params, d0):
-    """The companion of every orbit: its unit tangent deviation vector in aux[:, :4]."""
-    aux = np.zeros((np.atleast_2d(state).shape[0], 5))
-    aux[:, :4] = tangent_start(state, params)
+    """The companion of every orbit: its unit tangent deviation vector (N, 4)."""
+    aux = tangent_start(state, params)
     return aux, np.ones(aux.shape[0], dtype=bool)
 
 
@@ -104,6 +103,6 @@ def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> d
 
 INDICATOR = Indicator(
     name="tangent", role="carrier", columns=("log_growth", "megno_s1", "megno_sum_y", "fli", "fli_peak"),
-    outputs=(FLI, LYAPUNOV, MEGNO), make_hooks=make_hooks, finish=finish, start=start,
+    outputs=(FLI, LYAPUNOV, MEGNO), make_hooks=make_hooks, finish=finish, start=start, aux_width=4,
     summary="FLI, lambda and MEGNO from the exact tangent map of the scheme (no d0)",
     citation="Froeschle, Lega & Gonczi, Celest. Mech. 67 (1997) 41; Cincotta, Giordano & Simo, Physica D 182 (2003) 151")

@@ -109,6 +109,6 @@ INDICATOR = Indicator(
     name="two-particle", role="carrier", columns=("log_growth", "ratio", "ratio_peak"), initial=(0.0, 1.0, 1.0),
     outputs=(FLI, LYAPUNOV),
     steps_per_step=2,
-    make_hooks=make_hooks, finish=finish, start=neighbour_states,
+    make_hooks=make_hooks, finish=finish, start=neighbour_states, aux_width=5,
     summary="FLI from a neighbour orbit at distance d0, pulled back at d >= 0.1 (the paper's method)",
     citation="Zhang, Zhou, Liu & Wu, Universe 8 (2022)")
