@@ -220,9 +220,12 @@ def _require_start(params: Params, args, r0: float) -> None:
 
 def cmd_fli(args) -> int:
     from .api import fast_lyapunov_indicator
-    from .indicators import classify
+    from .indicators import carrier
     from .products import plots
 
+    row = carrier(args.method)
+    if args.plot and not row.has_fli:
+        raise NonschwError(f"--plot draws the FLI curve; method {args.method!r} has no FLI")
     if args.plot and args.samples is None:  # (before any work)
         raise NonschwError("--plot needs --samples N (the FLI curve is drawn from the samples)")
     if args.plot:
@@ -248,19 +251,28 @@ def cmd_fli(args) -> int:
     if args.samples is not None:
         m = int(res.history_count[0])
         out["samples"] = {k: [_json_float(x) for x in res.history[k][0, :m]] for k in ("w", "fli", "megno")}
+    reads = next(o for o in row.outputs if o.chaotic is not None)  # (the method's own reading)
+    threshold = reads.threshold if args.threshold is None else args.threshold
     if args.plot:
-        plots.save_figure(plots.fli_curve_figure(res, threshold=args.threshold), args.plot)
+        plots.save_figure(plots.fli_curve_figure(res, threshold=threshold), args.plot)
     if args.json:
         print(json.dumps(out))
         return 0
-    verdict = classify(res.fli, args.threshold)[0]
-    print(f"FLI ({args.method}, {res.scheme}, step {args.step:g}, alpha {args.alpha:g}) of r0 = {args.r0:g} "
-          f"at w = {res.w[0]:g}, tau = {res.state[0, 4]:.6g}")
-    print(f"  FLI      {out['fli'] if out['fli'] is None else format(out['fli'], '.4f')}  -> {verdict} "
-          f"(threshold {args.threshold:g})")
-    print(f"  lambda   {res.lyapunov[0]:.4e} per unit w")
-    if res.megno is not None:
-        print(f"  MEGNO    {res.megno[0]:.4f}  (2 for quasi-periodic orbits)")
+    verdict = reads.read(res.outputs[reads.name], threshold)[0]
+    print(f"{'FLI' if row.has_fli else row.name.upper()} ({args.method}, {res.scheme}, step {args.step:g}, "
+          f"alpha {args.alpha:g}) of r0 = {args.r0:g} at w = {res.w[0]:g}, tau = {res.state[0, 4]:.6g}")
+    if row.has_fli:
+        print(f"  FLI      {out['fli'] if out['fli'] is None else format(out['fli'], '.4f')}  -> {verdict} "
+              f"(threshold {threshold:g})")
+        print(f"  lambda   {res.lyapunov[0]:.4e} per unit w")
+        if res.megno is not None:
+            print(f"  MEGNO    {res.megno[0]:.4f}  (2 for quasi-periodic orbits)")
+    else:
+        for o in row.outputs:
+            value = out[o.name]
+            reading = (f"  -> {verdict} ({'at or below' if o.chaotic == 'below' else 'at or above'} {threshold:g} "
+                       f"reads chaotic)") if o is reads else ""
+            print(f"  {o.name:8} {'n/a' if value is None else format(value, '.4g')}{reading}   ({o.long_name})")
     print(f"  status   {out['status']} after {out['steps']} steps; wall {res.wall_s:.3f} s")
     return 0
 
@@ -571,9 +583,11 @@ def _fli_parser(sub) -> None:
     _add_start(p)
     _add_integrator(p, step=4.0, until=2e6)
     p.add_argument("--method", choices=METHODS, default="two-particle",
-                   help="two-particle (the paper's, default) or tangent (exact tangent map; adds MEGNO)")
+                   help="two-particle (the paper's FLI, default), tangent (FLI from the exact tangent map; adds "
+                        "MEGNO) or sali (SALI of two deviation vectors)")
     p.add_argument("--d0", type=_finite, default=1e-8, help="two-particle separation (default 1e-8)")
-    p.add_argument("--threshold", type=_finite, default=6.0, help="FLI >= threshold reads as chaotic (default 6)")
+    p.add_argument("--threshold", type=_finite, default=None,
+                   help="the reading's threshold (default the method's own: FLI >= 6, SALI <= 1e-8 read as chaotic)")
     p.add_argument("--samples", type=_count, default=None, help="keep about N samples of FLI(w)")
     p.add_argument("--plot", metavar="FILE", default=None, help="draw FLI against log10 w (PNG/PDF; needs --samples)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

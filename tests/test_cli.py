@@ -90,7 +90,7 @@ def test_bench_json_reports_every_variant():
     data = json.loads(out.stdout)
     combos = {(r["variant"], r["threads"], r["orbits"]) for r in data["kernels"]}
     threads = {r["threads"] for r in data["kernels"]}
-    variants = ("literal", "fused", "fli-two-particle", "fli-tangent")
+    variants = ("literal", "fused", "fli-two-particle", "fli-tangent", "sali")
     assert combos == {(v, t, n) for v in variants for t in threads for n in (2, 8)}
     assert all(r["orbit_steps_per_s"] > 0 for r in data["kernels"])
     assert data["numpy_reference"]["orbit_steps_per_s"] > 0
@@ -103,12 +103,24 @@ def test_fli_cli_classifies_fig1_orbits_with_both_methods():
             out = run("fli", "--r0", r0, "--until", "2e6", "--method", method, "--json")
             assert out.returncode == 0, out.stderr
             data = json.loads(out.stdout)
-            assert set(data) == {"fli", "lyapunov", "megno", "sup_fli", "status", "steps", "wall_s", "build_s"}
+            assert set(data) == {"fli", "lyapunov", "megno", "sali", "sup_fli", "status", "steps", "wall_s", "build_s"}
+            assert data["sali"] is None  # (every declared output is a key; null where the method has none)
             assert data["status"] == "ok" and data["steps"] == 500_000
             assert (data["megno"] is None) == (method == "two-particle")
             assert data["fli"] <= data["sup_fli"]
             got[r0] = data["fli"]
         assert got["15"] < 6 < got["50"], (method, got)
+
+
+def test_fli_cli_reads_sali_for_fig1_orbits(tmp_path):
+    for r0, verdict in (("15", "regular"), ("50", "chaotic")):
+        out = run("fli", "--method", "sali", "--r0", r0)
+        assert out.returncode == 0 and f"-> {verdict}" in out.stdout, out.stdout + out.stderr
+    out = run("fli", "--method", "sali", "--r0", "50", "--until", "1e6", "--json")
+    data = json.loads(out.stdout)
+    assert data["sali"] < 1e-12 and data["fli"] is None and data["status"] == "ok"
+    refused = run("fli", "--method", "sali", "--samples", "5", "--plot", str(tmp_path / "x.png"))
+    assert refused.returncode == 2 and "has no FLI" in refused.stderr and len(refused.stderr.splitlines()) == 1
 
 
 def test_fli_cli_samples_plot_and_errors(tmp_path):

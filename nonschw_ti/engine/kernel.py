@@ -104,7 +104,7 @@ class KernelConfig:
 def describe(config: KernelConfig) -> str:
     """What a kernel computes, in a few words (for the line printed while it builds)."""
     carrier = indicators.carrier(config.indicator)
-    parts = [f"{carrier.name} FLI" if carrier.has_fli else "orbits",
+    parts = [f"{carrier.name} FLI" if carrier.has_fli else carrier.name if carrier.outputs else "orbits",
              config.scheme.name + (" fused" if config.fused else "")]
     if config.generic:
         parts.append(f"alpha {float(config.alpha):g}")

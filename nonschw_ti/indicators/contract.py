@@ -68,7 +68,8 @@ class Output:
         long_name, units: its description (CF attributes; units in M = 1, None if it has none).
         field: its field number in the journal's ScanTile message (LEGACY_FIELDS or from
             FIRST_FREE_FIELD up), never reused for another output.
-        chaotic: how it reads against a threshold ("above": chaotic at or above it, "below"), or None.
+        chaotic: how it reads against a threshold ("above": chaotic at or above it, "below": chaotic
+            at or below it), or None (not read alone); threshold: the threshold it reads against by default.
         since: the package version whose journals first hold it (older journals read as NaN).
     """
 
@@ -77,9 +78,12 @@ class Output:
     units: str | None
     field: int
     chaotic: str | None = None
+    threshold: float | None = None
     since: str = "0.1"
 
     def __post_init__(self) -> None:
+        if (self.chaotic is None) != (self.threshold is None):
+            raise ValueError(f"output {self.name}: a reading needs both chaotic and threshold")
         if not self.name.isidentifier():
             raise ValueError(f"output {self.name!r}: the name must be an identifier (it is a journal field)")
         if self.field not in LEGACY_FIELDS and self.field < FIRST_FREE_FIELD:
@@ -88,9 +92,16 @@ class Output:
         if self.chaotic not in READINGS:
             raise ValueError(f"output {self.name}: chaotic = {self.chaotic!r} is not one of {READINGS}")
 
+    def read(self, values, threshold: float | None = None) -> np.ndarray:
+        """'chaotic' or 'regular' per value against ``threshold`` (default its own), 'n/a' where NaN."""
+        values = np.asarray(values, dtype=np.float64)
+        limit = self.threshold if threshold is None else threshold
+        chaotic = values >= limit if self.chaotic == "above" else values <= limit
+        return np.where(np.isnan(values), "n/a", np.where(chaotic, "chaotic", "regular"))
+
 
 #: The outputs the FLI carriers share (the FLI of Froeschle, Lega & Gonczi 1997 and lambda).
-FLI = Output("fli", "fast Lyapunov indicator", "1", 16, chaotic="above")
+FLI = Output("fli", "fast Lyapunov indicator", "1", 16, chaotic="above", threshold=6.0)
 LYAPUNOV = Output("lyapunov", "Lyapunov exponent per unit w", "1/M", 17)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from .contract import HookContext, Hooks, Indicator, Output, masked
 
 #: The largest FLI of the run (in journals since 0.2).
-SUP_FLI = Output("sup_fli", "largest FLI over the run", "1", 26, chaotic="above", since="0.2")
+SUP_FLI = Output("sup_fli", "largest FLI over the run", "1", 26, chaotic="above", threshold=6.0, since="0.2")
 
 
 def make_hooks(ctx: HookContext) -> Hooks:

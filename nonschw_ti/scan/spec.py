@@ -26,7 +26,7 @@ import stat
 import numpy as np
 
 from ..errors import NonschwError, did_you_mean
-from ..indicators import METHODS
+from ..indicators import METHODS, REGISTRY
 from ..indicators.two_particle import PULL_BACK
 from ..integrators.schemes import SCHEMES, get_scheme
 from ..system import PARAM_NAMES, Params
@@ -46,6 +46,8 @@ MAX_STEPS = 2**62
 #: A spec's name: it names the output files.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]{1,100}")
 KINDS = ("fli", "section", "orbit")
+#: The methods a scan's FLI map can use: the carriers with an FLI (maps of SALI come later).
+FLI_METHODS = tuple(name for name in METHODS if REGISTRY[name].has_fli)
 TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "refine", "presets",
             "claims", "statements")
 CLAIM_KEYS = ("figure", "text", "axis", "value", "side", "state")
@@ -399,7 +401,7 @@ def _indicator_table(path, ind: dict, over: dict) -> dict:
         _fail(path, f"indicator.stop_at_threshold = {stop!r} must be true or false")
     if stop and kind != "fli":
         _fail(path, "indicator.stop_at_threshold is for indicator.kind = \"fli\" (it ends an orbit at the threshold)")
-    return {"kind": kind, "method": _string(path, "indicator.method", ind.get("method", "two-particle"), METHODS),
+    return {"kind": kind, "method": _string(path, "indicator.method", ind.get("method", "two-particle"), FLI_METHODS),
             "d0": d0, "threshold": _number(path, "indicator.threshold", ind.get("threshold", 6.0)),
             "samples": 1000 if kind == "orbit" and samples is None else samples, "stop_at_threshold": stop}
 

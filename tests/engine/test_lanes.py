@@ -53,6 +53,7 @@ VARIANTS = {
     "literal": dict(),
     "two-particle": dict(indicator="two-particle"),
     "tangent-megno": dict(indicator="tangent"),
+    "sali": dict(indicator="sali", alpha=1.5, until_tau=2000.0, step=0.04),
     "section": dict(section=Section(capacity=32)),
     "history": dict(indicator="two-particle", samples=40),
     "alpha-3/2": dict(indicator="two-particle", alpha=1.5, until_tau=2000.0, step=0.04),

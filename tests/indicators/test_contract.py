@@ -18,17 +18,17 @@ from conftest import FIG1
 
 
 def test_registry_rows_are_complete():
-    assert set(indicators.METHODS) == {"two-particle", "tangent"}
+    assert set(indicators.METHODS) == {"two-particle", "tangent", "sali"}
     for row in REGISTRY.values():
         assert row.columns and row.outputs and row.summary and row.citation
-        if row.role == "carrier":
-            assert row.start is not None and row.has_fli
+        if row.role == "carrier":  # (a companion, and an output that reads order from chaos)
+            assert row.start is not None and row.aux_width > 0 and any(o.chaotic for o in row.outputs)
         else:
             assert set(row.requires) <= {"fli"}
     assert indicators.outputs_of("tangent") == ("fli", "lyapunov", "megno", "sup_fli")
 
 
-@pytest.mark.parametrize("method", indicators.METHODS)
+@pytest.mark.parametrize("method", [m for m in indicators.METHODS if REGISTRY[m].has_fli])
 def test_sup_fli_is_the_largest_fli_of_the_run(method):
     # with a history row at every step, the sup-FLI is the maximum of the recorded FLI (and of
     # FLI(0) = 0) exactly; it is never below the final FLI

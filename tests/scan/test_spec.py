@@ -56,6 +56,7 @@ def test_good_spec_and_preset():
     (("k3 = 1.0", "k3 = -30.0"), "invalid deformation"),
     (("name = \"Q\"", "name = \"q\""), "axes[0].name = 'q' is not one of"),
     (("kind = \"fli\"", "kind = \"fly\""), "indicator.kind = 'fly' is not one of fli, section, orbit (did you mean 'fli'?)"),
+    (("method = \"two-particle\"", "method = \"sali\""), "indicator.method = 'sali' is not one of two-particle, tangent"),
     (("scheme = \"S4\"", "scheme = \"S5\""), "unknown scheme 'S5'"),
     (("until = 2e6", "until = -1"), "integrator.until = -1.0 must be > 0"),
     (("num = [29]", "num = [29, 3]"), "must list one count per axis"),
