@@ -60,7 +60,8 @@ def fig6a_batch(n: int):
 
 #: (name, fused, indicator) of the timed variants; the FLI variants use the literal product.
 VARIANTS = (("literal", False, None), ("fused", True, None),
-            ("fli-two-particle", False, "two-particle"), ("fli-tangent", False, "tangent"), ("sali", False, "sali"))
+            ("fli-two-particle", False, "two-particle"), ("fli-tangent", False, "tangent"), ("sali", False, "sali"),
+            ("spectrum", False, "spectrum"))
 
 
 def _time_kernel(n: int, steps: int, variant: tuple, threads: int, lanes: int | None = None) -> dict:

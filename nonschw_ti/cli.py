@@ -251,14 +251,14 @@ def cmd_fli(args) -> int:
     if args.samples is not None:
         m = int(res.history_count[0])
         out["samples"] = {k: [_json_float(x) for x in res.history[k][0, :m]] for k in ("w", "fli", "megno")}
-    reads = next(o for o in row.outputs if o.chaotic is not None)  # (the method's own reading)
-    threshold = reads.threshold if args.threshold is None else args.threshold
+    reads = next((o for o in row.outputs if o.chaotic is not None), None)  # (the method's own reading, if any)
+    threshold = args.threshold if args.threshold is not None or reads is None else reads.threshold
     if args.plot:
         plots.save_figure(plots.fli_curve_figure(res, threshold=threshold), args.plot)
     if args.json:
         print(json.dumps(out))
         return 0
-    verdict = reads.read(res.outputs[reads.name], threshold)[0]
+    verdict = reads.read(res.outputs[reads.name], threshold)[0] if reads is not None else None
     print(f"{'FLI' if row.has_fli else row.name.upper()} ({args.method}, {res.scheme}, step {args.step:g}, "
           f"alpha {args.alpha:g}) of r0 = {args.r0:g} at w = {res.w[0]:g}, tau = {res.state[0, 4]:.6g}")
     if row.has_fli:
@@ -584,7 +584,7 @@ def _fli_parser(sub) -> None:
     _add_integrator(p, step=4.0, until=2e6)
     p.add_argument("--method", choices=METHODS, default="two-particle",
                    help="two-particle (the paper's FLI, default), tangent (FLI from the exact tangent map; adds "
-                        "MEGNO) or sali (SALI of two deviation vectors)")
+                        "MEGNO), sali (SALI of two deviation vectors) or spectrum (all four Lyapunov exponents)")
     p.add_argument("--d0", type=_finite, default=1e-8, help="two-particle separation (default 1e-8)")
     p.add_argument("--threshold", type=_finite, default=None,
                    help="the reading's threshold (default the method's own: FLI >= 6, SALI <= 1e-8 read as chaotic)")

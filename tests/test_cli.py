@@ -90,7 +90,7 @@ def test_bench_json_reports_every_variant():
     data = json.loads(out.stdout)
     combos = {(r["variant"], r["threads"], r["orbits"]) for r in data["kernels"]}
     threads = {r["threads"] for r in data["kernels"]}
-    variants = ("literal", "fused", "fli-two-particle", "fli-tangent", "sali")
+    variants = ("literal", "fused", "fli-two-particle", "fli-tangent", "sali", "spectrum")
     assert combos == {(v, t, n) for v in variants for t in threads for n in (2, 8)}
     assert all(r["orbit_steps_per_s"] > 0 for r in data["kernels"])
     assert data["numpy_reference"]["orbit_steps_per_s"] > 0
@@ -103,8 +103,10 @@ def test_fli_cli_classifies_fig1_orbits_with_both_methods():
             out = run("fli", "--r0", r0, "--until", "2e6", "--method", method, "--json")
             assert out.returncode == 0, out.stderr
             data = json.loads(out.stdout)
-            assert set(data) == {"fli", "lyapunov", "megno", "sali", "sup_fli", "status", "steps", "wall_s", "build_s"}
-            assert data["sali"] is None  # (every declared output is a key; null where the method has none)
+            spectrum = {f"lyapunov_{i}" for i in range(1, 5)}
+            assert set(data) == {"fli", "lyapunov", "megno", "sali", "sup_fli", "status", "steps", "wall_s", "build_s",
+                                 *spectrum}
+            assert data["sali"] is None and all(data[k] is None for k in spectrum)  # (null where the method has none)
             assert data["status"] == "ok" and data["steps"] == 500_000
             assert (data["megno"] is None) == (method == "two-particle")
             assert data["fli"] <= data["sup_fli"]

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 from .._lazy import lazy_names
 from ..errors import NonschwError, did_you_mean
-from . import sali, sup_fli, tangent_map, two_particle
+from . import sali, spectrum, sup_fli, tangent_map, two_particle
 from .contract import PLAIN, HookContext, Hooks, Indicator, Output
 from .reading import FLI_THRESHOLD, classify, reading, transitions
 
@@ -28,7 +28,7 @@ __getattr__, __dir__, _ = lazy_names(__name__, __file__)
 
 #: Every indicator by name, carriers and observers.
 REGISTRY: dict[str, Indicator] = {ind.name: ind for ind in (two_particle.INDICATOR, tangent_map.INDICATOR,
-                                                              sali.INDICATOR, sup_fli.INDICATOR)}
+                                                              sali.INDICATOR, spectrum.INDICATOR, sup_fli.INDICATOR)}
 #: The FLI methods (carriers) a run can choose.
 METHODS: tuple[str, ...] = tuple(name for name, ind in REGISTRY.items() if ind.role == "carrier")
 

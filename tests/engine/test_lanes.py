@@ -54,6 +54,7 @@ VARIANTS = {
     "two-particle": dict(indicator="two-particle"),
     "tangent-megno": dict(indicator="tangent"),
     "sali": dict(indicator="sali", alpha=1.5, until_tau=2000.0, step=0.04),
+    "spectrum": dict(indicator="spectrum"),
     "section": dict(section=Section(capacity=32)),
     "history": dict(indicator="two-particle", samples=40),
     "alpha-3/2": dict(indicator="two-particle", alpha=1.5, until_tau=2000.0, step=0.04),

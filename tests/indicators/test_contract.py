@@ -18,11 +18,11 @@ from conftest import FIG1
 
 
 def test_registry_rows_are_complete():
-    assert set(indicators.METHODS) == {"two-particle", "tangent", "sali"}
+    assert set(indicators.METHODS) == {"two-particle", "tangent", "sali", "spectrum"}
     for row in REGISTRY.values():
         assert row.columns and row.outputs and row.summary and row.citation
-        if row.role == "carrier":  # (a companion, and an output that reads order from chaos)
-            assert row.start is not None and row.aux_width > 0 and any(o.chaotic for o in row.outputs)
+        if row.role == "carrier":  # (a companion state, started by the row)
+            assert row.start is not None and row.aux_width > 0
         else:
             assert set(row.requires) <= {"fli"}
     assert indicators.outputs_of("tangent") == ("fli", "lyapunov", "megno", "sup_fli")
