@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 from .._lazy import lazy_names
 from ..errors import NonschwError, did_you_mean
 from . import sali, spectrum, sup_fli, tangent_map, two_particle
-from .contract import PLAIN, HookContext, Hooks, Indicator, Output
+from .contract import LEGACY_FIELDS, PLAIN, HookContext, Hooks, Indicator, Output
 from .reading import FLI_THRESHOLD, classify, reading, transitions
 
 if TYPE_CHECKING:  # imported on first use (``_lazy``): the section event holds Taichi functions
@@ -74,6 +74,12 @@ def declared_outputs(rows=None) -> dict[str, Output]:
     return found
 
 
+def legacy_outputs() -> tuple[str, ...]:
+    """The outputs that every journal and dataset holds (those of 0.1 and 0.2: fli, lyapunov,
+    megno, sup_fli; NaN where a run has none); the others only where a run produced them."""
+    return tuple(name for name, out in declared_outputs().items() if out.field in LEGACY_FIELDS)
+
+
 def register(row: Indicator) -> Indicator:
     """Add ``row`` to REGISTRY (replacing one of the same name) once its outputs can be stored
     (``declared_outputs``); returns it."""
@@ -83,5 +89,5 @@ def register(row: Indicator) -> Indicator:
 
 
 __all__ = ["FLI_THRESHOLD", "HookContext", "Hooks", "Indicator", "METHODS", "Output", "PLAIN", "POINT_COLS",
-           "REGISTRY", "Section", "SectionPoints", "carrier", "classify", "declared_outputs", "observers_for",
+           "REGISTRY", "Section", "SectionPoints", "carrier", "classify", "declared_outputs", "legacy_outputs", "observers_for",
            "outputs_of", "reading", "register", "transitions"]

@@ -190,6 +190,23 @@ class Indicator:
         return "megno" in self.output_names
 
 
+def deviation_advance(ctx: HookContext, width: int):
+    """The ``advance`` hook of a carrier whose companion is ``width`` = 4K floats, K deviation
+    vectors: one step of the orbit carrying them by the exact tangent map (one Jacobian per
+    sub-flow for all K), then the orbit's status."""
+    from .._taichi import ti
+    from ..integrators.flows import classify_step
+
+    @ti.func
+    def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
+        v = [aux[c] for c in ti.static(range(width))]  # (a copy: the list holds new variables)
+        bmin = ctx.step_tangent(y, v, p, s)
+        for c in ti.static(range(width)):
+            aux[c] = v[c]
+        return classify_step(y, bmin, escape_radius)
+    return advance
+
+
 def _plain_hooks(ctx: HookContext) -> Hooks:
     from .._taichi import ti
     from ..integrators.flows import classify_step

@@ -15,7 +15,7 @@ reading "chaotic below the threshold" (Skokos uses 1e-8).
 import numpy as np
 
 from ..system import hamiltonian_gradient
-from .contract import HookContext, Hooks, Indicator, Output, masked
+from .contract import HookContext, Hooks, Indicator, Output, deviation_advance, masked
 from .tangent_map import tangent_start
 
 #: The least SALI of the run (chaotic below a threshold such as 1e-8).
@@ -43,17 +43,8 @@ def start(state, params, d0):
 
 def make_hooks(ctx: HookContext) -> Hooks:
     from .._taichi import ti
-    from ..integrators.flows import classify_step
 
     now, least = ctx.offset, ctx.offset + 1  # columns: sali, sali_min
-
-    @ti.func
-    def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
-        v = [aux[c] for c in ti.static(range(8))]  # (a copy: the list holds new variables)
-        bmin = ctx.step_tangent(y, v, p, s)
-        for c in ti.static(range(8)):
-            aux[c] = v[c]
-        return classify_step(y, bmin, escape_radius)
 
     @ti.func
     def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k, d0: ti.f64):
@@ -74,7 +65,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
         acc[least] = ti.select(bad, acc[least], ti.min(acc[least], value))
         return ti.select(bad, 5, 0)
 
-    return Hooks(advance=advance, update=update)
+    return Hooks(advance=deviation_advance(ctx, 8), update=update)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:

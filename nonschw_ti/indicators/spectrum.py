@@ -15,7 +15,7 @@ regular one a lambda_1 that falls like ln(w)/w.
 
 import numpy as np
 
-from .contract import HookContext, Hooks, Indicator, Output, masked
+from .contract import HookContext, Hooks, Indicator, Output, deviation_advance, masked
 
 #: The four exponents (per unit w, as ``lyapunov``).
 EXPONENTS = tuple(Output(f"lyapunov_{i + 1}", f"Lyapunov exponent {i + 1} of 4 (QR), per unit w", "1/M", 101 + i,
@@ -30,18 +30,9 @@ def start(state, params, d0):
 
 def make_hooks(ctx: HookContext) -> Hooks:
     from .._taichi import ti
-    from ..integrators.flows import classify_step
     from ..integrators.lanemath import log_pos
 
     first = ctx.offset  # columns: the four log sums
-
-    @ti.func
-    def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
-        v = [aux[c] for c in ti.static(range(16))]  # (a copy: the list holds new variables)
-        bmin = ctx.step_tangent(y, v, p, s)
-        for c in ti.static(range(16)):
-            aux[c] = v[c]
-        return classify_step(y, bmin, escape_radius)
 
     @ti.func
     def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k, d0: ti.f64):
@@ -71,7 +62,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
             acc[first + i] = ti.select(bad, acc[first + i], acc[first + i] + log_pos(norms[i]))
         return ti.select(bad, 5, 0)
 
-    return Hooks(advance=advance, update=update)
+    return Hooks(advance=deviation_advance(ctx, 16), update=update)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ..system import hamiltonian_gradient
-from .contract import FLI, LYAPUNOV, HookContext, Hooks, Indicator, Output, masked
+from .contract import FLI, LYAPUNOV, HookContext, Hooks, Indicator, Output, deviation_advance, masked
 
 LN10 = math.log(10.0)
 #: The mean MEGNO <Y> (Cincotta, Giordano & Simo 2003): 2 for quasi-periodic orbits.
@@ -50,18 +50,9 @@ def start(state, params, d0):
 
 def make_hooks(ctx: HookContext) -> Hooks:
     from .._taichi import ti
-    from ..integrators.flows import classify_step
     from ..integrators.lanemath import log_pos
 
     lg, s1, sy, fl, pk = (ctx.offset + j for j in range(5))  # log_growth, megno_s1, megno_sum_y, fli, fli_peak
-
-    @ti.func
-    def advance(y: ti.template(), aux: ti.template(), p: ti.template(), s, escape_radius: ti.f64):
-        v = [aux[0], aux[1], aux[2], aux[3]]  # (a copy: the list holds new variables)
-        bmin = ctx.step_tangent(y, v, p, s)
-        for c in ti.static(range(4)):
-            aux[c] = v[c]
-        return classify_step(y, bmin, escape_radius)
 
     @ti.func
     def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k, d0: ti.f64):
@@ -91,7 +82,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
     def megno(acc: ti.template(), k):
         return acc[sy] / ti.cast(k, ti.f64)
 
-    return Hooks(advance=advance, update=update, fli=fli, peak=peak, megno=megno)
+    return Hooks(advance=deviation_advance(ctx, 4), update=update, fli=fli, peak=peak, megno=megno)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:

@@ -78,8 +78,10 @@ def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_diff
     both = a.computed & b.computed
     rows = []
     exact = True
-    for q in quantities():
-        x, y = a.arrays[q][both].astype(np.float64), b.arrays[q][both].astype(np.float64)
+    missing_q = np.full(a.n_orbits, np.nan)  # (an output one journal lacks reads as NaN there)
+    for q in (q for q in quantities() if q in a.arrays or q in b.arrays):
+        x = a.arrays.get(q, missing_q)[both].astype(np.float64)
+        y = b.arrays.get(q, missing_q)[both].astype(np.float64)
         nan_mismatch = np.isnan(x) != np.isnan(y)
         fin = ~np.isnan(x) & ~np.isnan(y)
         rel = _rel(x[fin], y[fin])

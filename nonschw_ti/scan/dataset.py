@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import xarray_io
 from ..errors import NonschwError
-from ..indicators import classify, declared_outputs, reading
+from ..indicators import classify, declared_outputs, legacy_outputs, reading
 from . import journal
 from ..system import PARAM_NAMES, Status
 from .refine import Refine, fill
@@ -258,6 +258,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     spec, n = _checked_meta(path, meta)
     fields, optional = orbit_fields(), optional_fields()
     arrays = {k: np.full(n, np.nan) for k in fields}
+    held: set = set()  # (the outputs some tile holds: a newer indicator's absent from the whole journal is left out)
     for k in ("status", "steps", "crossings", "panel", "member"):
         arrays[k] = np.full(n, -1, dtype=np.int64)
     present = np.zeros(n, dtype=bool)
@@ -271,6 +272,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
             for k in fields:
                 if d[k].size or o.size == 0 or k not in optional:
                     arrays[k][o] = d[k]  # (a field added later is empty in older journals: it stays NaN)
+                    held.add(k)
             present[o] = True
             computed_level[o] = int(d["level"] or 0)
             tiles.add(int(d["tile"]))
@@ -286,6 +288,8 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
                                         **{k: d[k] for k in journal.ORBIT_KEYS}, "scheme": d["scheme"], "step": d["step"]}
         elif topic == "/scan/timing":
             timing[int(msg.tile)] = float(msg.wall_s)
+    for k in set(optional) - held - set(legacy_outputs()):
+        del arrays[k]
     computed, level = present.copy(), None
     if "refine" in spec:
         arrays, present, level = _filled(spec, n, arrays, present, computed_level, path)

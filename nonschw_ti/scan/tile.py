@@ -13,7 +13,7 @@ import numpy as np
 from ..api import MAX_STEPS, check_buffers, propagate
 from ..engine import runtime
 from ..errors import NonschwError
-from ..indicators import Section, declared_outputs
+from ..indicators import Section, declared_outputs, legacy_outputs, outputs_of
 from ..indicators.section import POINT_COLS
 from ..system import h, initial_states, min_time_factor
 from . import journal
@@ -23,11 +23,13 @@ from .spec import ScanSpec
 TILE_WORK = 2e7
 
 
-def stored_outputs() -> tuple[str, ...]:
-    """The per-orbit indicator outputs a tile stores: every output of the registered indicators
-    (NaN where the run has no such indicator); one that cannot be stored is an error
+def stored_outputs(spec: ScanSpec) -> tuple[str, ...]:
+    """The per-orbit indicator outputs a tile of ``spec`` stores: those of 0.1 and 0.2 (fli,
+    lyapunov, megno, sup_fli; NaN where the run has none, as journals have always held them)
+    and every other output its indicator produces; one that cannot be stored is an error
     (``indicators.declared_outputs``), never dropped."""
-    return tuple(declared_outputs())
+    produced = set(outputs_of(spec.method)) if spec.kind == "fli" else set()
+    return tuple(name for name in declared_outputs() if name in legacy_outputs() or name in produced)
 
 
 def tile_orbits(tile: int, tile_size: int, n_orbits: int) -> np.ndarray:
@@ -80,10 +82,10 @@ def default_tile_size(spec: ScanSpec, threads: int) -> int:
     return int(min(4096, max(4 * threads, size), spec.n_orbits)) or 1
 
 
-def _empty_result(orbits, panel, member, params, r0, pr0, status) -> dict:
+def _empty_result(spec, orbits, panel, member, params, r0, pr0, status) -> dict:
     n = orbits.size
     return {"orbit": orbits, "panel": panel, "member": member, "params": params, "r0": r0, "pr0": pr0,
-            **{name: np.full(n, np.nan) for name in stored_outputs()},
+            **{name: np.full(n, np.nan) for name in stored_outputs(spec)},
             "status": status.astype(np.int32), "steps": np.zeros(n, np.int64), "w": np.zeros(n),
             "tau": np.full(n, np.nan), "max_dj": np.full(n, np.nan), "final_dj": np.full(n, np.nan),
             "crossings": np.zeros(n, np.int64), "sections": None, "samples": None, "kernel_s": 0.0,
@@ -143,7 +145,7 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
     orbits = np.asarray(orbits, dtype=np.int64)
     params, r0, pr0, panel, member = (a[orbits] for a in spec.orbit_table())
     state, status = initial_states(params, r0, pr0=pr0)
-    out = _empty_result(orbits, panel, member, params, r0, pr0, status)
+    out = _empty_result(spec, orbits, panel, member, params, r0, pr0, status)
     out["samples"] = [None] * orbits.size if spec.samples is not None else None
     out["sections"] = [None] * orbits.size if spec.kind == "section" else None
     for idx, scheme, step in _groups(spec, member):
@@ -185,7 +187,7 @@ def _tile_record(spec: ScanSpec, tile: int, result: dict):
             "k3": p[:, 6], "r0": result["r0"], "pr0": result["pr0"]}
     names = [a.name for a in spec.axes]
     axis_vals = {f"axis{j}": cols[names[j]] if j < len(names) else [] for j in range(2)}
-    per_orbit = stored_outputs() + ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
+    per_orbit = stored_outputs(spec) + ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
     return journal.new_message("ScanTile", tile=tile, orbit=result["orbit"], panel=result["panel"],
                                member=result["member"], **cols, **axis_vals, **{k: result[k] for k in per_orbit},
                                level=result.get("level"))
