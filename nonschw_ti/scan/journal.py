@@ -125,10 +125,11 @@ _MADE: dict = {}
 
 
 def _made() -> tuple[dict, dict]:
-    """(numbered fields, protobuf classes) for the outputs declared now, made once per set."""
-    from ..indicators import declared_outputs
+    """(numbered fields, protobuf classes) for the indicators registered now, made (and their
+    outputs checked) once per registry: this runs for every message read or written."""
+    from ..indicators import REGISTRY
 
-    key = tuple((o.name, o.field) for o in declared_outputs().values())
+    key = tuple((name, id(row)) for name, row in REGISTRY.items())
     if key not in _MADE:
         numbered = _numbered(SCHEMAS)
         fd = descriptor_pb2.FileDescriptorProto(name="nonschw_ti/v1/scan.proto", package=PACKAGE, syntax="proto3")
@@ -139,9 +140,10 @@ def _made() -> tuple[dict, dict]:
                             label=_F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL)
         pool = descriptor_pool.DescriptorPool()
         pool.Add(fd)
-        _MADE[key] = (numbered, {name: message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{PACKAGE}.{name}"))
-                                 for name in numbered})
-    return _MADE[key]
+        classes = {name: message_factory.GetMessageClass(pool.FindMessageTypeByName(f"{PACKAGE}.{name}"))
+                   for name in numbered}
+        _MADE[key] = (numbered, classes, tuple(REGISTRY.values()))  # (the rows kept: their ids stay theirs)
+    return _MADE[key][:2]
 
 
 def schemas() -> dict[str, list[tuple[str, str, bool, int]]]:
