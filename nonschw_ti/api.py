@@ -20,7 +20,7 @@ import numpy as np
 from . import indicators, xarray_io
 from .engine import batch, history, runtime
 from .engine.kernel import ARRAYS as KERNEL_ARRAYS
-from .engine.kernel import KernelConfig, accumulator_layout, accumulator_start, launch_options, orbit_kernel
+from .engine.kernel import KernelConfig, accumulator_start, launch_options, orbit_kernel
 from .engine.kernel import describe as describe_kernel
 from .engine.kernel import is_built as kernel_built
 from .engine.kernel import mark_built
@@ -186,9 +186,11 @@ def memory_limit() -> int:
     return 8 << 30
 
 
-def check_buffers(n: int, samples, target: np.ndarray, section: Section | None, until_tau) -> None:
-    """Refuse, before allocating, history and section buffers that cannot fit (one line naming the
-    value and the limit); section and history counts are 32-bit in the kernels."""
+def check_buffers(n: int, samples, target: np.ndarray, section: Section | None, until_tau,
+                  columns: int = len(HISTORY_COLS)) -> None:
+    """Refuse, before allocating, history (of ``columns`` columns) and section buffers that cannot
+    fit (one line naming the value and the limit); section and history counts are 32-bit in the
+    kernels."""
     limit = memory_limit()
     if section is not None:
         if int(section.capacity) > MAX_COUNT:
@@ -201,17 +203,18 @@ def check_buffers(n: int, samples, target: np.ndarray, section: Section | None, 
         rows = int(samples) + 3 if until_tau is not None else min(int(samples), int(target.max(initial=0))) + 2
         if rows > MAX_COUNT:
             raise NonschwError(f"samples = {samples} must be <= {MAX_COUNT}")
-        need = n * rows * len(HISTORY_COLS) * 8
+        need = n * rows * columns * 8
         if need > limit:
             raise NonschwError(f"samples = {samples} needs {need / 2**30:.3g} GiB of history for {n} orbits; "
                                f"the limit here is {limit / 2**30:.3g} GiB (half the available memory)")
 
 
-def check_lanes(lanes, arch: str, per_thread: float | None = None) -> int:
+def check_lanes(lanes, arch: str, per_thread: float | None = None, most: int | None = None) -> int:
     """The lane count for ``arch`` (None: ``runtime.default_lanes`` for ``per_thread`` orbits per
-    thread), checked: one of runtime.LANES; CUDA: 1."""
+    thread, at most ``most``: the indicator's ``Indicator.lanes``), checked: one of runtime.LANES;
+    CUDA: 1."""
     if lanes is None:
-        lanes = runtime.default_lanes(arch, per_thread)
+        lanes = runtime.default_lanes(arch, per_thread, most)
     if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or int(lanes) not in runtime.LANES:
         raise NonschwError(f"lanes = {lanes!r} must be one of {', '.join(map(str, runtime.LANES))}")
     if arch != "cpu" and int(lanes) != 1:
@@ -219,15 +222,27 @@ def check_lanes(lanes, arch: str, per_thread: float | None = None) -> int:
     return int(lanes)
 
 
-def _check_stop(stop_at_fli, indicator) -> float:
-    """The FLI at which an orbit ends (inf: never); only with an FLI indicator."""
-    if stop_at_fli is None:
+def _check_stop(stop_at_fli, stop_at, carrier) -> float:
+    """The threshold of the carrier's reading at which an orbit ends (inf: never): ``stop_at``
+    for any carrier with a reading (``Indicator.reads``), ``stop_at_fli`` (0.2's spelling) for
+    one read by its FLI."""
+    if stop_at_fli is not None and stop_at is not None:
+        raise NonschwError("give either stop_at or stop_at_fli (its spelling for the FLI), not both")
+    if stop_at_fli is None and stop_at is None:
         return math.inf
-    if indicator is None:
-        raise NonschwError("stop_at_fli needs an FLI indicator (indicator = 'two-particle' or 'tangent')")
-    value = float(stop_at_fli)
+    name, given = ("stop_at_fli", stop_at_fli) if stop_at is None else ("stop_at", stop_at)
+    reads = carrier.reads
+    if reads is None or (name == "stop_at_fli" and reads.name != "fli"):
+        readers = [r.name for r in indicators.REGISTRY.values() if r.role == "carrier" and r.reads is not None
+                   and (name == "stop_at" or r.reads.name == "fli")]
+        raise NonschwError(f"{name} needs an indicator {'read by its FLI' if name == 'stop_at_fli' else 'with a reading'}"
+                           f" (indicator = {' or '.join(map(repr, readers))})")
+    try:
+        value = float(given)
+    except (TypeError, ValueError):
+        value = math.nan
     if not math.isfinite(value):
-        raise NonschwError(f"stop_at_fli = {stop_at_fli!r} must be a finite FLI value")
+        raise NonschwError(f"{name} = {given!r} must be a finite value of {reads.name}")
     return value
 
 
@@ -248,8 +263,7 @@ def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarra
     orbits whose companion cannot start (a forbidden neighbour) get status FORBIDDEN. Dummies
     without one. Given companions keep their first aux_width columns (deviation vectors may come
     as (N, 5), as 0.1 took them)."""
-    layout, width = accumulator_layout(indicator)
-    carrier = layout[0][0]
+    carrier, width = indicators.plan(indicator).carrier, indicators.plan(indicator).width
     if carrier.start is None:
         return np.zeros((1, 1)), np.zeros((1, max(1, width)))
     n = y.shape[0]
@@ -263,11 +277,20 @@ def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarra
     return np.ascontiguousarray(aux), accumulator_start(indicator, n)
 
 
+def _start_arrays(indicator, y, p, st, d0, aux) -> tuple:
+    """|H + 1/2| at the start, the companions and accumulators (``_companions``), and the step
+    counts, largest and final |H + 1/2| that the kernel carries (NaN for orbits not ok)."""
+    with np.errstate(all="ignore"):
+        dj0 = constraint_error(y, p)
+    aux_arr, acc = _companions(indicator, y, p, st, d0, aux)
+    max_dj = np.where(st == Status.OK, dj0, np.nan)
+    return dj0, aux_arr, acc, np.zeros(y.shape[0], np.int64), max_dj, max_dj.copy()
+
+
 def _indicator_outputs(indicator, acc, steps, sigma, ok) -> dict:
     """The finished outputs (fli, lyapunov, megno, sup_fli) of the carrier and its observers."""
-    layout, _ = accumulator_layout(indicator)
     out: dict = {}
-    for row, offset in layout:
+    for row, offset in indicators.plan(indicator).layout:
         cols = {name: acc[:, offset + j] for j, name in enumerate(row.columns)}
         out.update(row.finish(cols, steps, sigma, ok))
     return out
@@ -328,7 +351,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
               status=None, arch: str = "cpu", threads: int | None = None,
               progress: Callable[[int, int], None] | None = None, alpha: float = 0.0,
               until_tau=None, alpha_path: bool = False, lanes: int | None = None,
-              stop_at_fli: float | None = None) -> OrbitResult:
+              stop_at_fli: float | None = None, stop_at: float | None = None) -> OrbitResult:
     """Advance explicit states with the Taichi kernels.
 
     Args:
@@ -355,40 +378,40 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         alpha_path: use the alpha-flows even at alpha = 0 (for testing them against the paper's).
         lanes: orbits per CPU thread, carried as SIMD lanes (1, 2, 4 or 8; default
             ``runtime.default_lanes()``; CUDA: 1). The results do not depend on it, bit for bit.
-        stop_at_fli: end an orbit once its FLI reaches this value (its steps say when: a
-            time-to-chaos reading); None runs every orbit to its end.
+        stop_at: end an orbit once the output its indicator is read by reaches this value on
+            its chaotic side (FLI >= it; SALI, GALI_2 <= it; ``Indicator.reads``): its steps
+            say when, a time-to-chaos reading; None runs every orbit to its end.
+        stop_at_fli: the same for an indicator read by its FLI (0.2's spelling).
     """
     scheme = get_scheme(scheme) if isinstance(scheme, str) else scheme
     if not isinstance(scheme, Scheme):
         raise NonschwError(f"scheme = {scheme!r} must be a scheme name ({', '.join(SCHEMES)}) or a Scheme")
     y, p, s, target, tau_end = _run_arrays(state, params, sigma, n_steps, until_tau)
     _check_options(indicator, d0, escape_radius, dj_stride, samples)
-    check_buffers(y.shape[0], samples, target, section, until_tau)
+    plan = indicators.plan(indicator)
+    columns = history.columns(plan.rows)
+    check_buffers(y.shape[0], samples, target, section, until_tau, len(columns))
     alpha = _check_alpha(alpha)
     n = y.shape[0]
     st = _start_status(y, p, np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32))
     desc = runtime.ensure(arch, threads)
-    lanes = check_lanes(lanes, desc["arch"], n / desc["threads"])
-    stop_fli = _check_stop(stop_at_fli, indicator)
-    with np.errstate(all="ignore"):
-        dj0 = constraint_error(y, p)
-    aux_arr, acc = _companions(indicator, y, p, st, d0, aux)
-    steps = np.zeros(n, np.int64)
-    max_dj = np.where(st == Status.OK, dj0, np.nan)
-    final_dj = max_dj.copy()
+    lanes = check_lanes(lanes, desc["arch"], n / desc["threads"], plan.carrier.lanes)
+    stop_value = _check_stop(stop_at_fli, stop_at, plan.carrier)
+    dj0, aux_arr, acc, steps, max_dj, final_dj = _start_arrays(indicator, y, p, st, d0, aux)
     hist = history.allocate(None if samples is None else int(samples), y, dj0, st, target, tau_end,
-                            until_tau is not None, indicator is not None)
+                            until_tau is not None, plan.carrier.has_fli, len(columns))
     sec = section_event.allocate(section, n)
     config = KernelConfig(scheme=scheme, fused=bool(fused), indicator=indicator, section=section is not None,
                           history=samples is not None, spread=desc["arch"] == "cpu", alpha=alpha,
-                          alpha_path=bool(alpha_path), lanes=lanes, stop_at_fli=stop_at_fli is not None)
+                          alpha_path=bool(alpha_path), lanes=lanes,
+                          stop_at_threshold=math.isfinite(stop_value))
     kernel = orbit_kernel(config)
 
     per_orbit = {"state": y, "params": p, "sigma": s, "target": target, "steps": steps, "status": st,
                  "max_dj": max_dj, "final_dj": final_dj, "aux": aux_arr, "acc": acc, "tau_end": tau_end}
     settings = dict(d0=float(d0), theta_s=sec["theta_s"], direction=sec["direction"], sec_tol=sec["tol"],
                     sec_iter=sec["max_iter"], hist_stride=hist["stride"], hist_dtau=hist["dtau"],
-                    dj_stride=int(dj_stride), escape_radius=float(escape_radius), stop_fli=float(stop_fli))
+                    dj_stride=int(dj_stride), escape_radius=float(escape_radius), stop_at=float(stop_value))
 
     def launch(n_launch: int, order: np.ndarray, run: bool = True) -> None:
         # the live orbits by groups of W lanes; the padding repeats the last one with no steps to do
@@ -417,7 +440,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     return OrbitResult(
         params=p, initial=np.array(state, dtype=np.float64, ndmin=2), state=y, status=st, steps=steps, sigma=s,
         max_dJ=max_dj, final_dJ=final_dj,
-        history={name: hist["hist"][:, :, c] for c, name in enumerate(HISTORY_COLS)} if samples is not None else None,
+        history={name: hist["hist"][:, :, c] for c, name in enumerate(columns)} if samples is not None else None,
         history_count=hist["hist_count"] if samples is not None else None, scheme=scheme.name, fused=bool(fused),
         arch=desc["arch"], threads=desc["threads"], wall_s=wall, build_s=build_s, indicator=indicator,
         d0=float(d0) if indicator == "two-particle" else None, outputs=outputs,
@@ -470,7 +493,7 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
               escape_radius: float = 1e5, dj_stride: int = 1, arch: str = "cpu",
               threads: int | None = None, progress=None, alpha: float = 0.0,
               until_tau: float | None = None, lanes: int | None = None,
-              stop_at_fli: float | None = None) -> OrbitResult:
+              stop_at_fli: float | None = None, stop_at: float | None = None) -> OrbitResult:
     """Integrate orbits started on H = -1/2 (theta0, p_r0 given, p_theta > 0 solved for).
 
     Args:
@@ -520,7 +543,7 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
     return propagate(state, p, step, n_steps, scheme=scheme, fused=fused, indicator=indicator, d0=d0,
                      section=section, samples=samples, escape_radius=escape_radius, dj_stride=dj_stride,
                      status=status, arch=arch, threads=threads, progress=progress, alpha=alpha,
-                     until_tau=until_tau, lanes=lanes, stop_at_fli=stop_at_fli)
+                     until_tau=until_tau, lanes=lanes, stop_at_fli=stop_at_fli, stop_at=stop_at)
 
 
 def fast_lyapunov_indicator(params: Params, r0, *, method: str = "two-particle", d0: float = 1e-8,

@@ -24,7 +24,7 @@ from ._taichi import TAICHI_VERSION
 from ._version import __version__
 from .api import integrate, propagate
 from .engine import runtime
-from .indicators import classify
+from .indicators import carrier, classify
 from .integrators import reference
 from .integrators.schemes import SCHEMES
 from .peer_heyoka import PEERS
@@ -61,13 +61,14 @@ def fig6a_batch(n: int):
 #: (name, fused, indicator) of the timed variants; the FLI variants use the literal product.
 VARIANTS = (("literal", False, None), ("fused", True, None),
             ("fli-two-particle", False, "two-particle"), ("fli-tangent", False, "tangent"), ("sali", False, "sali"),
-            ("spectrum", False, "spectrum"))
+            ("gali", False, "gali"), ("spectrum", False, "spectrum"))
 
 
 def _time_kernel(n: int, steps: int, variant: tuple, threads: int, lanes: int | None = None) -> dict:
     name, fused, indicator = variant
     state, params, status = fig6a_batch(n)
-    lanes = runtime.default_lanes("cpu", n / threads) if lanes is None else int(lanes)
+    most = carrier(indicator).lanes if indicator is not None else None
+    lanes = runtime.default_lanes("cpu", n / threads, most) if lanes is None else int(lanes)
     opts = dict(fused=fused, indicator=indicator, threads=threads, lanes=lanes)
     propagate(state, params, SIGMA, 10, dj_stride=10, **opts)  # compile
     c0 = time.process_time()
@@ -117,6 +118,19 @@ def targets(result: dict) -> list[dict]:
     if tp is not None:
         out.append({"target": "two-particle FLI <= 2x the cost of plain literal", "value": tp["cost_vs_literal"],
                     "met": tp["cost_vs_literal"] <= 2.0})
+    tangent = rows.get(("fli-tangent", 1, 64))
+    for name, need in (("sali", None), ("gali", 2.5), ("spectrum", None)):
+        r = rows.get((name, 1, 64))
+        if r is not None and tangent is not None:  # (K deviation vectors sharing one Jacobian per sub-flow)
+            value = r["cost_vs_literal"] / tangent["cost_vs_literal"]
+            out.append({"target": f"{name} cost vs the tangent FLI" + (f" <= {need}x" if need else " (reported)"),
+                        "value": value, "met": None if need is None else value <= need})
+    one_lane = {r["variant"]: r for r in result.get("lanes") or () if r["lanes"] == 1}
+    if "fli-tangent" in one_lane:  # (the lane sweep with every variant: the same ratios for one orbit a thread)
+        for name in ("sali", "gali", "spectrum"):
+            if name in one_lane:
+                out.append({"target": f"{name} cost vs the tangent FLI at 1 lane (reported)", "met": None,
+                            "value": one_lane["fli-tangent"]["orbit_steps_per_s"] / one_lane[name]["orbit_steps_per_s"]})
     for (name, threads, n), r in sorted(rows.items()):
         if name == "literal" and threads > 1 and n in (64, 4096):
             out.append({"target": f"scaling >= 0.9 at {n} orbits, {threads} threads", "value": r["scaling"],

@@ -24,7 +24,7 @@ from .engine import runtime
 from .engine.runtime import BUILD_LOG
 from .errors import NonschwError
 from .files import check_folder, check_output, is_our_recording, is_recording, stored_recording_id
-from .indicators import METHODS, declared_outputs
+from .indicators import METHODS, REGISTRY, declared_outputs
 from .integrators.schemes import SCHEMES
 from .system import PARAM_NAMES, Params, Status, require_allowed
 
@@ -250,8 +250,9 @@ def cmd_fli(args) -> int:
            "build_s": res.build_s}
     if args.samples is not None:
         m = int(res.history_count[0])
-        out["samples"] = {k: [_json_float(x) for x in res.history[k][0, :m]] for k in ("w", "fli", "megno")}
-    reads = next((o for o in row.outputs if o.chaotic is not None), None)  # (the method's own reading, if any)
+        shown = ("w", "fli", "megno") + tuple(o.name for o in row.history_outputs if o.name not in ("fli", "megno"))
+        out["samples"] = {k: [_json_float(x) for x in res.history[k][0, :m]] for k in shown}
+    reads = row.reads  # (the method's own reading, if any)
     threshold = args.threshold if args.threshold is not None or reads is None else reads.threshold
     if args.plot:
         plots.save_figure(plots.fli_curve_figure(res, threshold=threshold), args.plot)
@@ -268,11 +269,12 @@ def cmd_fli(args) -> int:
         if res.megno is not None:
             print(f"  MEGNO    {res.megno[0]:.4f}  (2 for quasi-periodic orbits)")
     else:
+        width = max(8, *(len(o.name) for o in row.outputs))
         for o in row.outputs:
             value = out[o.name]
             reading = (f"  -> {verdict} ({'at or below' if o.chaotic == 'below' else 'at or above'} {threshold:g} "
                        f"reads chaotic)") if o is reads else ""
-            print(f"  {o.name:8} {'n/a' if value is None else format(value, '.4g')}{reading}   ({o.long_name})")
+            print(f"  {o.name:{width}} {'n/a' if value is None else format(value, '.4g')}{reading}   ({o.long_name})")
     print(f"  status   {out['status']} after {out['steps']} steps; wall {res.wall_s:.3f} s")
     return 0
 
@@ -582,9 +584,9 @@ def _fli_parser(sub) -> None:
     _add_params(p)
     _add_start(p)
     _add_integrator(p, step=4.0, until=2e6)
-    p.add_argument("--method", choices=METHODS, default="two-particle",
-                   help="two-particle (the paper's FLI, default), tangent (FLI from the exact tangent map; adds "
-                        "MEGNO), sali (SALI of two deviation vectors) or spectrum (all four Lyapunov exponents)")
+    p.add_argument("--method", choices=METHODS + tuple(a for m in METHODS for a in REGISTRY[m].aliases),
+                   default="two-particle", metavar="{" + ",".join(METHODS) + "}",
+                   help="; ".join(f"{m}: {REGISTRY[m].summary}" for m in METHODS) + " (default two-particle)")
     p.add_argument("--d0", type=_finite, default=1e-8, help="two-particle separation (default 1e-8)")
     p.add_argument("--threshold", type=_finite, default=None,
                    help="the reading's threshold (default the method's own: FLI >= 6, SALI <= 1e-8 read as chaotic)")

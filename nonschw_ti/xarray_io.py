@@ -94,6 +94,16 @@ POINT_VARIABLES = {
 #: The section point columns (``indicators.POINT_COLS``) and the sample columns (history rows).
 SECTION_COLUMNS = ("r", "p_r", "w", "tau", "dJ", "theta", "p_theta")
 SAMPLE_COLUMNS = ("w", "tau", "dJ", "r", "theta", "p_r", "p_theta", "fli", "megno")
+
+
+def sample_columns(rows) -> tuple[str, ...]:
+    """The sample columns of ``rows`` (one dict or None per orbit): SAMPLE_COLUMNS, then the
+    newer indicator outputs with a history column that some row holds (their values so far)."""
+    held = {key for r in rows if r is not None for key in r}
+    return SAMPLE_COLUMNS + tuple(name for name, out in declared_outputs().items()
+                                  if out.history and name not in SAMPLE_COLUMNS and name in held)
+
+
 #: Per-orbit journal columns that are bookkeeping, not data, on an FLI grid.
 _GRID_BOOKKEEPING = ("panel", "member")
 
@@ -217,7 +227,7 @@ def _fli_variables(xr, ds) -> tuple[dict, dict]:
         variables["level"] = _variable(xr, dims, np.asarray(ds.level).reshape(shape), "level")
     if ds.samples:
         rows = [ds.samples.get(o) for o in range(ds.n_orbits)]
-        variables.update(_ragged_variables(xr, rows, SAMPLE_COLUMNS, "sample", dims, shape))
+        variables.update(_ragged_variables(xr, rows, sample_columns(rows), "sample", dims, shape))
     return variables, coords
 
 
@@ -235,7 +245,7 @@ def _orbit_variables(xr, ds) -> tuple[dict, dict]:
         variables.update(_ragged_variables(xr, rows, SECTION_COLUMNS, "section", dims, (ds.n_orbits,)))
     if ds.samples:
         rows = [ds.samples.get(o) for o in range(ds.n_orbits)]
-        variables.update(_ragged_variables(xr, rows, SAMPLE_COLUMNS, "sample", dims, (ds.n_orbits,)))
+        variables.update(_ragged_variables(xr, rows, sample_columns(rows), "sample", dims, (ds.n_orbits,)))
         variables["scheme"] = _variable(xr, dims, np.array([str(r["scheme"]) if r else "" for r in rows]), "scheme")
         variables["step"] = _variable(xr, dims, np.array([float(r["step"]) if r else np.nan for r in rows]), "step")
     return variables, coords
@@ -260,8 +270,8 @@ def result_to_xarray(res):
         variables[name] = _variable(xr, dims, values, name)
     if res.history is not None:
         counts = np.asarray(res.history_count, dtype=np.int64)
-        rows = [{k: res.history[k][i, :counts[i]] for k in SAMPLE_COLUMNS} for i in range(n)]
-        variables.update(_ragged_variables(xr, rows, SAMPLE_COLUMNS, "sample", dims, (n,)))
+        rows = [{k: res.history[k][i, :counts[i]] for k in res.history} for i in range(n)]
+        variables.update(_ragged_variables(xr, rows, sample_columns(rows), "sample", dims, (n,)))
     if res.section is not None:
         sec = res.section
         rows = [sec.points(i) for i in range(n)]

@@ -90,7 +90,7 @@ def test_bench_json_reports_every_variant():
     data = json.loads(out.stdout)
     combos = {(r["variant"], r["threads"], r["orbits"]) for r in data["kernels"]}
     threads = {r["threads"] for r in data["kernels"]}
-    variants = ("literal", "fused", "fli-two-particle", "fli-tangent", "sali", "spectrum")
+    variants = ("literal", "fused", "fli-two-particle", "fli-tangent", "sali", "gali", "spectrum")
     assert combos == {(v, t, n) for v in variants for t in threads for n in (2, 8)}
     assert all(r["orbit_steps_per_s"] > 0 for r in data["kernels"])
     assert data["numpy_reference"]["orbit_steps_per_s"] > 0
@@ -104,9 +104,9 @@ def test_fli_cli_classifies_fig1_orbits_with_both_methods():
             assert out.returncode == 0, out.stderr
             data = json.loads(out.stdout)
             spectrum = {f"lyapunov_{i}" for i in range(1, 5)}
-            assert set(data) == {"fli", "lyapunov", "megno", "sali", "sup_fli", "status", "steps", "wall_s", "build_s",
-                                 *spectrum}
-            assert data["sali"] is None and all(data[k] is None for k in spectrum)  # (null where the method has none)
+            others = {"sali", "gali_2", "gali_3", "gali_4", *spectrum}
+            assert set(data) == {"fli", "lyapunov", "megno", "sup_fli", "status", "steps", "wall_s", "build_s", *others}
+            assert all(data[k] is None for k in others)  # (null where the method has none)
             assert data["status"] == "ok" and data["steps"] == 500_000
             assert (data["megno"] is None) == (method == "two-particle")
             assert data["fli"] <= data["sup_fli"]

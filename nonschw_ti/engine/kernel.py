@@ -9,7 +9,7 @@ orbits: every state component, parameter, sigma, step count and status is a ti.V
 lanes into SIMD instructions. The kernel's orbit arrays hold the launch's live orbits by groups of
 W (``lane_types``; packed and unpacked by ``batch.group`` / ``batch.unpack`` around each launch of
 ``batch.run_launches``), and it advances each by up to ``n_launch`` steps of its own sigma, until
-its own target step count, proper time or FLI threshold:
+its own target step count, proper time or the threshold of its indicator's reading:
 
     for each step:  code = carrier.advance        (step every lane's orbit and companion; classify)
                     |H + 1/2| every dj_stride steps, at recorded rows and at the launch's end
@@ -57,10 +57,10 @@ i32nd1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 #: A launch's scalar settings, one struct argument of the kernel (``launch_options``): the
 #: two-particle d0; the section's plane, direction, tolerance and iterations; the history's stride
 #: and proper-time spacing; the steps of this launch; the |H + 1/2| stride; the escape radius; the
-#: FLI that stops an orbit; and the blocks the groups are spread over (``batch.blocks_for``).
+#: threshold of the carrier's reading that stops an orbit; and the blocks the groups are spread over (``batch.blocks_for``).
 LaunchOptions = ti.types.struct(
     d0=ti.f64, theta_s=ti.f64, direction=ti.f64, sec_tol=ti.f64, sec_iter=ti.i32, hist_stride=ti.i64,
-    hist_dtau=ti.f64, n_launch=ti.i32, dj_stride=ti.i32, escape_radius=ti.f64, stop_fli=ti.f64, n_blocks=ti.i32)
+    hist_dtau=ti.f64, n_launch=ti.i32, dj_stride=ti.i32, escape_radius=ti.f64, stop_at=ti.f64, n_blocks=ti.i32)
 #: The kernel's per-orbit arrays, in the order of its arguments (the ``buf`` of ``make_orbit_runner``).
 ARRAYS = ("orbit", "state", "params", "sigma", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc",
           "sec", "sec_count", "hist", "hist_count", "tau_end")
@@ -87,14 +87,18 @@ class KernelConfig:
     alpha: float = 0.0
     alpha_path: bool = False
     lanes: int = 1
-    stop_at_fli: bool = False
+    stop_at_threshold: bool = False
+
+    @property
+    def plan(self) -> indicators.Plan:
+        """Its indicators, resolved (``indicators.plan``: made once per registry)."""
+        return indicators.plan(self.indicator)
 
     @property
     def key(self) -> tuple:
-        observers = tuple(row.name for row in indicators.observers_for(indicators.carrier(self.indicator)))
-        return (self.scheme.name, self.scheme.stages, bool(self.fused), self.indicator, observers,
+        return (self.scheme.name, self.scheme.stages, bool(self.fused), *self.plan.key,
                 bool(self.section), bool(self.history), bool(self.spread), float(self.alpha), self.generic,
-                int(self.lanes), bool(self.stop_at_fli))
+                int(self.lanes), bool(self.stop_at_threshold))
 
     @property
     def generic(self) -> bool:
@@ -103,13 +107,14 @@ class KernelConfig:
 
 def describe(config: KernelConfig) -> str:
     """What a kernel computes, in a few words (for the line printed while it builds)."""
-    carrier = indicators.carrier(config.indicator)
+    carrier = config.plan.carrier
     parts = [f"{carrier.name} FLI" if carrier.has_fli else carrier.name if carrier.outputs else "orbits",
              config.scheme.name + (" fused" if config.fused else "")]
     if config.generic:
         parts.append(f"alpha {float(config.alpha):g}")
+    stop = f"stop at {carrier.reads.name.upper()}" if carrier.reads is not None else ""
     parts += [name for name, on in (("sections", config.section), ("history", config.history),
-                                    ("stop at FLI", config.stop_at_fli and carrier.has_fli)) if on]
+                                    (stop, config.stop_at_threshold and carrier.reads is not None)) if on]
     parts.append(f"{int(config.lanes)} lane{'s' if int(config.lanes) > 1 else ''}")
     return ", ".join(parts)
 
@@ -129,19 +134,15 @@ def composed_steps(config: KernelConfig):
         plain, tangent = alpha_flows(float(config.alpha), False), alpha_flows(float(config.alpha), True)
     else:
         plain, tangent = PAPER, PAPER_TANGENT
-    unroll = indicators.carrier(config.indicator).steps_per_step == 1
+    unroll = config.plan.carrier.steps_per_step == 1
     return (make_step(plain, config.scheme.stages, config.fused, unroll),
             make_step(tangent, config.scheme.stages, config.fused, unroll))
 
 
-def accumulator_layout(indicator: str | None) -> tuple[list, int]:
+def accumulator_layout(indicator: str | None) -> tuple[tuple, int]:
     """[(indicator row, first column)] for the carrier and its observers, and the total width."""
-    carrier = indicators.carrier(indicator)
-    rows, offset = [], 0
-    for row in (carrier, *indicators.observers_for(carrier)):
-        rows.append((row, offset))
-        offset += len(row.columns)
-    return rows, offset
+    plan = indicators.plan(indicator)
+    return plan.layout, plan.width
 
 
 def accumulator_start(indicator: str | None, n: int):
@@ -293,16 +294,18 @@ def make_orbit_runner(config: KernelConfig):
     W = int(config.lanes)
     L = lane_tools(W)
     step, step_tangent = composed_steps(config)
-    layout, width = accumulator_layout(config.indicator)
-    carrier = layout[0][0]
+    plan = config.plan
+    layout, width, carrier = plan.layout, plan.width, plan.carrier
     hooks = [row.make_hooks(HookContext(step, step_tangent, offset)) for row, offset in layout]
     ch = hooks[0]
     per_step = tuple(h for h in hooks[1:] if h.observe is not None)  # these read fli(acc) every step
     settling = tuple(h for h in hooks[1:] if h.settle is not None)  # these read peak(acc) per launch
-    with_stop = bool(config.stop_at_fli) and carrier.has_fli
+    current = ch.value or ch.fli  # the value of the output the carrier reads by, for the stop
+    with_stop = bool(config.stop_at_threshold) and carrier.reads is not None and current is not None
+    above = carrier.reads is not None and carrier.reads.chaotic == "above"
     aux_width, n_acc = carrier.aux_width, max(1, width)
     has_aux = aux_width > 0
-    due, write_row = history.make_hooks(ch, carrier.has_fli, carrier.has_megno)
+    due, write_row = history.make_hooks(layout, hooks, history.columns(plan.rows))
     events = make_events(L, W, n_acc, section_event.make_hooks(step, L, W), write_row, config.section, config.history)
     rows_due, store, restore = make_due(L, W, due), make_store(aux_width, width), make_restore(aux_width, n_acc)
     with_events, with_history = config.section or config.history, config.history
@@ -360,7 +363,10 @@ def make_orbit_runner(config: KernelConfig):
             k = ti.select(keep != 0, k_new, k)
             stop = reached
             if ti.static(with_stop):
-                stop = stop | ti.select(ch.fli(a) >= opt.stop_fli, 1, 0)
+                if ti.static(above):
+                    stop = stop | ti.select(current(a) >= opt.stop_at, 1, 0)
+                else:
+                    stop = stop | ti.select(current(a) <= opt.stop_at, 1, 0)
             stop = keep & stop
             tgt = ti.select(stop != 0, k, tgt)  # (a padding lane never keeps a step: stop is 0 there)
             live = live & (1 - (act & ti.select(code_s != 0, 1, 0))) & (1 - stop)

@@ -52,11 +52,12 @@ def choose_lanes(lanes: int | None) -> None:
     _chosen["lanes"] = lanes
 
 
-def default_lanes(arch: str = "cpu", per_thread: float | None = None) -> int:
+def default_lanes(arch: str = "cpu", per_thread: float | None = None, most: int | None = None) -> int:
     """Orbits per thread: ``choose_lanes``'s, else ``NONSCHW_TI_LANES`` if set, else DEFAULT_LANES
-    on the CPU, halved while it exceeds ``per_thread`` (the orbits each thread gets: one orbit
-    runs on one lane, compiled in half the time, at the same speed); 1 on CUDA (lanes are a CPU
-    idea: a GPU thread carries one orbit). The results never depend on it."""
+    (or ``most``, an indicator's ``Indicator.lanes``) on the CPU, halved while it exceeds
+    ``per_thread`` (the orbits each thread gets: one orbit runs on one lane, compiled in half the
+    time, at the same speed); 1 on CUDA (lanes are a CPU idea: a GPU thread carries one orbit).
+    The results never depend on it."""
     if arch != "cpu":
         return 1
     if _chosen["lanes"] is not None:
@@ -66,7 +67,7 @@ def default_lanes(arch: str = "cpu", per_thread: float | None = None) -> int:
         if text.strip() not in tuple(map(str, LANES)):
             raise NonschwError(f"NONSCHW_TI_LANES = {text!r} must be one of {', '.join(map(str, LANES))}")
         return int(text)
-    lanes = DEFAULT_LANES
+    lanes = DEFAULT_LANES if most is None else min(DEFAULT_LANES, int(most))
     while per_thread is not None and lanes > 1 and lanes > per_thread:
         lanes //= 2
     return lanes

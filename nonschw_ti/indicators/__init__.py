@@ -1,7 +1,8 @@
 """Chaos indicators: the contract (``contract``), one module per indicator and their registry.
 
 Carriers (choose one with ``indicator=``): ``two_particle`` (the paper's FLI), ``tangent_map``
-(FLI, lambda and MEGNO from the exact tangent map). Observers (run with any carrier that gives
+(FLI, lambda and MEGNO from the exact tangent map), ``sali`` (SALI), ``gali`` (GALI_2..4) and
+``spectrum`` (the four Lyapunov exponents), the last three on K deviation vectors. Observers (run with any carrier that gives
 what they read): ``sup_fli``. Also the Poincare ``section`` (an event in the kernel) and
 ``reading`` (threshold classification, transitions along a scan).
 
@@ -13,11 +14,12 @@ builds its hooks (``contract``), and the section event is imported on first use.
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING
 
 from .._lazy import lazy_names
 from ..errors import NonschwError, did_you_mean
-from . import sali, spectrum, sup_fli, tangent_map, two_particle
+from . import gali, sali, spectrum, sup_fli, tangent_map, two_particle
 from .contract import LEGACY_FIELDS, PLAIN, HookContext, Hooks, Indicator, Output
 from .reading import FLI_THRESHOLD, classify, reading, transitions
 
@@ -28,19 +30,65 @@ __getattr__, __dir__, _ = lazy_names(__name__, __file__)
 
 #: Every indicator by name, carriers and observers.
 REGISTRY: dict[str, Indicator] = {ind.name: ind for ind in (two_particle.INDICATOR, tangent_map.INDICATOR,
-                                                              sali.INDICATOR, spectrum.INDICATOR, sup_fli.INDICATOR)}
+                                                              sali.INDICATOR, gali.INDICATOR, spectrum.INDICATOR,
+                                                              sup_fli.INDICATOR)}
 #: The FLI methods (carriers) a run can choose.
 METHODS: tuple[str, ...] = tuple(name for name, ind in REGISTRY.items() if ind.role == "carrier")
 
 
 def carrier(name: str | None) -> Indicator:
-    """The carrier called ``name`` (None: plain stepping); unknown names get the nearest one."""
+    """The carrier called ``name`` or one of its ``aliases`` (None: plain stepping); unknown names
+    get the nearest one."""
     if name is None:
         return PLAIN
-    ind = REGISTRY.get(name)
+    ind = REGISTRY.get(name) or next((r for r in REGISTRY.values() if name in r.aliases), None)
     if ind is None or ind.role != "carrier":
-        raise NonschwError(f"unknown FLI method {name!r}{did_you_mean(name, METHODS)}; allowed: {', '.join(METHODS)}")
+        methods = tuple(r.name for r in REGISTRY.values() if r.role == "carrier")
+        raise NonschwError(f"unknown indicator method {name!r}{did_you_mean(name, methods)}; allowed: "
+                           f"{', '.join(methods)}")
     return ind
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """A run's indicator choice, resolved once: its carrier, the observers that run with it and
+    their accumulator columns (``layout``: each row with its first column)."""
+
+    carrier: Indicator
+    observers: tuple[Indicator, ...]
+    layout: tuple[tuple[Indicator, int], ...]
+    width: int
+
+    @property
+    def rows(self) -> tuple[Indicator, ...]:
+        return (self.carrier, *self.observers)
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """The names of the per-orbit outputs the run produces (the carrier's, then its observers')."""
+        return tuple(name for row in self.rows for name in row.output_names)
+
+    @property
+    def key(self) -> tuple:
+        """What a kernel built for it depends on (the rows by name)."""
+        return (self.carrier.name, tuple(row.name for row in self.observers))
+
+
+_PLANS: dict = {}
+
+
+def plan(name: str | None) -> Plan:
+    """The ``Plan`` of carrier ``name`` (None: plain stepping), made once per registry."""
+    key = (name, tuple((n, id(row)) for n, row in REGISTRY.items()))
+    if key not in _PLANS:
+        row = carrier(name)
+        observers = observers_for(row)
+        layout, offset = [], 0
+        for r in (row, *observers):
+            layout.append((r, offset))
+            offset += len(r.columns)
+        _PLANS[key] = Plan(row, observers, tuple(layout), offset)
+    return _PLANS[key]
 
 
 def observers_for(carrier_row: Indicator) -> tuple[Indicator, ...]:
@@ -51,8 +99,7 @@ def observers_for(carrier_row: Indicator) -> tuple[Indicator, ...]:
 
 def outputs_of(name: str | None) -> tuple[str, ...]:
     """The names of the per-orbit outputs a run with carrier ``name`` produces (its own and its observers')."""
-    row = carrier(name)
-    return row.output_names + tuple(o for ob in observers_for(row) for o in ob.output_names)
+    return plan(name).outputs
 
 
 def declared_outputs(rows=None) -> dict[str, Output]:
@@ -88,6 +135,6 @@ def register(row: Indicator) -> Indicator:
     return row
 
 
-__all__ = ["FLI_THRESHOLD", "HookContext", "Hooks", "Indicator", "METHODS", "Output", "PLAIN", "POINT_COLS",
+__all__ = ["FLI_THRESHOLD", "HookContext", "Hooks", "Indicator", "METHODS", "Output", "PLAIN", "POINT_COLS", "Plan",
            "REGISTRY", "Section", "SectionPoints", "carrier", "classify", "declared_outputs", "legacy_outputs", "observers_for",
-           "outputs_of", "reading", "register", "transitions"]
+           "outputs_of", "plan", "reading", "register", "transitions"]

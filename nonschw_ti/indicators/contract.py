@@ -17,10 +17,15 @@ carrier   advance(y, aux, p, s, escape_radius) -> status code   step the orbit (
           update(y, aux, acc, k, d0) -> status code            after a step that passed the
                                                                checks; may only fail (non-finite)
                                                                before it changes anything
-          fli(acc) -> f64, megno(acc, k) -> f64                 the current readings (history,
-                                                               stop_at_fli, per-step observers)
+          fli(acc) -> f64                                      FLI carriers: the current FLI (per-
+                                                               step observers)
+          value(acc) -> f64                                    the current value of the output it
+                                                               reads by (``reads``; default: fli),
+                                                               for the stop at the threshold
           peak(acc) -> f64                                     the largest FLI so far (FLI(0) = 0
                                                                included)
+both      history(acc, k, s) -> ti.Vector                      the values so far of its outputs
+                                                               with a history column, in order
 observer  settle(acc, peak)                                     at the end of every launch, with
                                                                the carrier's peak(acc)
           observe(acc, fli, k)                                  after every accepted step, with
@@ -71,6 +76,8 @@ class Output:
         chaotic: how it reads against a threshold ("above": chaotic at or above it, "below": chaotic
             at or below it), or None (not read alone); threshold: the threshold it reads against by default.
         since: the package version whose journals first hold it (older journals read as NaN).
+        history: whether a run's history (``samples``) has a column of its value so far (the
+            indicator's ``history`` hook gives it; legacy outputs: fli, megno).
     """
 
     name: str
@@ -80,6 +87,7 @@ class Output:
     chaotic: str | None = None
     threshold: float | None = None
     since: str = "0.1"
+    history: bool = False
 
     def __post_init__(self) -> None:
         if (self.chaotic is None) != (self.threshold is None):
@@ -91,6 +99,9 @@ class Output:
                              f"{FIRST_FREE_FIELD} and up")
         if self.chaotic not in READINGS:
             raise ValueError(f"output {self.name}: chaotic = {self.chaotic!r} is not one of {READINGS}")
+        if self.chaotic == "below" and not self.threshold > 0.0:
+            raise ValueError(f"output {self.name}: an output read below its threshold is a positive quantity "
+                             f"falling by decades (SALI, GALI); threshold {self.threshold!r} must be > 0")
 
     def read(self, values, threshold: float | None = None) -> np.ndarray:
         """'chaotic' or 'regular' per value against ``threshold`` (default its own), 'n/a' where NaN."""
@@ -99,9 +110,35 @@ class Output:
         chaotic = values >= limit if self.chaotic == "above" else values <= limit
         return np.where(np.isnan(values), "n/a", np.where(chaotic, "chaotic", "regular"))
 
+    @property
+    def log_scale(self) -> bool:
+        """Whether maps and curves show it by decades (an output read below a threshold: SALI, GALI)."""
+        return self.chaotic == "below"
+
+    def shown(self, values) -> np.ndarray:
+        """``values`` as maps and curves show them: log10 where ``log_scale``, else as they are."""
+        values = np.asarray(values, dtype=np.float64)
+        if not self.log_scale:
+            return values
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log10(values)
+
+    @property
+    def shown_label(self) -> str:
+        return f"log10 {self.name}" if self.log_scale else self.name
+
+    def oriented(self, values, threshold: float | None = None) -> tuple[np.ndarray, float]:
+        """(score, its threshold) with chaotic where score >= threshold, whichever side this
+        output reads chaotic on: the values themselves (above), or minus their log10 (below, so
+        that a margin is in decades). For readers written for the FLI (refinement, transitions)."""
+        limit = self.threshold if threshold is None else float(threshold)
+        if self.chaotic == "above":
+            return np.asarray(values, dtype=np.float64), limit
+        return -self.shown(values), -float(np.log10(limit))
+
 
 #: The outputs the FLI carriers share (the FLI of Froeschle, Lega & Gonczi 1997 and lambda).
-FLI = Output("fli", "fast Lyapunov indicator", "1", 16, chaotic="above", threshold=6.0)
+FLI = Output("fli", "fast Lyapunov indicator", "1", 16, chaotic="above", threshold=6.0, history=True)
 LYAPUNOV = Output("lyapunov", "Lyapunov exponent per unit w", "1/M", 17)
 
 
@@ -121,8 +158,9 @@ class Hooks:
     advance: Callable | None = None
     update: Callable | None = None
     fli: Callable | None = None
+    value: Callable | None = None
     peak: Callable | None = None
-    megno: Callable | None = None
+    history: Callable | None = None
     observe: Callable | None = None
     settle: Callable | None = None
 
@@ -144,6 +182,12 @@ class Indicator:
             deviation vectors, which the tangent maps carry, ``integrators.tangent``; 0: none).
         requires: observers: the carrier outputs they read (e.g. ("fli",)).
         steps_per_step: carriers: scheme steps per orbit step (2: the orbit and a neighbour orbit).
+        lanes: carriers: the most orbits a CPU thread carries as SIMD lanes by default (an
+            explicit ``lanes=`` may ask for more; results do not depend on it). Measured on AVX2
+            (16 registers): companions of two or more deviation vectors run faster at 4 lanes than
+            at 8 (GALI 2.50 against 2.24e6 orbit-steps/s; SALI 4.57 against 4.26e6), the others
+            at 8 (``runtime.DEFAULT_LANES``).
+        aliases: other names it answers to (``indicators.carrier``: a spec's ``kind``, ``--method``).
         summary: one line for docs and ``--help``; citation: where the definition comes from.
     """
 
@@ -158,6 +202,8 @@ class Indicator:
     requires: tuple[str, ...] = ()
     initial: tuple[float, ...] = ()
     steps_per_step: int = 1
+    lanes: int = 8
+    aliases: tuple[str, ...] = ()
     summary: str = ""
     citation: str = ""
 
@@ -186,8 +232,14 @@ class Indicator:
         return "fli" in self.output_names
 
     @property
-    def has_megno(self) -> bool:
-        return "megno" in self.output_names
+    def reads(self) -> Output | None:
+        """The output it is read by: its first with a reading (``Output.chaotic``), or None."""
+        return next((o for o in self.outputs if o.chaotic is not None), None)
+
+    @property
+    def history_outputs(self) -> tuple[Output, ...]:
+        """Its outputs with a history column, in order (what its ``history`` hook gives)."""
+        return tuple(o for o in self.outputs if o.history)
 
 
 def deviation_advance(ctx: HookContext, width: int):
@@ -205,6 +257,33 @@ def deviation_advance(ctx: HookContext, width: int):
             aux[c] = v[c]
         return classify_step(y, bmin, escape_radius)
     return advance
+
+
+def gram_schmidt(count: int):
+    """A ``ti.func`` ``norms = orthonormalise(u)`` for a list ``u`` of ``count`` deviation vectors
+    (4 floats each): modified Gram-Schmidt in order, in place; returns the norm of each vector
+    after its projections, before its normalisation (the diagonal of R in u = QR). A norm below
+    1e-300 (a vector dependent on the ones before) divides as 1e-300, leaving a zero vector."""
+    from .._taichi import ti
+
+    @ti.func
+    def orthonormalise(u: ti.template()):
+        norms = [u[0] * 0.0 for _ in ti.static(range(count))]
+        for i in ti.static(range(count)):
+            for j in ti.static(range(i)):
+                d = u[4 * i] * u[4 * j]
+                for c in ti.static(range(1, 4)):
+                    d += u[4 * i + c] * u[4 * j + c]
+                for c in ti.static(range(4)):
+                    u[4 * i + c] -= d * u[4 * j + c]
+            n2 = u[4 * i] * u[4 * i]
+            for c in ti.static(range(1, 4)):
+                n2 += u[4 * i + c] * u[4 * i + c]
+            norms[i] = ti.sqrt(n2)
+            for c in ti.static(range(4)):
+                u[4 * i + c] = u[4 * i + c] / ti.max(norms[i], 1e-300)
+        return norms
+    return orthonormalise
 
 
 def _plain_hooks(ctx: HookContext) -> Hooks:

@@ -20,7 +20,7 @@ from .tangent_map import tangent_start
 
 #: The least SALI of the run (chaotic below a threshold such as 1e-8).
 SALI = Output("sali", "smaller alignment index, least over the run", "1", 100, chaotic="below", threshold=1e-8,
-              since="0.3")
+              since="0.3", history=True)
 
 
 def second_start(state, params, first):
@@ -65,7 +65,15 @@ def make_hooks(ctx: HookContext) -> Hooks:
         acc[least] = ti.select(bad, acc[least], ti.min(acc[least], value))
         return ti.select(bad, 5, 0)
 
-    return Hooks(advance=deviation_advance(ctx, 8), update=update)
+    @ti.func
+    def value(acc: ti.template()):
+        return acc[least]
+
+    @ti.func
+    def history(acc: ti.template(), k, s):
+        return ti.Vector([acc[least]])
+
+    return Hooks(advance=deviation_advance(ctx, 8), update=update, value=value, history=history)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:
@@ -74,6 +82,6 @@ def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> d
 
 INDICATOR = Indicator(
     name="sali", role="carrier", columns=("sali", "sali_min"), initial=(np.sqrt(2.0), np.sqrt(2.0)),
-    outputs=(SALI,), make_hooks=make_hooks, finish=finish, start=start, aux_width=8,
+    outputs=(SALI,), make_hooks=make_hooks, finish=finish, start=start, lanes=4, aux_width=8,
     summary="SALI of two deviation vectors under the exact tangent map (-> 0 exponentially when chaotic)",
     citation="Ch. Skokos, J. Phys. A 34 (2001) 10029")

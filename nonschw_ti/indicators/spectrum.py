@@ -15,11 +15,11 @@ regular one a lambda_1 that falls like ln(w)/w.
 
 import numpy as np
 
-from .contract import HookContext, Hooks, Indicator, Output, deviation_advance, masked
+from .contract import HookContext, Hooks, Indicator, Output, deviation_advance, gram_schmidt, masked
 
 #: The four exponents (per unit w, as ``lyapunov``).
 EXPONENTS = tuple(Output(f"lyapunov_{i + 1}", f"Lyapunov exponent {i + 1} of 4 (QR), per unit w", "1/M", 101 + i,
-                         since="0.3") for i in range(4))
+                         since="0.3", history=True) for i in range(4))
 
 
 def start(state, params, d0):
@@ -33,26 +33,14 @@ def make_hooks(ctx: HookContext) -> Hooks:
     from ..integrators.lanemath import log_pos
 
     first = ctx.offset  # columns: the four log sums
+    orthonormalise = gram_schmidt(4)
 
     @ti.func
     def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k, d0: ti.f64):
         """Modified Gram-Schmidt of the four vectors, in order, and the log of each norm;
         branch-free (lanes): a lane with a zero or non-finite norm keeps its vectors."""
         u = [aux[c] for c in ti.static(range(16))]
-        norms = [aux[0] * 0.0 for _ in ti.static(range(4))]
-        for i in ti.static(range(4)):
-            for j in ti.static(range(i)):
-                d = u[4 * i] * u[4 * j]
-                for c in ti.static(range(1, 4)):
-                    d += u[4 * i + c] * u[4 * j + c]
-                for c in ti.static(range(4)):
-                    u[4 * i + c] -= d * u[4 * j + c]
-            n2 = u[4 * i] * u[4 * i]
-            for c in ti.static(range(1, 4)):
-                n2 += u[4 * i + c] * u[4 * i + c]
-            norms[i] = ti.sqrt(n2)
-            for c in ti.static(range(4)):
-                u[4 * i + c] = u[4 * i + c] / norms[i]
+        norms = orthonormalise(u)
         bad = ~(norms[0] < ti.math.inf) | (norms[0] == 0.0)
         for i in ti.static(range(1, 4)):
             bad = bad | ~(norms[i] < ti.math.inf) | (norms[i] == 0.0)
@@ -62,7 +50,12 @@ def make_hooks(ctx: HookContext) -> Hooks:
             acc[first + i] = ti.select(bad, acc[first + i], acc[first + i] + log_pos(norms[i]))
         return ti.select(bad, 5, 0)
 
-    return Hooks(advance=deviation_advance(ctx, 16), update=update)
+    @ti.func
+    def history(acc: ti.template(), k, s):
+        w = ti.abs(ti.cast(k, ti.f64) * s)
+        return ti.Vector([acc[first + i] / w for i in ti.static(range(4))])
+
+    return Hooks(advance=deviation_advance(ctx, 16), update=update, history=history)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:
@@ -72,7 +65,7 @@ def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> d
 
 
 INDICATOR = Indicator(
-    name="spectrum", role="carrier", columns=tuple(f"log_sum_{i + 1}" for i in range(4)), outputs=EXPONENTS,
-    make_hooks=make_hooks, finish=finish, start=start, aux_width=16,
+    name="spectrum", role="carrier", aliases=("lyapunov_spectrum", "lyapunov-spectrum"), columns=tuple(f"log_sum_{i + 1}" for i in range(4)), outputs=EXPONENTS,
+    make_hooks=make_hooks, finish=finish, start=start, lanes=4, aux_width=16,
     summary="all four Lyapunov exponents of the exact tangent map (QR, modified Gram-Schmidt every step)",
     citation="Benettin, Galgani, Giorgilli & Strelcyn, Meccanica 15 (1980) 9")

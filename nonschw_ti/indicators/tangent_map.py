@@ -23,7 +23,7 @@ from .contract import FLI, LYAPUNOV, HookContext, Hooks, Indicator, Output, devi
 
 LN10 = math.log(10.0)
 #: The mean MEGNO <Y> (Cincotta, Giordano & Simo 2003): 2 for quasi-periodic orbits.
-MEGNO = Output("megno", "mean MEGNO <Y>", "1", 18)
+MEGNO = Output("megno", "mean MEGNO <Y>", "1", 18, history=True)
 
 
 def tangent_start(state, params):
@@ -79,10 +79,10 @@ def make_hooks(ctx: HookContext) -> Hooks:
         return acc[pk]
 
     @ti.func
-    def megno(acc: ti.template(), k):
-        return acc[sy] / ti.cast(k, ti.f64)
+    def history(acc: ti.template(), k, s):
+        return ti.Vector([acc[fl], acc[sy] / ti.cast(k, ti.f64)])
 
-    return Hooks(advance=deviation_advance(ctx, 4), update=update, fli=fli, peak=peak, megno=megno)
+    return Hooks(advance=deviation_advance(ctx, 4), update=update, fli=fli, peak=peak, history=history)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:

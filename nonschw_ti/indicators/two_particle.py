@@ -91,7 +91,11 @@ def make_hooks(ctx: HookContext) -> Hooks:
     def peak(acc: ti.template()):
         return acc[lg] + log_pos(acc[pk]) / LN10
 
-    return Hooks(advance=advance, update=update, fli=fli, peak=peak)
+    @ti.func
+    def history(acc: ti.template(), k, s):
+        return ti.Vector([fli(acc)])
+
+    return Hooks(advance=advance, update=update, fli=fli, peak=peak, history=history)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:

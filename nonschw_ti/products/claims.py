@@ -47,11 +47,12 @@ def judge(claim, ds: Dataset, *, span: float | None = None, borderline=None) -> 
     sign = 1.0 if claim.side == "above" else -1.0
     other = "regular" if claim.state == "chaotic" else "chaotic"
     read = ds.reading()[keep]
-    fli = ds.fli[keep]
+    score, threshold = ds.scores() if hasattr(ds, "scores") else (ds.fli, ds.threshold)  # (the map's own reading)
+    fli = score[keep]
     if borderline is not None:
         read = np.where(np.asarray(borderline, bool)[keep] & (read != "n/a"), "borderline", read)
         fli = np.where(read == "borderline", np.nan, fli)  # (left out of the neighbours, as reading() does)
-    found = transitions(axis["name"], list(values), fli, ds.status[keep], ds.threshold, ds.sup_fli[keep])
+    found = transitions(axis["name"], list(values), fli, ds.status[keep], threshold, ds.sup_fli[keep])
     near = [t for t in found if abs(0.5 * (t["between"][0] + t["between"][1]) - claim.value) <= half]
     supporting = [t for t in near if t["to"] == (claim.state if sign > 0 else other)]
     side = (sign * (values - claim.value) > 0) & (sign * (values - claim.value) <= half)

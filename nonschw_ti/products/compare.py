@@ -27,7 +27,7 @@ def quantities() -> tuple[str, ...]:
 class Comparison:
     rows: list          # [{"quantity", "max_abs", "max_rel", "n_differ"}]
     status_changed: list  # [orbit]
-    class_changed: list   # [{"orbit", "values", "a", "b", "fli_a", "fli_b"}]
+    class_changed: list   # [{"orbit", "values", "a", "b", "fli_a", "fli_b"}] (FLI maps; others: "<output>_a", ...)
     points_differ: list   # [orbit] sections / samples that differ beyond tolerance
     identical: bool
     within_tolerance: bool
@@ -57,7 +57,8 @@ def _class_rows(a: Dataset, b: Dataset, where: np.ndarray) -> list:
     for o in np.flatnonzero(where & (ca != cb)):
         values = [a.arrays[ax["name"] if ax["name"] in a.arrays else "r0"][o] for ax in a.axes]
         rows.append({"orbit": int(o), "values": [float(v) for v in values], "a": str(ca[o]),
-                     "b": str(cb[o]), "fli_a": float(a.fli[o]), "fli_b": float(b.fli[o])})
+                     "b": str(cb[o]), f"{a.shows.name}_a": float(a.values[o]),
+                     f"{b.shows.name}_b": float(b.values[o])})
     return rows
 
 
@@ -129,10 +130,13 @@ def format_comparison(a: Dataset, b: Dataset, c: Comparison, rtol: float) -> str
         lines.append(f"status changed for {len(c.status_changed)} orbits: {c.status_changed[:20]}")
     if c.class_changed:
         lines.append(f"classification changed for {len(c.class_changed)} orbits:")
-        lines.append(f"  {'orbit':>6} {'at':>24} {'A':>8} {'B':>8} {'FLI A':>9} {'FLI B':>9}")
+        value_a, value_b = (k for k in c.class_changed[0] if k.endswith(("_a", "_b")))
+        width = 9 if (value_a, value_b) == ("fli_a", "fli_b") else 11
+        lines.append(f"  {'orbit':>6} {'at':>24} {'A':>8} {'B':>8} {value_a[:-2].upper() + ' A':>{width}} "
+                     f"{value_b[:-2].upper() + ' B':>{width}}")
         for row in c.class_changed[:50]:
             at = ", ".join(f"{v:.6g}" for v in row["values"])
-            lines.append(f"  {row['orbit']:6d} {at:>24} {row['a']:>8} {row['b']:>8} {row['fli_a']:9.3f} {row['fli_b']:9.3f}")
+            lines.append(_class_line(row, at))
     if c.points_differ:
         lines.append(f"section points / samples differ for orbits {c.points_differ[:20]}")
     if c.filled:
@@ -141,12 +145,19 @@ def format_comparison(a: Dataset, b: Dataset, c: Comparison, rtol: float) -> str
                      f"class differs from the other's computed orbit at {len(changed)}")
         for row in changed[:50]:
             at = ", ".join(f"{v:.6g}" for v in row["values"])
-            lines.append(f"  {row['orbit']:6d} {at:>24} {row['a']:>8} {row['b']:>8} {row['fli_a']:9.3f} {row['fli_b']:9.3f}")
+            lines.append(_class_line(row, at))
     verdict = ("identical (bit for bit)" if c.identical
                else "identical (bit for bit) on the cells both computed" if c.same_bits
                else "equal within tolerance" if c.within_tolerance else "DIFFERENT beyond tolerance")
     lines.append(f"verdict: {verdict}")
     return "\n".join(lines)
+
+
+def _class_line(row: dict, at: str) -> str:
+    """One row of the changed classes: orbit, where, A's and B's class and value (the FLI, SALI, ...)."""
+    keys = [k for k in row if k.endswith(("_a", "_b"))]
+    form = "9.3f" if keys == ["fli_a", "fli_b"] else "11.4g"
+    return f"  {row['orbit']:6d} {at:>24} {row['a']:>8} {row['b']:>8} {row[keys[0]]:{form}} {row[keys[1]]:{form}}"
 
 
 def compare_files(path_a, path_b, rtol: float = 0.0, *, readings_differ: bool = False):

@@ -1,6 +1,7 @@
 """Figures from results (matplotlib, Agg backend; PNG or PDF by the file's suffix)."""
 from __future__ import annotations
 
+import math
 import pathlib
 
 import numpy as np
@@ -101,13 +102,25 @@ def _span_label(ds) -> str:
     return span + (f", alpha = {alpha:g}" if alpha else "")
 
 
+def quantity(ds) -> tuple[np.ndarray, float, str]:
+    """(values (N,), threshold, label) of what a stored map or 1-D scan shows, chaotic at or
+    above the threshold whichever indicator it reads: the FLI; minus log10 of SALI or GALI_2
+    (``Output.oriented``: threshold 8 for 1e-8); a method without a reading (the spectrum): its
+    first output and a NaN threshold."""
+    if ds.reads is None:
+        return ds.values, math.nan, ds.shows.name
+    score, threshold = ds.scores()
+    return score, threshold, "FLI" if ds.shows.name == "fli" else f"-log10 {ds.shows.name.upper()}"
+
+
 def _transitions(ds):
-    """Where a stored 1-D FLI scan changes classification between its computed points
-    (``indicators.transitions``)."""
-    if ds.kind != "fli" or len(ds.axes) != 1:
+    """Where a stored 1-D map changes classification between its computed points
+    (``indicators.transitions`` on ``quantity``)."""
+    if ds.kind != "fli" or len(ds.axes) != 1 or ds.reads is None:
         return []
     axis, c = ds.axes[0], ds.computed
-    return transitions(axis["name"], np.asarray(axis["values"])[c], ds.fli[c], ds.status[c], ds.threshold,
+    values, threshold, _ = quantity(ds)
+    return transitions(axis["name"], np.asarray(axis["values"])[c], values[c], ds.status[c], threshold,
                        ds.sup_fli[c])
 
 
@@ -128,7 +141,8 @@ def threshold_plot(ds, ax=None):
     axis = ds.axes[0]
     keep = ds.own_points
     x = np.asarray(axis["values"])[keep]
-    fli, thr = ds.fli[keep], ds.threshold
+    values, thr, label = quantity(ds)
+    fli = values[keep]
     ax.plot(x, fli, "-", color="0.6", lw=0.8, zorder=1)
     read = _reading(ds)[keep]
     sup = ds.sup_fli[keep]
@@ -143,8 +157,10 @@ def threshold_plot(ds, ax=None):
                 label="borderline (FLI and sup-FLI disagree)")
     bad = np.isnan(fli)
     if bad.any():
-        ax.plot(x[bad], np.full(bad.sum(), thr), "x", color="k", ms=4, label="no FLI (status not ok)")
-    ax.axhline(thr, ls="--", color="k", lw=1.0, label=f"threshold {thr:g}")
+        ax.plot(x[bad], np.full(bad.sum(), thr if np.isfinite(thr) else np.nanmin(fli, initial=0.0)), "x",
+                color="k", ms=4, label=f"no {label} (status not ok)")
+    if np.isfinite(thr):
+        ax.axhline(thr, ls="--", color="k", lw=1.0, label=f"threshold {thr:g}")
     for tr in _transitions(ds):
         mid = 0.5 * (tr["between"][0] + tr["between"][1])
         ax.axvline(mid, color="tab:green", lw=0.8, ls=":")
@@ -152,7 +168,7 @@ def threshold_plot(ds, ax=None):
         ax.annotate(f"{axis['name']} = {mid:.4g}\n-> {tr['to']}{note}", xy=(mid, thr), xytext=(4, 8),
                     textcoords="offset points", fontsize=7, color="tab:green", rotation=90, va="bottom")
     ax.set_xlabel(AXIS_LABELS.get(axis["name"], axis["name"]))
-    ax.set_ylabel(f"FLI at {_span_label(ds)} ({ds.reading_name} reading)")
+    ax.set_ylabel(f"{label} at {_span_label(ds)} ({ds.reading_name} reading)")
     refined = f": {int(keep.sum())} of {ds.n_orbits} points computed (refined)" if ds.filled.any() else ""
     ax.set_title(ds.name + refined, fontsize=9)
     ax.legend(fontsize="x-small", loc="upper left")
@@ -198,14 +214,15 @@ def _filled_cells(ds, ax, x, y) -> list:
 RASTER_CELLS = 128 * 128
 
 
-def first_passage_picture(ds, grid: np.ndarray, scale) -> tuple[np.ndarray, int]:
+def first_passage_picture(ds, grid: np.ndarray, scale, threshold: float | None = None) -> tuple[np.ndarray, int]:
     """The values to colour: with the first-passage reading (``stop_at_threshold``) a chaotic
-    orbit's FLI is the threshold by construction, so its cell is drawn at the top of the scale
-    (with the final reading, the grid as it is); and the number of such cells."""
+    orbit's value is the threshold by construction, so its cell is drawn at the top of the scale
+    (with the final reading, the grid as it is); and the number of such cells. ``grid`` is on the
+    scale of ``quantity`` (``threshold`` its threshold, default the dataset's)."""
     if ds.reading_name != "first passage":
         return grid, 0
     with np.errstate(invalid="ignore"):
-        chaotic = grid >= ds.threshold
+        chaotic = grid >= (ds.threshold if threshold is None else threshold)
     return np.where(chaotic, scale.vmax, grid), int(chaotic.sum())
 
 
@@ -222,24 +239,30 @@ def map_plot(ds, ax=None):
         fig, ax = plt.subplots(figsize=(6.0, 4.8), constrained_layout=True)
     a0, a1 = ds.axes
     x, y = np.asarray(a0["values"]), np.asarray(a1["values"])
-    grid = ds.grid("fli").T  # rows: axis 1
+    values, thr, label = quantity(ds)
+    grid = values.reshape(ds.grid_shape).T  # rows: axis 1
     status = ds.grid("status").T
-    scale = fli_scale(ds.threshold)
-    shown, stopped = first_passage_picture(ds, grid, scale)
-    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(shown), shading="nearest", cmap=scale.colormap(),
-                         norm=scale.norm(), rasterized=grid.size > RASTER_CELLS)
+    if np.isfinite(thr):
+        scale = fli_scale(thr)
+        shown, stopped = first_passage_picture(ds, grid, scale, thr)
+        cmap, norm, note = scale.colormap(), scale.norm(), f"\n({scale.label})"
+    else:  # (a method without a reading: its first output on a plain scale)
+        shown, stopped, cmap, norm, note = grid, 0, "viridis", None, ""
+    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(shown), shading="nearest", cmap=cmap,
+                         norm=norm, rasterized=grid.size > RASTER_CELLS)
     handles = _ended_cells(ds, ax, x, y, np.where(np.isnan(grid), status, int(Status.OK)))
     cbar = ax.figure.colorbar(mesh, ax=ax, extend="both")
-    cbar.set_label(f"FLI at {_span_label(ds)}\n({scale.label})", fontsize=8)
-    if np.isfinite(grid).sum() > 3 and np.nanmin(grid) < ds.threshold < np.nanmax(grid):
-        ax.contour(x, y, np.ma.masked_invalid(grid), levels=[ds.threshold], colors="k", linewidths=0.9)
-    cbar.ax.axhline(ds.threshold, color="k", lw=1.5)
+    cbar.set_label(f"{label} at {_span_label(ds)}{note}", fontsize=8)
+    if np.isfinite(thr):
+        if np.isfinite(grid).sum() > 3 and np.nanmin(grid) < thr < np.nanmax(grid):
+            ax.contour(x, y, np.ma.masked_invalid(grid), levels=[thr], colors="k", linewidths=0.9)
+        cbar.ax.axhline(thr, color="k", lw=1.5)
     handles += _filled_cells(ds, ax, x, y)
     if stopped:
         from matplotlib.patches import Patch
 
         handles.append(Patch(facecolor=scale.colormap()(1.0), edgecolor="0.2", lw=0.4,
-                             label=f"chaotic: stopped at FLI {ds.threshold:g} ({stopped})"))
+                             label=f"chaotic: stopped at {ds.reads.name.upper()} {ds.threshold:g} ({stopped})"))
     edge = _reading(ds).reshape(grid.T.shape).T == "borderline"
     if edge.any():
         iy, ix = np.nonzero(edge)
@@ -248,8 +271,8 @@ def map_plot(ds, ax=None):
         ax.legend(handles=handles, fontsize="x-small", loc="upper right", framealpha=0.8)
     ax.set_xlabel(AXIS_LABELS.get(a0["name"], a0["name"]))
     ax.set_ylabel(AXIS_LABELS.get(a1["name"], a1["name"]))
-    ax.set_title(f"{ds.name}: FLI, {ds.reading_name} reading (black contour: threshold {ds.threshold:g})",
-                 fontsize=9)
+    contour = f" (black contour: threshold {thr:g})" if np.isfinite(thr) else ""
+    ax.set_title(f"{ds.name}: {label}, {ds.reading_name} reading{contour}", fontsize=9)
     return fig if fig is not None else ax.figure
 
 
@@ -291,6 +314,8 @@ def curves_plot(ds):
     smp = ds.samples
     has_fli = any(np.isfinite(s["fli"]).any() for s in smp.values())
     kinds = (["dJ", "tau"] if ds.kind == "orbit" else []) + (["fli"] if has_fli else [])
+    own = ds.shows if ds.shows.name != "fli" and any(ds.shows.name in s for s in smp.values()) else None
+    kinds += ["own"] if own is not None else []  # (a map of SALI, GALI, ...: its own curves)
     kinds = kinds or ["dJ"]
     fig, axs = plt.subplots(1, len(kinds), figsize=(4.8 * len(kinds), 4.0), constrained_layout=True, squeeze=False)
     titles = _panel_titles(ds)
@@ -309,11 +334,15 @@ def curves_plot(ds):
                 ax.set_xlabel("w")
             else:
                 keep = w > 0
-                ax.plot(np.log10(w[keep]), s["fli"][keep], lw=0.8, label=label)
+                values = s["fli"] if kind == "fli" else own.shown(s[own.name])
+                ax.plot(np.log10(w[keep]), values[keep], lw=0.8, label=label)
                 ax.set_xlabel("log10 w")
-                ax.set_ylabel("FLI")
-        if kind == "fli":
+                ax.set_ylabel("FLI" if kind == "fli" else own.shown_label)
+        if kind == "fli" and ds.shows.name == "fli":
             ax.axhline(ds.threshold, ls="--", color="k", lw=0.9, label=f"threshold {ds.threshold:g}")
+        elif kind == "own" and np.isfinite(ds.threshold):
+            line = float(own.shown(ds.threshold))
+            ax.axhline(line, ls="--", color="k", lw=0.9, label=f"threshold {ds.threshold:g}")
         ax.legend(fontsize="xx-small")
     fig.suptitle(ds.name, fontsize=10)
     return fig

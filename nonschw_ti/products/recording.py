@@ -43,7 +43,7 @@ from ..indicators import transitions
 from ..scan.dataset import Dataset, read_dataset
 from ..system import status_counts
 from .colors import FILLED, fli_scale, status_grey_name
-from .plots import AXIS_LABELS, _panel_titles, _span_label, first_passage_picture
+from .plots import AXIS_LABELS, _panel_titles, _span_label, first_passage_picture, quantity
 
 APP_ID = "nonschw-ti"
 #: One colour per orbit of a panel: matplotlib's default cycle, as in ``plots.sections_plot``.
@@ -267,20 +267,31 @@ def _log_points_plot(rec, base: str, x, y, classes, *, xlabel: str, ylabel: str,
     return fr
 
 
+def _scale_of(ds: Dataset, values: np.ndarray, threshold: float):
+    """The colour scale of a map (``colors.fli_scale`` at its threshold; a method without a
+    reading: centred at the median of its values)."""
+    if np.isfinite(threshold):
+        return fli_scale(threshold)
+    finite = values[np.isfinite(values)]
+    return fli_scale(float(np.median(finite)) if finite.size else 0.0)
+
+
 def _log_scan(rec, ds: Dataset) -> list:
-    """A 1-D FLI scan: the exact values as scalars on ``grid`` (``scan/fli``, ``scan/threshold``,
-    ``scan/<axis>``) and the plot ``scan/plot`` (FLI against the scanned value, threshold,
-    transitions), with ``scan/megno`` where MEGNO is stored."""
+    """A 1-D map: the exact values as scalars on ``grid`` (``scan/<output>``: the FLI, SALI, ...,
+    ``scan/threshold``, ``scan/<axis>``) and the plot ``scan/plot`` (the map's quantity against
+    the scanned value, threshold, transitions: ``plots.quantity``), with ``scan/megno`` where
+    MEGNO is stored."""
     rr, rrb = _rr()
-    ax, thr, fli = ds.axes[0], ds.threshold, ds.fli
+    ax = ds.axes[0]
+    fli, thr, label = quantity(ds)
     x = np.asarray(ax["values"], dtype=np.float64)
     idx = np.arange(x.size)
-    for name, values in {"fli": fli, "threshold": np.full(idx.size, thr), ax["name"]: x}.items():
+    for name, values in {ds.shows.name: ds.values, "threshold": np.full(idx.size, ds.threshold), ax["name"]: x}.items():
         rec.send_columns(f"scan/{name}", indexes=[rr.TimeColumn("grid", sequence=idx)],
                          columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
     rec.log("scan/axis", rr.TextDocument(
         f"grid index i -> {ax['name']} = values[i], {x[0]:g} .. {x[-1]:g} ({x.size} points); "
-        f"FLI >= {thr:g}: chaotic"), static=True)
+        + (f"{label} >= {thr:g}: chaotic" if np.isfinite(thr) else f"{label}: no reading")), static=True)
     shown = ds.own_points
     ok = np.isfinite(fli) & shown
     xlabel = AXIS_LABELS.get(ax["name"], ax["name"])
@@ -288,10 +299,13 @@ def _log_scan(rec, ds: Dataset) -> list:
     classes = [("regular", "regular", ok & (read == "regular"), REGULAR),
                ("chaotic", "chaotic", ok & (read == "chaotic"), CHAOTIC),
                ("borderline", "borderline (FLI and sup-FLI disagree)", ok & (read == "borderline"), BORDERLINE),
-               ("no_fli", "no FLI (not ok)", ~np.isfinite(fli) & shown, INK)]
-    fr = _log_points_plot(rec, "scan/plot", x, fli, classes, xlabel=xlabel, ylabel=f"FLI at {_span_label(ds)}",
-                          lines=[("threshold", f"threshold {thr:g}", thr, INK)])
-    found = transitions(ax["name"], x[shown], fli[shown], ds.status[shown], thr, ds.sup_fli[shown])
+               ("no_fli", f"no {label} (not ok)", ~np.isfinite(fli) & shown, INK)]
+    if ds.reads is None:  # (no reading: one class)
+        classes = [("values", label, ok, REGULAR), classes[-1]]
+    fr = _log_points_plot(rec, "scan/plot", x, fli, classes, xlabel=xlabel, ylabel=f"{label} at {_span_label(ds)}",
+                          lines=[("threshold", f"threshold {thr:g}", thr, INK)] if np.isfinite(thr) else [])
+    found = transitions(ax["name"], x[shown], fli[shown], ds.status[shown], thr, ds.sup_fli[shown]) \
+        if np.isfinite(thr) else []
     if found:
         mids = [0.5 * (t["between"][0] + t["between"][1]) for t in found]
         rec.log("scan/plot/transitions", rr.LineStrips2D([[[m, fr.y0], [m, fr.y1]] for m in mids], radii=-0.9,
@@ -300,7 +314,7 @@ def _log_scan(rec, ds: Dataset) -> list:
             [[m, fr.y1 - fr.dy(0.03 + 0.05 * (i % 3))] for i, m in enumerate(mids)], radii=0.0, colors=[INK],
             labels=[f"{ax['name']} = {m:.4g} -> {t['to']}" for m, t in zip(mids, found)], show_labels=True),
             static=True)
-    name = f"FLI vs {ax['name']} (threshold {thr:g}, {len(found)} transition{'s' * (len(found) != 1)})"
+    name = f"{label} vs {ax['name']} (threshold {thr:g}, {len(found)} transition{'s' * (len(found) != 1)})"
     views = [rrb.Spatial2DView(origin="scan", contents=["scan/plot/**"], name=name, background=WHITE,
                                visual_bounds=fr.bounds(rrb, right=0.2))]
     megno = ds.megno
@@ -356,7 +370,7 @@ def _log_map_frame(rec, ds: Dataset, n0: int, n1: int, sy: float, scale) -> None
            + [[cb[0] + cb[1] + fr.dx(0.09), h + fr.dx(0.03)]])
     labels = ([fmt(v) for v in t0] + [fmt(v) for v in t1]
               + [AXIS_LABELS.get(a0["name"], a0["name"]), AXIS_LABELS.get(a1["name"], a1["name"])]
-              + [f">= {scale.vmax:g}", f"{scale.centre:g} threshold", f"<= {scale.vmin:g}", "grey: no FLI"])
+              + [f">= {scale.vmax:g}", f"{scale.centre:g} threshold", f"<= {scale.vmin:g}", "grey: no value (ended)"])
     rec.log("map/labels", rr.Points2D(pos, radii=0.0, colors=[INK], labels=labels, show_labels=True), static=True)
 
 
@@ -381,19 +395,20 @@ def _filled_words(ds: Dataset, filled: np.ndarray) -> str:
 
 
 def _log_map(rec, ds: Dataset):
-    """Log a 2-D FLI map (``map/fli``, ``map/image`` on the scale of ``colors.fli_scale`` with a
-    colour bar, labelled edges and the threshold contour ``map/contour``, ``map/classification``,
-    ``map/axes``) and return its view."""
+    """Log a 2-D map (``map/<output>``: the FLI, SALI, ... as stored; ``map/image`` of its
+    ``plots.quantity`` on the scale of ``colors.fli_scale`` with a colour bar, labelled edges and
+    the threshold contour ``map/contour``, ``map/classification``, ``map/axes``) and return its view."""
     rr, rrb = _rr()
-    thr, (a0, a1) = ds.threshold, ds.axes
-    img = ds.grid("fli").T[::-1]  # (n0, n1) -> axis 0 along x, axis 1 along y (upwards)
+    (a0, a1), (values, thr, label) = ds.axes, quantity(ds)
+    img = values.reshape(ds.grid_shape).T[::-1]  # (n0, n1) -> axis 0 along x, axis 1 along y (upwards)
     n1, n0 = img.shape
     sy = n0 / n1  # pixels drawn n0 / n1 times as high as wide: the map is square
     fin = img[np.isfinite(img)]
-    scale = fli_scale(thr)  # the same scale as plots.map_plot
-    rec.log("map/fli", rr.Tensor(img, dim_names=[f"{a1['name']} (down)", a0["name"]]), static=True)
+    scale = _scale_of(ds, img, thr)  # the same scale as plots.map_plot
+    rec.log(f"map/{ds.shows.name}", rr.Tensor(ds.grid(ds.shows.name).T[::-1],
+                                              dim_names=[f"{a1['name']} (down)", a0["name"]]), static=True)
     status = ds.grid("status").T[::-1]
-    shown, stopped = first_passage_picture(ds, img, scale)  # (first passage: chaotic at the top of the scale)
+    shown, stopped = first_passage_picture(ds, img, scale, thr)  # (first passage: chaotic at the top of the scale)
     rec.log("map/image", rr.Image(scale.rgb(shown, status)), static=True)
     rec.log("map/image", rr.Transform3D(scale=[1.0, sy, 1.0]), static=True)
     filled = ds.filled.reshape(ds.grid_shape).T[::-1]
@@ -402,10 +417,11 @@ def _log_map(rec, ds: Dataset):
         veil[filled] = (np.asarray(FILLED) * 255).round().astype(np.uint8)
         rec.log("map/filled", rr.Image(veil, draw_order=5.0), static=True)
         rec.log("map/filled", rr.Transform3D(scale=[1.0, sy, 1.0]), static=True)
-    chaotic = np.where(np.isnan(img), 0.5, (img >= thr).astype(np.float64))
+    with np.errstate(invalid="ignore"):
+        chaotic = np.where(np.isnan(img), 0.5, (img >= thr).astype(np.float64))  # (no reading: all regular)
     rec.log("map/classification", rr.Image((np.stack([chaotic, 0.2 + 0 * chaotic, 1 - chaotic], -1) * 255)
                                            .round().astype(np.uint8)), static=True)
-    edges = threshold_edges(img >= thr, np.isfinite(img)) * [1.0, sy]
+    edges = threshold_edges(img >= thr, np.isfinite(img)) * [1.0, sy] if np.isfinite(thr) else np.zeros((0, 2, 2))
     if edges.size:
         rec.log("map/contour", rr.LineStrips2D(edges, radii=-0.9, colors=[INK]), static=True)
     edge = (ds.reading().reshape(ds.grid_shape).T[::-1] == "borderline")  # the same pixels as img
@@ -418,13 +434,15 @@ def _log_map(rec, ds: Dataset):
     rec.log("map/axes", rr.TextDocument(
         f"x: {a0['name']} from {a0['values'][0]:g} to {a0['values'][-1]:g} ({len(a0['values'])})\n"
         f"y: {a1['name']} from {a1['values'][0]:g} (bottom) to {a1['values'][-1]:g} (top) ({len(a1['values'])})\n"
-        f"FLI colour range {scale.description}; {_ended_words(ds)}; FLI values {values}; "
+        f"{label} colour range {scale.description}; {_ended_words(ds)}; {label} values {values}; "
         f"{ds.reading_name} reading" + (f" (the {stopped} chaotic cells stopped at the threshold are drawn "
                                          f"at the top of the scale)" if stopped else "") + f"\n{_filled_words(ds, filled)}"
-        f"black line: the threshold {thr:g} between neighbouring cells\n"
-        f"classification: red chaotic (FLI >= {thr:g}), blue regular; black dots: borderline (FLI and sup-FLI "
-        f"on opposite sides of the threshold), {int(edge.sum())} cells"), static=True)
-    name = f"FLI map at {_span_label(ds)} ({scale.vmin:g} .. {scale.vmax:g}, white at {thr:g})"
+        + (f"black line: the threshold {thr:g} between neighbouring cells\n"
+           f"classification: red chaotic ({label} >= {thr:g}), blue regular; black dots: borderline (FLI and "
+           f"sup-FLI on opposite sides of the threshold), {int(edge.sum())} cells" if np.isfinite(thr) else
+           f"no reading ({ds.method} has none): the colours are centred at the median {scale.centre:g}")),
+        static=True)
+    name = f"{label} map at {_span_label(ds)} ({scale.vmin:g} .. {scale.vmax:g}, white at {scale.centre:g})"
     contents = ["map/image", "map/filled", "map/contour", "map/borderline", "map/frame", "map/labels", "map/colorbar"]
     view = rrb.Spatial2DView(origin="map", name=name, contents=contents, background=WHITE,
                              visual_bounds=rrb.VisualBounds2D(x_range=[-0.17 * n0, 1.33 * n0],
@@ -450,7 +468,7 @@ def _log_curves(rec, ds: Dataset) -> list:
         dj = np.asarray(smp["dJ"], dtype=np.float64)
         with np.errstate(divide="ignore", invalid="ignore"):
             columns = {"dJ": dj, "log10_dJ": np.where(dj > 0, np.log10(dj), np.nan), "tau": smp["tau"],
-                       "fli": smp["fli"]}
+                       "fli": smp["fli"], **_indicator_curves(ds, smp)}
         for key, values in columns.items():
             values = np.asarray(values, dtype=np.float64)
             if np.isfinite(values).any():
@@ -465,10 +483,23 @@ def _log_curves(rec, ds: Dataset) -> list:
                 static=True)
     whole = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seq=0),
                                                   end=rrb.TimeRangeBoundary.absolute(seq=max(w_max, 1))))
-    return [rrb.TimeSeriesView(origin=f"curves/{key}", name=title, axis_x=whole) for key, title in
-            (("log10_dJ", "log10 Delta J = log10 |H + 1/2| vs w"), ("tau", "tau (proper time) vs w"),
-             ("fli", "FLI vs w"))
+    titles = [("log10_dJ", "log10 Delta J = log10 |H + 1/2| vs w"), ("tau", "tau (proper time) vs w"), ("fli", "FLI vs w")]
+    titles += [(key, f"{key.replace('log10_', 'log10 ')} vs w") for key in sorted(shown) if key not in dict(titles)
+               and key not in ("dJ", "log10_dJ", "tau", "fli")]
+    return [rrb.TimeSeriesView(origin=f"curves/{key}", name=title, axis_x=whole) for key, title in titles
             if key in shown]
+
+
+def _indicator_curves(ds: Dataset, smp: dict) -> dict:
+    """The samples of the newer outputs with a history column (SALI, GALI_k, the spectrum) as
+    ``plots.curves_plot`` shows them: log10 of those read below a threshold."""
+    from ..indicators import declared_outputs
+
+    out = {}
+    for name, o in declared_outputs().items():
+        if o.history and name in smp and name not in ("fli", "megno"):
+            out[f"log10_{name}" if o.log_scale else name] = o.shown(smp[name])
+    return out
 
 
 def build_recording(ds: Dataset, path) -> pathlib.Path:

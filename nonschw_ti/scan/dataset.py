@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import xarray_io
 from ..errors import NonschwError
-from ..indicators import classify, declared_outputs, legacy_outputs, reading
+from ..indicators import REGISTRY, declared_outputs, legacy_outputs, reading
 from . import journal
 from ..system import PARAM_NAMES, Status
 from .refine import Refine, fill
@@ -219,7 +219,37 @@ class Dataset:
 
     @property
     def threshold(self) -> float:
-        return float(self.spec["indicator"]["threshold"])
+        """The threshold of the map's reading (NaN for a method without a reading)."""
+        value = self.spec["indicator"]["threshold"]
+        return math.nan if value is None else float(value)
+
+    @property
+    def method(self) -> str:
+        return self.spec["indicator"]["method"]
+
+    @property
+    def reads(self):
+        """The output (``indicators.Output``) a map is read by: the FLI for the FLI methods, SALI,
+        GALI_2, ...; None for a method without a reading (the spectrum) or a scan that is not a map."""
+        return _reads(self.spec)
+
+    @property
+    def shows(self):
+        """The output a map or a 1-D scan shows: the one it is read by, else its method's first."""
+        if self.reads is not None or self.kind != "fli":
+            return self.reads or declared_outputs()["fli"]
+        return REGISTRY[self.method].outputs[0]
+
+    @property
+    def values(self) -> np.ndarray:
+        """The values of ``shows`` per orbit (N,)."""
+        return self.arrays[self.shows.name]
+
+    def scores(self) -> tuple[np.ndarray, float]:
+        """(score, threshold), chaotic where score >= threshold, for readers written for the FLI
+        (transitions, refinement): the FLI itself, or minus log10 of a value read below
+        (``Output.oriented``)."""
+        return self.shows.oriented(self.values, self.threshold)
 
     @property
     def grid_shape(self) -> tuple:
@@ -232,12 +262,18 @@ class Dataset:
         return self.arrays[name].reshape(self.grid_shape)
 
     def classification(self) -> np.ndarray:
-        """'chaotic' / 'regular' / 'n/a' per orbit (FLI >= threshold)."""
-        return classify(self.arrays["fli"], self.threshold)
+        """'chaotic' / 'regular' / 'n/a' per orbit by the map's reading (``reads``: FLI >= threshold,
+        SALI <= threshold, ...); all 'n/a' without one."""
+        if self.reads is None:
+            return np.full(self.n_orbits, "n/a")
+        return self.reads.read(self.values, self.threshold)
 
     def reading(self) -> np.ndarray:
-        """The robust reading per orbit: 'chaotic' / 'regular' / 'borderline' (the instantaneous
-        FLI and the sup-FLI on opposite sides of the threshold) / 'n/a' (``indicators.reading``)."""
+        """The robust reading per orbit: for FLI maps 'chaotic' / 'regular' / 'borderline' (the
+        instantaneous FLI and the sup-FLI on opposite sides of the threshold) / 'n/a'
+        (``indicators.reading``); for other maps their ``classification``."""
+        if self.shows.name != "fli":
+            return self.classification()
         return reading(self.arrays["fli"], self.arrays["sup_fli"], self.threshold)
 
     def to_xarray(self):
@@ -264,6 +300,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     present = np.zeros(n, dtype=bool)
     computed_level = np.full(n, -1, dtype=np.int64)
     sections, samples, tiles, timing = {}, {}, set(), {}
+    sample_fields = journal.sample_fields()
     for topic, msg, _ in contents.messages:
         if topic == "/scan/tile":
             d = journal.message_arrays(msg)
@@ -283,8 +320,9 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
                                          **{k: d[k] for k in journal.ORBIT_KEYS}, "crossings": d["crossings"]}
         elif topic == "/orbit/samples":
             d = journal.message_arrays(msg)
-            _check_points(path, d, n, journal.SAMPLE_FIELDS, "samples")
-            samples[int(d["orbit"])] = {**{c: d[f] for c, f in journal.SAMPLE_FIELDS.items()},
+            _check_points(path, d, n, sample_fields, "samples")
+            samples[int(d["orbit"])] = {**{c: d[f] for c, f in sample_fields.items()
+                                           if c in journal.SAMPLE_FIELDS or d[f].size},  # (newer: where held)
                                         **{k: d[k] for k in journal.ORBIT_KEYS}, "scheme": d["scheme"], "step": d["step"]}
         elif topic == "/scan/timing":
             timing[int(msg.tile)] = float(msg.wall_s)
@@ -327,7 +365,8 @@ def _checked_meta(path, meta: dict) -> tuple[dict, int]:
                      for a in spec["axes"])
                  and all(k in AXIS_NAMES and _real(v) for k, v in spec["params"].items())  # (r0: NaN where
                  # the section or the axes give it)
-                 and _number(spec["indicator"]["threshold"]))
+                 and (_number(spec["indicator"]["threshold"])
+                      or (spec["indicator"]["threshold"] is None and _reads(spec) is None)))
     except (ValueError, TypeError, KeyError, AttributeError):
         _corrupt(path, "its stored spec is not a resolved spec")
     texts = [k for k, v in meta.items() if isinstance(v, str) and "\x00" in v]
@@ -350,6 +389,16 @@ def _checked_meta(path, meta: dict) -> tuple[dict, int]:
     if not 1 <= n <= MAX_ORBITS or n != panels * per:
         _corrupt(path, f"{n} orbits, but its spec makes {panels * per}")
     return spec, n
+
+
+def _reads(spec: dict):
+    """The output a map of the stored ``spec`` is read by (``Indicator.reads``), None for a
+    method without a reading or a scan that is not a map; a method no longer registered reads
+    as the FLI (journals of 0.1 and 0.2 hold FLI methods only)."""
+    if spec["indicator"]["kind"] != "fli":
+        return None
+    row = REGISTRY.get(spec["indicator"]["method"])
+    return row.reads if row is not None else declared_outputs()["fli"]
 
 
 def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict, fields, optional) -> None:

@@ -39,6 +39,7 @@ from mcap_protobuf.schema import register_schema
 
 from .._version import __version__
 from ..errors import NonschwError
+from ..indicators.contract import FIRST_FREE_FIELD
 from . import records
 from .lock import is_locked
 
@@ -95,7 +96,9 @@ TOPICS = {"/scan/meta": "ScanMeta", "/scan/tile": "ScanTile", "/section/points":
 DATA_TOPICS = ("/scan/tile", "/section/points", "/orbit/samples")
 #: The columns of a section point (``indicators.section.POINT_COLS``) as SectionPoints fields.
 SECTION_FIELDS = {"r": "r", "p_r": "p_r", "w": "w", "tau": "tau", "dJ": "dj", "theta": "theta", "p_theta": "p_theta"}
-#: The columns of a history row (``engine.history.HISTORY_COLS``) as OrbitSamples fields.
+#: The columns of a history row that every history has (``engine.history.HISTORY_COLS``) as
+#: OrbitSamples fields; a newer output with a history column joins them under its own name and
+#: journal field number (``sample_fields``).
 SAMPLE_FIELDS = {"w": "w", "tau": "tau", "dJ": "dj", "r": "r", "theta": "theta", "p_r": "p_r", "p_theta": "p_theta",
                  "fli": "fli", "megno": "megno"}
 #: Fields of the per-orbit messages that say which orbit they belong to.
@@ -110,7 +113,8 @@ def _numbered(schemas: dict) -> dict[str, list[tuple[str, str, bool, int]]]:
     others' in order."""
     from ..indicators import declared_outputs
 
-    tile = _SCAN_TILE + [(o.name, "double", True, o.field) for o in declared_outputs().values()]
+    outputs = declared_outputs().values()
+    tile = _SCAN_TILE + [(o.name, "double", True, o.field) for o in outputs]
     names, numbers = [f[0] for f in tile], [f[3] for f in tile]
     if len(set(names)) != len(names) or len(set(numbers)) != len(numbers):
         clash = sorted({n for n in names if names.count(n) > 1} | {str(n) for n in numbers if numbers.count(n) > 1})
@@ -118,6 +122,7 @@ def _numbered(schemas: dict) -> dict[str, list[tuple[str, str, bool, int]]]:
                            f"of ScanTile already (indicators.contract.Output)")
     out = {name: [(f, t, r, i) for i, (f, t, r) in enumerate(fields, start=1)] for name, fields in schemas.items()}
     out["ScanTile"] = sorted(tile, key=lambda f: f[3])
+    out["OrbitSamples"] += [(o.name, "double", True, o.field) for o in outputs if o.history and o.name not in SAMPLE_FIELDS]
     return out
 
 
@@ -144,6 +149,12 @@ def _made() -> tuple[dict, dict]:
                    for name in numbered}
         _MADE[key] = (numbered, classes, tuple(REGISTRY.values()))  # (the rows kept: their ids stay theirs)
     return _MADE[key][:2]
+
+
+def sample_fields() -> dict[str, str]:
+    """{history column: OrbitSamples field}: SAMPLE_FIELDS, then the newer outputs with a history
+    column (``indicators.contract.Output.history``) under their own names."""
+    return {**SAMPLE_FIELDS, **{f[0]: f[0] for f in schemas()["OrbitSamples"] if f[3] >= FIRST_FREE_FIELD}}
 
 
 def schemas() -> dict[str, list[tuple[str, str, bool, int]]]:

@@ -13,6 +13,7 @@ import numpy
 from .._taichi import TAICHI_VERSION
 from .._version import __version__
 from ..engine import runtime
+from ..indicators import carrier
 from . import journal
 from .spec import ScanSpec
 
@@ -56,4 +57,5 @@ def meta_message(spec: ScanSpec, *, tile_size: int, arch: str, threads: int, sta
         preset=spec.preset or "", axis_names=[a.name for a in spec.axes], grid_shape=list(spec.grid_shape),
         n_orbits=spec.n_orbits, tile_size=tile_size, n_tiles=n_tiles, git_commit=git_commit(),
         arch=arch, threads=threads, started=started, finished=finished, complete=complete, state=state,
-        resumed=resumed, lanes=runtime.default_lanes(arch), **versions())
+        resumed=resumed, lanes=runtime.default_lanes(arch, None, carrier(spec.method).lanes if spec.kind == "fli" else None),
+        **versions())

@@ -69,15 +69,17 @@ class ScanOutcome:
                 "build_s": round(self.build_s, 3)}
 
 
-def scan_transitions(spec: ScanSpec, fli: np.ndarray, status: np.ndarray, sup_fli: np.ndarray | None = None,
-                     computed: np.ndarray | None = None) -> list:
-    """The transitions of a 1-D FLI scan (``indicators.transitions``, borderline points set
-    apart) between its ``computed`` points (default all); [] for other scans."""
-    if spec.kind != "fli" or len(spec.axes) != 1:
+def scan_transitions(spec: ScanSpec, arrays: dict, computed: np.ndarray | None = None) -> list:
+    """The transitions of a 1-D map (``indicators.transitions`` on the map's reading, ``ScanSpec.
+    scores``; an FLI map's borderline points set apart) between its ``computed`` points (default
+    all) of per-orbit ``arrays``; [] for other scans and for methods without a reading."""
+    if spec.kind != "fli" or len(spec.axes) != 1 or spec.reads is None:
         return []
-    keep = np.ones(len(fli), dtype=bool) if computed is None else np.asarray(computed)
+    score, threshold = spec.scores(arrays)
+    keep = np.ones(len(score), dtype=bool) if computed is None else np.asarray(computed)
     values = np.asarray(spec.axes[0].values)[keep]
-    return transitions(spec.axes[0].name, values, np.asarray(fli)[keep], np.asarray(status)[keep], spec.threshold,
+    sup_fli = arrays["sup_fli"] if spec.reads.name == "fli" else None
+    return transitions(spec.axes[0].name, values, score[keep], np.asarray(arrays["status"])[keep], threshold,
                        None if sup_fli is None else np.asarray(sup_fli)[keep])
 
 
@@ -269,7 +271,9 @@ class _RefinedStages:
     exactly the orbits the spec gives them."""
 
     def __init__(self, spec: ScanSpec, tile_size: int, recovered: list, path):
-        self.refiner = Refiner(spec.refine, spec.threshold, first_passage=spec.stop_at_threshold)
+        self.refiner = Refiner(spec.refine, spec.scores({spec.reads.name: np.zeros(0)})[1],
+                               first_passage=spec.stop_at_threshold)
+        self._spec = spec
         self._levels, self._tile_size, self._path = spec.refine.levels, tile_size, path
         self._recovered = {t: next(journal.message_arrays(m) for tp, m, _ in msgs if tp == "/scan/tile")
                            for t, msgs in recovered}
@@ -282,8 +286,13 @@ class _RefinedStages:
         if not np.array_equal(d["orbit"], orbits) or int(d["level"] or 0) != level:
             raise ScanError(f"{self._path}: tile {t} holds other orbits than level {level} of this refined map "
                             f"gives it; not a journal of this run (use --overwrite to start again)")
-        self.refiner.add(orbits, level, d["fli"], d["sup_fli"], d["status"])
+        self._add(orbits, level, d)
         return True
+
+    def _add(self, orbits, level: int, arrays: dict) -> None:
+        """Record computed orbits by their scores (``ScanSpec.scores``: the FLI of FLI maps)."""
+        sup = arrays["sup_fli"] if self._spec.reads.name == "fli" else np.full(len(orbits), np.nan)
+        self.refiner.add(orbits, level, self._spec.scores(arrays)[0], sup, arrays["status"])
 
     def __iter__(self):
         for level in range(self._levels + 1):
@@ -299,7 +308,7 @@ class _RefinedStages:
         self.complete = True
 
     def add(self, result: dict) -> None:
-        self.refiner.add(result["orbit"], result["level"], result["fli"], result["sup_fli"], result["status"])
+        self._add(result["orbit"], result["level"], result)
 
 
 def _write_tile(out: journal.Journal, t: int, result: dict, spec: ScanSpec, wall_s: float) -> None:
@@ -454,6 +463,6 @@ def _outcome(path: pathlib.Path, spec: ScanSpec, t_start: float, **counts) -> Sc
     """What a run did, from the journal it leaves."""
     ds = read_dataset(path)
     return ScanOutcome(mcap=path, orbits=spec.n_orbits, status_counts=status_counts(ds.status[ds.present]),
-                       transitions=scan_transitions(spec, ds.fli, ds.status, ds.sup_fli, ds.computed), wall_s=time.perf_counter() - t_start,
+                       transitions=scan_transitions(spec, ds.arrays, ds.computed), wall_s=time.perf_counter() - t_start,
                        orbits_computed=int(ds.computed.sum()),
                        levels=None if spec.refine is None else spec.refine.levels, **counts)

@@ -3,7 +3,8 @@
     name = "fig06a"                  description = "..."
     [params]      E L Q k0 k1 k2 k3 r0 pr0     (the base point; every key may be scanned)
     [integrator]  scheme step until | until_tau, alpha, fused, variants=[{scheme, step}, ...] (kind "orbit")
-    [indicator]   kind = "fli" | "section" | "orbit", method, d0, threshold, samples
+    [indicator]   kind = "fli" | "section" | "orbit" (or an indicator's name: a map of it), method,
+                  d0, threshold, samples
     [[axes]]      name (one of E L Q k0 k1 k2 k3 r0 pr0), start stop num | values
     [section]     r0 = [...] (the orbits of every panel) or [[...], ...] (one list per panel), capacity
     [refine]      start = [per axis] (FLI maps computed level by level; scan.refine), near, guard
@@ -26,7 +27,7 @@ import stat
 import numpy as np
 
 from ..errors import NonschwError, did_you_mean
-from ..indicators import METHODS, REGISTRY
+from ..indicators import METHODS, carrier
 from ..indicators.two_particle import PULL_BACK
 from ..integrators.schemes import SCHEMES, get_scheme
 from ..system import PARAM_NAMES, Params
@@ -46,8 +47,9 @@ MAX_STEPS = 2**62
 #: A spec's name: it names the output files.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]{1,100}")
 KINDS = ("fli", "section", "orbit")
-#: The methods a scan's FLI map can use: the carriers with an FLI (maps of SALI come later).
-FLI_METHODS = tuple(name for name in METHODS if REGISTRY[name].has_fli)
+#: The methods a scan's map can use: every carrier (a map shows the output it is read by, or its
+#: first); kind = "<method>" (or one of its aliases) is short for kind = "fli", method = "<method>".
+MAP_METHODS = METHODS
 TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "refine", "presets",
             "claims", "statements")
 CLAIM_KEYS = ("figure", "text", "axis", "value", "side", "state")
@@ -124,7 +126,7 @@ class ScanSpec:
     kind: str
     method: str
     d0: float
-    threshold: float
+    threshold: float | None  # (None: a map of a method without a reading)
     samples: int | None
     axes: tuple[Axis, ...]
     section_r0: tuple[float, ...]
@@ -158,6 +160,17 @@ class ScanSpec:
     @property
     def n_orbits(self) -> int:
         return self.n_panels * self.orbits_per_panel
+
+    @property
+    def reads(self):
+        """The output a map of this spec is read by (``Indicator.reads``), None for a method
+        without a reading or a scan that is not a map."""
+        return carrier(self.method).reads if self.kind == "fli" else None
+
+    def scores(self, arrays: dict) -> tuple[np.ndarray, float]:
+        """(score, threshold) of per-orbit ``arrays`` by this map's reading, chaotic where score >=
+        threshold (``Output.oriented``: the FLI itself; minus log10 of SALI, GALI_2)."""
+        return self.reads.oriented(arrays[self.reads.name], self.threshold)
 
     def base_params(self) -> Params:
         return Params(**{k: self.params[k] for k in PARAM_NAMES})
@@ -387,10 +400,38 @@ def _check_steps(path, span: float, step: float, where: str) -> None:
         _fail(path, f"{where}: {span:g} / step {step:g} = {span / abs(step):.3g} steps; at most {MAX_STEPS:.3g} (2^62)")
 
 
+def _map_kind(path, ind: dict) -> tuple[str, str]:
+    """(kind, method) of [indicator]: kind = "<indicator>" (a registered carrier or an alias of
+    one: "sali", "gali", "lyapunov_spectrum", ...) is a map of it, kind "fli" with that method."""
+    kind, method = ind.get("kind", "fli"), ind.get("method")
+    if isinstance(kind, str) and kind not in KINDS:
+        try:
+            row = carrier(kind)
+        except NonschwError:
+            _string(path, "indicator.kind", kind, KINDS + METHODS)  # (fails: the nearest kind or method)
+        if method is not None and carrier_name(path, method) != row.name:
+            _fail(path, f"indicator.kind = {kind!r} maps method {row.name!r}, but indicator.method = {method!r}")
+        return "fli", row.name
+    kind = _string(path, "indicator.kind", kind, KINDS)
+    return kind, carrier_name(path, "two-particle" if method is None else method)
+
+
+def carrier_name(path, method) -> str:
+    """The registry name of indicator.method (a carrier's name or alias)."""
+    if not isinstance(method, str):
+        _fail(path, f"indicator.method = {method!r} must be a string")
+    try:
+        return carrier(method).name
+    except NonschwError:
+        return _string(path, "indicator.method", method, METHODS)  # (fails, naming the nearest)
+
+
 def _indicator_table(path, ind: dict, over: dict) -> dict:
-    """[indicator]: kind, method, d0, threshold, samples."""
+    """[indicator]: kind, method, d0, threshold (default: the method's reading's; none for a
+    method without one), samples, stop_at_threshold."""
     _check_keys(path, "indicator", ind, INDICATOR_KEYS)
-    kind = _string(path, "indicator.kind", ind.get("kind", "fli"), KINDS)
+    kind, method = _map_kind(path, ind)
+    reads = carrier(method).reads
     d0 = _number(path, "indicator.d0", ind.get("d0", 1e-8), positive=True)
     if d0 >= PULL_BACK:
         _fail(path, f"indicator.d0 = {d0!r} must be < {PULL_BACK:g} (the pull-back distance)")
@@ -401,8 +442,17 @@ def _indicator_table(path, ind: dict, over: dict) -> dict:
         _fail(path, f"indicator.stop_at_threshold = {stop!r} must be true or false")
     if stop and kind != "fli":
         _fail(path, "indicator.stop_at_threshold is for indicator.kind = \"fli\" (it ends an orbit at the threshold)")
-    return {"kind": kind, "method": _string(path, "indicator.method", ind.get("method", "two-particle"), FLI_METHODS),
-            "d0": d0, "threshold": _number(path, "indicator.threshold", ind.get("threshold", 6.0)),
+    if reads is None and kind == "fli":
+        if ind.get("threshold") is not None or stop:
+            _fail(path, f"indicator.method = {method!r} has no reading (no output read against a threshold): "
+                        "leave out indicator.threshold and stop_at_threshold")
+        threshold = None
+    else:
+        default = reads.threshold if kind == "fli" else 6.0  # (sections and orbits keep 0.2's digests)
+        threshold = _number(path, "indicator.threshold", ind.get("threshold", default))
+        if kind == "fli" and reads.chaotic == "below" and not threshold > 0.0:
+            _fail(path, f"indicator.threshold = {threshold!r} must be > 0 ({reads.name} reads chaotic below it)")
+    return {"kind": kind, "method": method, "d0": d0, "threshold": threshold,
             "samples": 1000 if kind == "orbit" and samples is None else samples, "stop_at_threshold": stop}
 
 
@@ -575,6 +625,8 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
     axes = _axes_table(path, raw, over, ind["kind"], preset)
     section_r0, capacity = _section_table(path, raw, over, ind["kind"], axes, params)
     refine = _refine_table(path, raw, over, ind["kind"], axes, preset)
+    if refine is not None and ind["threshold"] is None:
+        _fail(path, f"[refine] refines where the reading changes; indicator.method = {ind['method']!r} has no reading")
     claims = _claims_table(path, raw, ind["kind"], axes)
     statements = _statements_table(path, raw, ind["kind"], axes)
     if check_presets:

@@ -13,7 +13,7 @@ import numpy as np
 from ..api import MAX_STEPS, check_buffers, propagate
 from ..engine import runtime
 from ..errors import NonschwError
-from ..indicators import Section, declared_outputs, legacy_outputs, outputs_of
+from ..indicators import Section, carrier, declared_outputs, legacy_outputs, outputs_of
 from ..indicators.section import POINT_COLS
 from ..system import h, initial_states, min_time_factor
 from . import journal
@@ -128,7 +128,7 @@ def _options(spec: ScanSpec, scheme: str, **run) -> dict:
     return dict(scheme=scheme, fused=spec.fused, indicator=spec.method if spec.kind == "fli" else None, d0=spec.d0,
                 section=Section(capacity=spec.capacity) if spec.kind == "section" else None,
                 samples=spec.samples, alpha=spec.alpha, until_tau=spec.until_tau,
-                stop_at_fli=spec.threshold if spec.stop_at_threshold else None, **run)
+                stop_at=spec.threshold if spec.stop_at_threshold else None, **run)
 
 
 def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threads: int | None = None,
@@ -160,7 +160,8 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
 def scan_lanes(spec: ScanSpec, tile_size: int, arch: str, threads: int) -> int:
     """The lane count of every tile of a run: that of a full tile (a smaller last tile keeps it,
     so that the run builds one kernel per scheme; the results do not depend on it)."""
-    return runtime.default_lanes(arch, min(tile_size, spec.n_orbits) / max(1, threads))
+    most = carrier(spec.method).lanes if spec.kind == "fli" else None  # (the indicator's own most)
+    return runtime.default_lanes(arch, min(tile_size, spec.n_orbits) / max(1, threads), most)
 
 
 def prepare_kernels(spec: ScanSpec, *, arch: str = "cpu", threads: int | None = None,
@@ -211,5 +212,5 @@ def tile_messages(spec: ScanSpec, tile: int, result: dict) -> list:
             continue
         msgs.append(("/orbit/samples", journal.new_message(
             "OrbitSamples", **common(k), scheme=smp["scheme"], step=smp["step"],
-            **{f: smp[c] for c, f in journal.SAMPLE_FIELDS.items()})))
+            **{f: smp[c] for c, f in journal.sample_fields().items() if c in smp})))
     return msgs

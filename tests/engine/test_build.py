@@ -70,7 +70,7 @@ def test_describe_names_what_a_kernel_computes():
     s4, s8 = SCHEMES["S4"], SCHEMES["S8-KahanLi"]
     assert describe(KernelConfig(scheme=s4, lanes=8)) == "orbits, S4, 8 lanes"
     assert describe(KernelConfig(scheme=s8, fused=True, indicator="tangent", section=True, alpha=1.5, lanes=1,
-                                 stop_at_fli=True)) == "tangent FLI, S8-KahanLi fused, alpha 1.5, sections, stop at FLI, 1 lane"
+                                 stop_at_threshold=True)) == "tangent FLI, S8-KahanLi fused, alpha 1.5, sections, stop at FLI, 1 lane"
 
 
 def test_a_scan_builds_one_kernel_for_all_its_tiles(tmp_path, build_records):

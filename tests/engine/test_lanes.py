@@ -54,7 +54,7 @@ VARIANTS = {
     "two-particle": dict(indicator="two-particle"),
     "tangent-megno": dict(indicator="tangent"),
     "sali": dict(indicator="sali", alpha=1.5, until_tau=2000.0, step=0.04),
-    "spectrum": dict(indicator="spectrum"),
+    "gali-history-stop": dict(indicator="gali", samples=40, stop_at=0.05),  # (K = 4 vectors, as the spectrum)
     "section": dict(section=Section(capacity=32)),
     "history": dict(indicator="two-particle", samples=40),
     "alpha-3/2": dict(indicator="two-particle", alpha=1.5, until_tau=2000.0, step=0.04),
@@ -128,8 +128,12 @@ def test_stop_at_fli_ends_each_orbit_at_the_threshold():
     assert at.fli[0] == stopped.fli[i] and before.fli[0] < THRESHOLD
     assert _same(_arrays(stopped), _arrays(propagate(state, params, 4.0, steps, status=status, lanes=1,
                                                       indicator="two-particle", stop_at_fli=THRESHOLD)))
-    with pytest.raises(NonschwError, match="needs an FLI indicator"):
+    with pytest.raises(NonschwError, match="stop_at_fli needs an indicator read by its FLI"):
         propagate(state, params, 4.0, 10, stop_at_fli=THRESHOLD)
+    with pytest.raises(NonschwError, match="stop_at_fli needs an indicator read by its FLI"):
+        propagate(state, params, 4.0, 10, indicator="sali", stop_at_fli=1e-8)
+    with pytest.raises(NonschwError, match="stop_at needs an indicator with a reading"):
+        propagate(state, params, 4.0, 10, indicator="spectrum", stop_at=1.0)
 
 
 def test_launches_pack_the_live_orbits():

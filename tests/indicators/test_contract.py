@@ -18,7 +18,7 @@ from conftest import FIG1
 
 
 def test_registry_rows_are_complete():
-    assert set(indicators.METHODS) == {"two-particle", "tangent", "sali", "spectrum"}
+    assert set(indicators.METHODS) == {"two-particle", "tangent", "sali", "gali", "spectrum"}
     for row in REGISTRY.values():
         assert row.columns and row.outputs and row.summary and row.citation
         if row.role == "carrier":  # (a companion state, started by the row)
@@ -73,10 +73,15 @@ def _least_fli_row() -> Indicator:
         @ti.func
         def observe(acc: ti.template(), fli, k):  # (branch-free: the values may be W lanes)
             acc[col] = ti.select((k == 1) | (fli < acc[col]), fli, acc[col])
-        return Hooks(observe=observe)
+
+        @ti.func
+        def history(acc: ti.template(), k, s):
+            return ti.Vector([acc[col]])
+        return Hooks(observe=observe, history=history)
 
     return Indicator(name="least-fli", role="observer", columns=("least_fli",),
-                     outputs=(Output("least_fli", "least FLI after the first step", "1", 900, since="0.3"),),
+                     outputs=(Output("least_fli", "least FLI after the first step", "1", 900, since="0.3",
+                                     history=True),),
                      requires=("fli",), make_hooks=make_hooks,
                      finish=lambda acc, steps, sigma, ok: {"least_fli": masked(acc["least_fli"], ok)},
                      summary="the least FLI after the first step (a test row)", citation="this test")
@@ -88,6 +93,9 @@ def test_a_registry_row_alone_adds_an_indicator(monkeypatch):
     res = integrate(FIG1, [15.0, 50.0], indicator="two-particle", step=4.0, until=2e4, samples=5000)
     rows = res.history["fli"][:, 1:]  # after the first step
     np.testing.assert_array_equal(res.outputs["least_fli"], np.nanmin(rows, axis=1))
+    # its history column: the least FLI so far, at every row (a row every step here)
+    m = int(res.history_count.min())
+    np.testing.assert_array_equal(res.history["least_fli"][:, 1:m], np.fmin.accumulate(rows[:, :m - 1], axis=1))
     # and the other outputs are untouched by the extra observer
     plain = integrate(FIG1, [15.0, 50.0], indicator="two-particle", step=4.0, until=2e4)
     monkeypatch.delitem(REGISTRY, "least-fli")
@@ -109,13 +117,19 @@ def test_a_registered_output_reaches_every_store_without_another_edit(monkeypatc
 
     monkeypatch.setitem(REGISTRY, "least-fli", None)  # (a placeholder: monkeypatch removes the entry afterwards)
     indicators.register(_least_fli_row())
-    out = run_scan(parse_spec(fig6a_spec(2e4, name="least", num=5)), tmp_path, show_progress=False)
+    text = fig6a_spec(2e4, name="least", num=5).replace("threshold = 6.0", "threshold = 6.0\nsamples = 4")
+    out = run_scan(parse_spec(text), tmp_path, show_progress=False)
     ds = read_dataset(out.mcap)
     least, fli = ds.arrays["least_fli"], ds.arrays["fli"]
     ok = np.isfinite(fli)
     assert ok.any() and np.all(least[ok] <= fli[ok]) and np.all(np.isfinite(least[ok]))
+    o = int(np.flatnonzero(ok)[0])  # (its history column is in the journal's samples too)
+    so_far, sampled = ds.samples[o]["least_fli"][1:], ds.samples[o]["fli"][1:]  # (rows far apart: the least
+    assert np.all(so_far <= np.fmin.accumulate(sampled)) and np.all(np.diff(so_far) <= 0)  # between them too)
+    assert so_far[-1] == least[o]
     data = ds.to_xarray()
     assert data["least_fli"].attrs["long_name"] == "least FLI after the first step"
+    assert "sample_least_fli" in data and data["sample_least_fli"].attrs["long_name"].endswith("first step")
     np.testing.assert_array_equal(data["least_fli"].values.ravel(), least)
     nc = tmp_path / "least.nc"
     from nonschw_ti import xarray_io

@@ -55,8 +55,14 @@ def test_good_spec_and_preset():
                    "[[axes]]\nname = \"k2\"\nvalues = [1]"), "4 axes given; a scan has at most 2"),
     (("k3 = 1.0", "k3 = -30.0"), "invalid deformation"),
     (("name = \"Q\"", "name = \"q\""), "axes[0].name = 'q' is not one of"),
-    (("kind = \"fli\"", "kind = \"fly\""), "indicator.kind = 'fly' is not one of fli, section, orbit (did you mean 'fli'?)"),
-    (("method = \"two-particle\"", "method = \"sali\""), "indicator.method = 'sali' is not one of two-particle, tangent"),
+    (("kind = \"fli\"", "kind = \"fly\""), "indicator.kind = 'fly' is not one of fli, section, orbit, two-particle, "
+                                          "tangent, sali, gali, spectrum (did you mean 'fli'?)"),
+    (("method = \"two-particle\"", "method = \"salli\""), "indicator.method = 'salli' is not one of two-particle, "
+                                                         "tangent, sali, gali, spectrum (did you mean 'sali'?)"),
+    (("kind = \"fli\"", "kind = \"sali\""), "indicator.kind = 'sali' maps method 'sali', but indicator.method = "
+                                           "'two-particle'"),
+    (("method = \"two-particle\"", "method = \"spectrum\""), "indicator.method = 'spectrum' has no reading"),
+    (("method = \"two-particle\"", "method = \"spectrum\"\nstop_at_threshold = true"), "has no reading"),
     (("scheme = \"S4\"", "scheme = \"S5\""), "unknown scheme 'S5'"),
     (("until = 2e6", "until = -1"), "integrator.until = -1.0 must be > 0"),
     (("num = [29]", "num = [29, 3]"), "must list one count per axis"),
