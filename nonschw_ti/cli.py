@@ -32,8 +32,8 @@ from .system import PARAM_NAMES, Params, Status, require_allowed
 #: import the scans, the products or the benchmarks): ``from .x import y`` inside each command.
 
 #: --lanes help: the default comes from the runtime (halved for batches with fewer orbits per thread).
-LANES_HELP = (f"orbits per CPU thread, carried as SIMD lanes (default {runtime.DEFAULT_LANES}, fewer when a thread "
-              "has fewer orbits; results do not depend on it)")
+LANES_HELP = (f"orbits per CPU thread, carried as SIMD lanes (default {runtime.DEFAULT_LANES}, 4 for sali, gali and "
+              "spectrum, fewer when a thread has fewer orbits; results do not depend on it)")
 
 
 def _finite(text: str) -> float:

@@ -302,6 +302,9 @@ def make_orbit_runner(config: KernelConfig):
     settling = tuple(h for h in hooks[1:] if h.settle is not None)  # these read peak(acc) per launch
     current = ch.value or ch.fli  # the value of the output the carrier reads by, for the stop
     with_stop = bool(config.stop_at_threshold) and carrier.reads is not None and current is not None
+    refresh = ch.refresh  # (readings brought up to date only where read: rows, the stop, the launch's end)
+    has_refresh = refresh is not None
+    refresh_each_step, refresh_at_rows = has_refresh and with_stop, has_refresh and bool(config.history)
     above = carrier.reads is not None and carrier.reads.chaotic == "above"
     aux_width, n_acc = carrier.aux_width, max(1, width)
     has_aux = aux_width > 0
@@ -356,6 +359,11 @@ def make_orbit_runner(config: KernelConfig):
                     restore(keep, y, ya, a, prev, prev_aux, prev_acc)
             else:
                 restore(keep, y, ya, a, prev, prev_aux, prev_acc)
+            if ti.static(refresh_each_step):
+                refresh(ya, a)
+            elif ti.static(refresh_at_rows):
+                if L.anyof(record):
+                    refresh(ya, a)
             code = ti.select((act != 0) & (code_s != 0), code_s, code)
             mx = ti.select((keep != 0) & (dj >= 0.0), ti.max(mx, dj), mx)
             if ti.static(with_events):
@@ -370,6 +378,8 @@ def make_orbit_runner(config: KernelConfig):
             stop = keep & stop
             tgt = ti.select(stop != 0, k, tgt)  # (a padding lane never keeps a step: stop is 0 there)
             live = live & (1 - (act & ti.select(code_s != 0, 1, 0))) & (1 - stop)
+        if ti.static(has_refresh):
+            refresh(ya, a)
         if ti.static(len(settling) > 0):
             top = ch.peak(a)
             for j in ti.static(range(len(settling))):

@@ -24,6 +24,12 @@ carrier   advance(y, aux, p, s, escape_radius) -> status code   step the orbit (
                                                                for the stop at the threshold
           peak(acc) -> f64                                     the largest FLI so far (FLI(0) = 0
                                                                included)
+          refresh(aux, acc)                                    optional: bring readings that are
+                                                               costly and a function of the
+                                                               companion alone up to date in acc;
+                                                               the kernel calls it only where they
+                                                               are read (a history row, the stop,
+                                                               the end of a launch)
 both      history(acc, k, s) -> ti.Vector                      the values so far of its outputs
                                                                with a history column, in order
 observer  settle(acc, peak)                                     at the end of every launch, with
@@ -160,6 +166,7 @@ class Hooks:
     fli: Callable | None = None
     value: Callable | None = None
     peak: Callable | None = None
+    refresh: Callable | None = None
     history: Callable | None = None
     observe: Callable | None = None
     settle: Callable | None = None
@@ -185,8 +192,8 @@ class Indicator:
         lanes: carriers: the most orbits a CPU thread carries as SIMD lanes by default (an
             explicit ``lanes=`` may ask for more; results do not depend on it). Measured on AVX2
             (16 registers): companions of two or more deviation vectors run faster at 4 lanes than
-            at 8 (GALI 2.50 against 2.24e6 orbit-steps/s; SALI 4.57 against 4.26e6), the others
-            at 8 (``runtime.DEFAULT_LANES``).
+            at 8 (GALI 2.50 against 2.24e6 orbit-steps/s; SALI 4.57 against 4.26e6, one thread,
+            interleaved runs), the others at 8 (``runtime.DEFAULT_LANES``).
         aliases: other names it answers to (``indicators.carrier``: a spec's ``kind``, ``--method``).
         summary: one line for docs and ``--help``; citation: where the definition comes from.
     """

@@ -41,8 +41,8 @@ def make_hooks(ctx: HookContext) -> Hooks:
 
     @ti.func
     def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k, d0: ti.f64):
-        """Normalise the four vectors; GALI_k from Gram-Schmidt on a copy;
-        branch-free (lanes): a lane with a zero or non-finite norm keeps its vectors."""
+        """Normalise the four vectors; branch-free (lanes): a lane with a zero or non-finite norm
+        keeps its vectors. (The volumes wait for ``refresh``.)"""
         bad = aux[0] != aux[0]  # (a lane-shaped mask: set where a norm is NaN)
         u = [aux[c] for c in ti.static(range(16))]
         for i in ti.static(range(4)):
@@ -53,19 +53,23 @@ def make_hooks(ctx: HookContext) -> Hooks:
             bad = bad | ~(n < ti.math.inf) | (n == 0.0)
             for c in ti.static(range(4)):
                 u[4 * i + c] = u[4 * i + c] / n
-        # the volumes: the diagonal of R in the QR factorisation of the unit vectors, by
-        # modified Gram-Schmidt on a copy (q); a product of norms keeps volumes down to rounding
-        # (a Gram determinant would stop at sqrt(eps))
-        q = [u[c] for c in ti.static(range(16))]
+        for c in ti.static(range(16)):
+            aux[c] = ti.select(bad, aux[c], u[c])
+        return ti.select(bad, 5, 0)
+
+    @ti.func
+    def refresh(aux: ti.template(), acc: ti.template()):
+        """GALI_2..4 of the (unit) vectors: the diagonal of R in their QR factorisation, by
+        modified Gram-Schmidt on a copy; a product of norms keeps volumes down to rounding (a Gram
+        determinant would stop at sqrt(eps)). Only where the kernel reads them: it costs as much
+        as the normalisation (measured: 2.47 against 2.88e6 orbit-steps/s every step)."""
+        q = [aux[c] for c in ti.static(range(16))]
         r = orthonormalise(q)  # (r[0] = 1: the vectors are unit)
         volume = r[1]
         for i in ti.static(range(1, 4)):
             if ti.static(i > 1):
                 volume = volume * r[i]
-            acc[first + i - 1] = ti.select(bad, acc[first + i - 1], volume)
-        for c in ti.static(range(16)):
-            aux[c] = ti.select(bad, aux[c], u[c])
-        return ti.select(bad, 5, 0)
+            acc[first + i - 1] = volume
 
     @ti.func
     def value(acc: ti.template()):
@@ -75,7 +79,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
     def history(acc: ti.template(), k, s):
         return ti.Vector([acc[first], acc[first + 1], acc[first + 2]])
 
-    return Hooks(advance=deviation_advance(ctx, 16), update=update, value=value, history=history)
+    return Hooks(advance=deviation_advance(ctx, 16), update=update, refresh=refresh, value=value, history=history)
 
 
 def finish(acc: dict, steps: np.ndarray, sigma: np.ndarray, ok: np.ndarray) -> dict:

@@ -66,6 +66,8 @@ def test_stop_at_ends_each_orbit_once_its_reading_falls_below_the_threshold(meth
     full = integrate(FIG1, [15.0, 50.0], indicator=method, step=4.0, until=4e5, samples=100_000)  # (a row a step)
     stopped = integrate(FIG1, [15.0, 50.0], indicator=method, step=4.0, until=4e5, stop_at=1e-8)
     name = REGISTRY[method].reads.name
+    alone = integrate(FIG1, [15.0, 50.0], indicator=method, step=4.0, until=4e5)  # (GALI: volumes at the end only)
+    assert all(np.array_equal(alone.outputs[k], full.outputs[k]) for k in full.outputs)
     curve = full.history[name][1, 1:full.history_count[1]]
     assert stopped.steps[0] == full.steps[0] == 100_000
     assert stopped.outputs[name][1] <= 1e-8 < stopped.outputs[name][0]
