@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nonschw_ti import fast_lyapunov_indicator, indicators, integrate
+from nonschw_ti import fast_lyapunov_indicator, indicators, integrate, propagate
 from nonschw_ti.errors import NonschwError
 from nonschw_ti._taichi import ti
 from nonschw_ti.indicators import REGISTRY, Hooks, Indicator, Output
@@ -160,3 +160,56 @@ def test_an_output_that_cannot_be_stored_is_refused_at_registration(monkeypatch)
 def test_unknown_method_names_the_nearest():
     with pytest.raises(Exception, match="did you mean 'tangent'"):
         indicators.carrier("tangnet")
+
+
+def _k_vector_row(k: int) -> Indicator:
+    """A test carrier of ``k`` deviation vectors that renormalises each as the tangent FLI does
+    and accumulates its log growth: vector i's FLI is output ``fli_i``."""
+    from nonschw_ti.indicators.contract import deviation_advance
+    from nonschw_ti.integrators.lanemath import log_pos
+    from nonschw_ti.indicators.tangent_map import LN10
+
+    def make_hooks(ctx):
+        first = ctx.offset
+
+        @ti.func
+        def update(y: ti.template(), aux: ti.template(), acc: ti.template(), step, d0: ti.f64):
+            for i in ti.static(range(k)):
+                q = ti.static(4 * i)
+                nrm = ti.sqrt(aux[q] * aux[q] + aux[q + 1] * aux[q + 1] + aux[q + 2] * aux[q + 2]
+                              + aux[q + 3] * aux[q + 3])
+                for c in ti.static(range(4)):
+                    aux[q + c] = aux[q + c] / nrm
+                acc[first + i] = acc[first + i] + log_pos(nrm)
+            return 0
+        return Hooks(advance=deviation_advance(ctx, 4 * k), update=update)
+
+    def start(state, params, d0):
+        return np.tile(np.eye(4)[[0, 1, 2, 3, 0, 3][:k]].ravel(), (state.shape[0], 1)), np.ones(state.shape[0], bool)
+
+    return Indicator(name=f"k{k}", role="carrier", columns=tuple(f"log_{i}" for i in range(k)),
+                     outputs=tuple(Output(f"fli_{i}", f"FLI of vector {i}", "1", 910 + i) for i in range(k)),
+                     make_hooks=make_hooks, start=start, aux_width=4 * k,
+                     finish=lambda acc, steps, sigma, ok: {f"fli_{i}": masked(acc[f"log_{i}"] / LN10, ok)
+                                                           for i in range(k)},
+                     summary="k vectors renormalised as the tangent FLI's (a test row)", citation="this test")
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.5])
+def test_six_vectors_share_one_jacobian_and_each_moves_as_it_would_alone(monkeypatch, alpha):
+    """K = 6 deviation vectors (more than the phase space's 4: dependent ones move as well) under
+    one Jacobian per sub-flow, in lanes, with and without the alpha flows: each vector's FLI is
+    bit for bit the tangent FLI of a run started from that vector alone."""
+    monkeypatch.setitem(REGISTRY, "k6", None)
+    indicators.register(_k_vector_row(6))
+    opts = dict(step=4.0, until=4e4) if alpha == 0.0 else dict(step=0.04, until_tau=4e4, alpha=alpha)
+    r0 = [15.0, 30.0, 50.0, 70.0]
+    together = integrate(FIG1, r0, indicator="k6", lanes=2, **opts)
+    assert (together.status == 0).all()
+    start = np.eye(4)[[0, 1, 2, 3, 0, 3]]
+    for i, v in enumerate(start):
+        state = together.initial
+        alone = propagate(state, together.params, together.sigma, together.steps, indicator="tangent",
+                          aux=np.tile(v, (len(r0), 1)), lanes=1, alpha=alpha,
+                          until_tau=opts.get("until_tau"))
+        np.testing.assert_array_equal(together.outputs[f"fli_{i}"], alone.fli)
