@@ -717,7 +717,7 @@ def _bench_parser(sub) -> None:
     from .peer_heyoka import PEERS
 
     p.add_argument("--peer", choices=PEERS, default=None,
-                   help="also run a peer integrator on the fig06a quick points (heyoka: pip install nonschw-ti[peer])")
+                   help="also run a peer integrator on the fig06a quick points (heyoka: the 'peer' extra)")
     p.add_argument("--peer-until", type=_finite, default=None, metavar="W",
                    help="end time in w of the peer comparison (default: the spec's 2e6; smaller for a quick look)")
     p.add_argument("--peer-chunk", type=_finite, default=None, metavar="DW",

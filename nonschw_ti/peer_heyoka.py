@@ -1,5 +1,5 @@
 """heyoka as a peer: the two-particle FLI of the fig06a points with heyoka's batch-mode Taylor
-integrator (``pip install nonschw-ti[peer]``; heyoka is optional and imported only here).
+integrator (the ``peer`` extra; heyoka is optional and imported only here).
 
 The system is the one our kernels integrate: the time-transformed Hamiltonian
 
@@ -43,10 +43,11 @@ import traceback
 
 import numpy as np
 
+from .errors import install_hint
 from .system import hamiltonian
 
 #: How to install the optional peer.
-INSTALL_HINT = "pip install nonschw-ti[peer]"
+INSTALL_HINT = install_hint("peer")
 #: The peers ``bench --peer`` can run (this module's one).
 PEERS = ("heyoka",)
 #: w between two distance checks (and |H + 1/2| samples); see the module docstring.

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import install_hint
+
 #: (label, the command's arguments) of the cases; "{alpha_spec}" is the fig06a alpha = 3/2 spec file.
 CASES = (
     ("scan fig06a --preset quick", ["scan", "fig06a", "--preset", "quick"]),
@@ -176,7 +178,7 @@ def format_startup(result: dict) -> str:
         lines.append(f"{'heyoka ' + r['heyoka'] + ' fig06a quick tol ' + format(r['tol'], 'g'):34} {r['cache']:5} "
                      f"{r['wall_s']:7.2f} {r['compile_s']:7.2f} {r['work_s']:7.2f} {r['wall_s'] - r['work_s']:7.2f}")
     if result.get("heyoka") is None:
-        lines.append("heyoka: not installed (pip install nonschw-ti[peer]); no peer rows")
+        lines.append(f"heyoka: not installed ({install_hint('peer')}); no peer rows")
     lines += ["", "targets:"]
     for t in result["targets"]:
         extra = f" (differing readings {t['differ']}, far from 6: {t['differ_far']})" if "differ" in t else ""

@@ -2,7 +2,7 @@
 
 This module sits in the ``api`` layer: it converts ``api.OrbitResult`` (same layer) and
 ``scan.Dataset`` (the layer above, which calls it) by their attributes, and imports neither.
-xarray is an optional extra (``pip install 'nonschw-ti[xarray]'``), imported on first use.
+xarray is an optional extra (``errors.install_hint("xarray")``), imported on first use.
 
 Layout of the converted datasets:
 
@@ -36,7 +36,7 @@ import shutil
 import numpy as np
 
 from ._version import __version__
-from .errors import NonschwError
+from .errors import NonschwError, install_hint
 from .files import naming_errors, replaced_atomically
 from .indicators import declared_outputs
 from .system import PARAM_NAMES, STATE_NAMES, Status
@@ -113,7 +113,7 @@ def _require(module: str):
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise NonschwError(f"{module} is not installed: pip install 'nonschw-ti[xarray]'") from None
+        raise NonschwError(f"{module} is not installed: {install_hint('xarray')}") from None
 
 
 def _xr():

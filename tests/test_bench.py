@@ -107,7 +107,8 @@ def test_missing_heyoka_is_one_skip_line(monkeypatch):
     assert peer_heyoka.import_heyoka() is None
     p = bench.peer_comparison("heyoka", threads=1)
     assert p == {"name": "heyoka", "installed": False,
-                 "line": "peer heyoka: not installed (pip install nonschw-ti[peer])"}
+                 "line": "peer heyoka: not installed (pip install 'heyoka>=7' (the 'peer' extra; in a checkout "
+                         "of nonschw-ti: pip install '.[peer]'))"}
     assert bench.format_peer(p) == [p["line"]]
     result = {"version": "x", "taichi": "1.7.4", "numpy": np.__version__, "sigma": 4.0, "kernels": [],
               "machine": {"cpu": "cpu", "cores": 1}, "numpy_reference": {"orbits": 1, "steps": 1,

@@ -14,7 +14,7 @@ import contextlib
 import os
 import socket
 
-from ..errors import NonschwError
+from ..errors import NonschwError, install_hint
 from .tile import compute_tile
 
 
@@ -34,8 +34,8 @@ def local_security():
     try:
         return Security.temporary()
     except ImportError:  # Security.temporary needs the cryptography package
-        raise NonschwError("a local Dask cluster needs TLS certificates: pip install cryptography "
-                           "(or 'nonschw-ti[dask]')") from None
+        raise NonschwError(f"a local Dask cluster needs TLS certificates, from the cryptography package: "
+                           f"{install_hint('dask')}") from None
 
 
 @contextlib.contextmanager
@@ -46,7 +46,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise NonschwError("Dask is not installed: pip install 'nonschw-ti[dask]'") from None
+        raise NonschwError(f"Dask is not installed: {install_hint('dask')}") from None
     if scheduler:
         try:
             client = Client(scheduler, timeout="20s")

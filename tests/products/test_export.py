@@ -230,7 +230,8 @@ def test_without_xarray_the_message_says_how_to_install(monkeypatch):
     res = integrate(Params(), r0=15.0, step=4.0, until=400)
     with pytest.raises(NonschwError) as info:
         res.to_xarray()
-    assert str(info.value) == "xarray is not installed: pip install 'nonschw-ti[xarray]'"
+    assert str(info.value) == ("xarray is not installed: pip install 'xarray>=2024.1' 'h5netcdf>=1.3' 'h5py>=3.10' "
+                               "'zarr>=2.17' (the 'xarray' extra; in a checkout of nonschw-ti: pip install '.[xarray]')")
 
 
 def test_a_zarr_store_holding_an_input_or_a_users_file_is_never_replaced(journals, tmp_path):
