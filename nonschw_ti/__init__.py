@@ -28,4 +28,4 @@ if TYPE_CHECKING:  # the same names for static tools (type checkers, the API ref
 #: The names above, imported on first use (PEP 562): importing one submodule (e.g.
 #: ``nonschw_ti.peer_heyoka`` in a worker process) does not import Taichi.
 __getattr__, __dir__, _names = lazy_names(__name__, __file__)
-__all__ = ["__version__", *_names]
+__all__ = ["__version__", *_names]  # noqa: PLE0604 (the names of the TYPE_CHECKING block, as strings)

@@ -36,7 +36,7 @@ from .system import (PARAM_NAMES, STATE_NAMES, Params, Status, constraint_error,
 
 #: Names that ``integrate(vary=...)`` accepts besides the parameters.
 START_NAMES = ("r0", "theta0", "pr0")
-MAX_STEPS = 2**62
+MAX_STEPS = batch.MAX_STEPS
 #: The largest per-orbit count of section points or history rows (32-bit counters in the kernels).
 MAX_COUNT = 2**31 - 1
 #: Columns of ``OrbitResult.history``.

@@ -7,6 +7,9 @@ inside functions).
 """
 import ast
 import pathlib
+import shutil
+import subprocess
+import sys
 
 import pytest
 
@@ -135,3 +138,13 @@ def test_functions_are_short():
                 if node.end_lineno - start + 1 > MAX_FUNCTION_LINES:
                     long.append(f"{module}.{node.name}: {node.end_lineno - start + 1} lines")
     assert not long, long
+
+
+def test_ruff_finds_nothing():
+    """The linter's rules of pyproject.toml ([tool.ruff]: pyflakes, pycodestyle, bugbear, pylint's
+    errors) over the package, the tests and the tools."""
+    ruff = shutil.which("ruff") or shutil.which("ruff", path=str(pathlib.Path(sys.executable).parent))
+    assert ruff is not None, "ruff is not installed: it is in the test extra (pip install '.[test]')"
+    out = subprocess.run([ruff, "check", "--no-cache", "nonschw_ti", "tests", "tools"], cwd=PACKAGE.parent,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-1000:]

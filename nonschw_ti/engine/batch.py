@@ -19,6 +19,8 @@ from ..system import Status
 
 #: Consecutive iterations Taichi's CPU backend gives one thread at a time.
 BLOCK = 512
+#: The most steps an orbit can count (the kernels' step counters are 64-bit; 2^62 leaves room to add).
+MAX_STEPS = 2**62
 #: Orbit-steps per thread handed to one kernel launch (about a second of work).
 LAUNCH_WORK = 4_000_000
 

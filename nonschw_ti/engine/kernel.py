@@ -37,7 +37,7 @@ import numpy as np
 from .. import indicators
 from .._taichi import ti
 from ..indicators import section as section_event
-from ..indicators.contract import HookContext
+from ..indicators.contract import NONFINITE, OK, HookContext
 from ..integrators.composer import make_step
 from ..integrators.flows import PAPER, hamiltonian
 from ..integrators.schemes import Scheme
@@ -341,19 +341,19 @@ def make_orbit_runner(config: KernelConfig):
             record = L.ints(0)
             if ti.static(with_history):
                 record = rows_due(idx, y, k_new, reached, tgt, buf, opt)
-            need = act & ti.select(code_s == 0, 1, 0) & (record | reached | ti.select((t + 1) % opt.dj_stride == 0, 1, 0)
+            need = act & ti.select(code_s == OK, 1, 0) & (record | reached | ti.select((t + 1) % opt.dj_stride == 0, 1, 0)
                                                           | ti.select(t + 1 == todo, 1, 0))
             dj = y[0] * 0.0 - 1.0
             if L.anyof(need):
                 h = ti.abs(hamiltonian(y, p) + 0.5)
                 dj = ti.select(need != 0, h, dj)
-                code_s = ti.select((need != 0) & ~(h < ti.math.inf), 5, code_s)
-            code_s = ti.select(code_s == 0, ch.update(y, ya, a, k_new, opt.d0), code_s)
+                code_s = ti.select((need != 0) & ~(h < ti.math.inf), NONFINITE, code_s)
+            code_s = ti.select(code_s == OK, ch.update(y, ya, a, k_new, opt.d0), code_s)
             if ti.static(len(per_step) > 0):
                 now = ch.fli(a)
                 for j in ti.static(range(len(per_step))):
                     per_step[j].observe(a, now, k_new)
-            keep = act & ti.select(code_s == 0, 1, 0)
+            keep = act & ti.select(code_s == OK, 1, 0)
             if ti.static(has_aux):
                 if L.anyof(1 - keep):  # rare; measured: +4-7 % with a companion, -9 % without (plain)
                     restore(keep, y, ya, a, prev, prev_aux, prev_acc)
@@ -364,7 +364,7 @@ def make_orbit_runner(config: KernelConfig):
             elif ti.static(refresh_at_rows):
                 if L.anyof(record):
                     refresh(ya, a)
-            code = ti.select((act != 0) & (code_s != 0), code_s, code)
+            code = ti.select((act != 0) & (code_s != OK), code_s, code)
             mx = ti.select((keep != 0) & (dj >= 0.0), ti.max(mx, dj), mx)
             if ti.static(with_events):
                 events(idx, keep, record, prev, y, p, s, k, k_new, dj, a, buf, opt)
@@ -377,7 +377,7 @@ def make_orbit_runner(config: KernelConfig):
                     stop = stop | ti.select(current(a) <= opt.stop_at, 1, 0)
             stop = keep & stop
             tgt = ti.select(stop != 0, k, tgt)  # (a padding lane never keeps a step: stop is 0 there)
-            live = live & (1 - (act & ti.select(code_s != 0, 1, 0))) & (1 - stop)
+            live = live & (1 - (act & ti.select(code_s != OK, 1, 0))) & (1 - stop)
         if ti.static(has_refresh):
             refresh(ya, a)
         if ti.static(len(settling) > 0):

@@ -59,7 +59,11 @@ from typing import Callable
 
 import numpy as np
 
+from ..system import Status
+
 ROLES = ("carrier", "observer")
+#: The status codes hooks return (``system.Status``, as the plain ints the kernels compare).
+OK, NONFINITE = int(Status.OK), int(Status.NONFINITE)
 #: How an output reads against a threshold: chaotic above it, below it, or no reading.
 READINGS = ("above", "below", None)
 #: The journal field numbers of the outputs of 0.1 and 0.2 (fli, lyapunov, megno; sup_fli); a

@@ -23,7 +23,7 @@ below a threshold (1e-8, as SALI's: at any instant GALI_2 <= SALI <= sqrt(2) GAL
 
 import numpy as np
 
-from .contract import HookContext, Hooks, Indicator, Output, deviation_advance, gram_schmidt, masked
+from .contract import NONFINITE, OK, HookContext, Hooks, Indicator, Output, deviation_advance, gram_schmidt, masked
 from .spectrum import start
 
 #: GALI_2 .. GALI_4 at the end of the run (GALI_2 reads chaotic below 1e-8, as SALI).
@@ -55,7 +55,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
                 u[4 * i + c] = u[4 * i + c] / n
         for c in ti.static(range(16)):
             aux[c] = ti.select(bad, aux[c], u[c])
-        return ti.select(bad, 5, 0)
+        return ti.select(bad, NONFINITE, OK)
 
     @ti.func
     def refresh(aux: ti.template(), acc: ti.template()):

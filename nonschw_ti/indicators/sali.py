@@ -15,7 +15,7 @@ reading "chaotic below the threshold" (Skokos uses 1e-8).
 import numpy as np
 
 from ..system import hamiltonian_gradient
-from .contract import HookContext, Hooks, Indicator, Output, deviation_advance, masked
+from .contract import NONFINITE, OK, HookContext, Hooks, Indicator, Output, deviation_advance, masked
 from .tangent_map import tangent_start
 
 #: The least SALI of the run (chaotic below a threshold such as 1e-8).
@@ -63,7 +63,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
         value = ti.sqrt(ti.min(plus, minus))
         acc[now] = ti.select(bad, acc[now], value)
         acc[least] = ti.select(bad, acc[least], ti.min(acc[least], value))
-        return ti.select(bad, 5, 0)
+        return ti.select(bad, NONFINITE, OK)
 
     @ti.func
     def value(acc: ti.template()):

@@ -15,7 +15,7 @@ regular one a lambda_1 that falls like ln(w)/w.
 
 import numpy as np
 
-from .contract import HookContext, Hooks, Indicator, Output, deviation_advance, gram_schmidt, masked
+from .contract import NONFINITE, OK, HookContext, Hooks, Indicator, Output, deviation_advance, gram_schmidt, masked
 
 #: The four exponents (per unit w, as ``lyapunov``).
 EXPONENTS = tuple(Output(f"lyapunov_{i + 1}", f"Lyapunov exponent {i + 1} of 4 (QR), per unit w", "1/M", 101 + i,
@@ -48,7 +48,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
             aux[c] = ti.select(bad, aux[c], u[c])
         for i in ti.static(range(4)):
             acc[first + i] = ti.select(bad, acc[first + i], acc[first + i] + log_pos(norms[i]))
-        return ti.select(bad, 5, 0)
+        return ti.select(bad, NONFINITE, OK)
 
     @ti.func
     def history(acc: ti.template(), k, s):

@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from ..system import hamiltonian_gradient
-from .contract import FLI, LYAPUNOV, HookContext, Hooks, Indicator, Output, deviation_advance, masked
+from .contract import FLI, LYAPUNOV, NONFINITE, OK, HookContext, Hooks, Indicator, Output, deviation_advance, masked
 
 LN10 = math.log(10.0)
 #: The mean MEGNO <Y> (Cincotta, Giordano & Simo 2003): 2 for quasi-periodic orbits.
@@ -68,7 +68,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
         acc[sy] = ti.select(bad, acc[sy], acc[sy] + 2.0 * acc[s1] / kf)
         acc[fl] = ti.select(bad, acc[fl], acc[lg] / LN10)
         acc[pk] = ti.max(acc[pk], acc[fl])  # (unchanged where bad: the largest FLI so far)
-        return ti.select(bad, 5, 0)
+        return ti.select(bad, NONFINITE, OK)
 
     @ti.func
     def fli(acc: ti.template()):

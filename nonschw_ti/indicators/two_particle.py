@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from ..system import p_theta_squared
-from .contract import FLI, LYAPUNOV, HookContext, Hooks, Indicator, masked
+from .contract import FLI, LYAPUNOV, NONFINITE, OK, HookContext, Hooks, Indicator, masked
 
 #: The neighbour is pulled back once its distance reaches this (Zhang et al. 2022).
 PULL_BACK = 0.1
@@ -81,7 +81,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
         # after a pull-back d = d0: ratio 1, log10(1) = 0 exactly, and the FLI is log_growth
         acc[rt] = ti.select(bad, acc[rt], ti.select(pulled, 1.0, ratio))
         acc[pk] = ti.select(bad, acc[pk], ti.select(pulled, 1.0, ti.max(acc[pk], ratio)))
-        return ti.select(bad, 5, 0)
+        return ti.select(bad, NONFINITE, OK)
 
     @ti.func
     def fli(acc: ti.template()):

@@ -294,7 +294,7 @@ def sections_plot(ds):
     fig, axs = plt.subplots(1, n, figsize=(4.2 * n, 4.0), sharex=True, sharey=True, constrained_layout=True,
                             squeeze=False)
     for p, ax in enumerate(axs[0]):
-        for o, pts in sorted(ds.sections.items()):
+        for _, pts in sorted(ds.sections.items()):
             if int(pts["panel"]) != p:
                 continue
             ax.plot(pts["r"], pts["p_r"], ".", ms=1.2, label=f"r0 = {pts['r0']:g}")
@@ -320,7 +320,7 @@ def curves_plot(ds):
     fig, axs = plt.subplots(1, len(kinds), figsize=(4.8 * len(kinds), 4.0), constrained_layout=True, squeeze=False)
     titles = _panel_titles(ds)
     for ax, kind in zip(axs[0], kinds):
-        for o, s in sorted(smp.items()):
+        for _, s in sorted(smp.items()):
             label = (f"{s['scheme']}, sigma = {s['step']:g}" if ds.kind == "orbit" else titles[int(s["panel"])])
             w = s["w"]
             if kind == "dJ":

@@ -38,6 +38,7 @@ import numpy as np
 
 from .._children import child_env, die_with_parent, set_own_default
 from ..errors import NonschwError
+from .. import files
 from ..files import check_output, is_our_recording, replaced_atomically
 from ..indicators import transitions
 from ..scan.dataset import Dataset, read_dataset
@@ -45,7 +46,7 @@ from ..system import status_counts
 from .colors import FILLED, fli_scale, status_grey_name
 from .plots import AXIS_LABELS, _panel_titles, _span_label, first_passage_picture, quantity
 
-APP_ID = "nonschw-ti"
+APP_ID = files.APP_ID.decode()  # (the one definition: files.APP_ID)
 #: One colour per orbit of a panel: matplotlib's default cycle, as in ``plots.sections_plot``.
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))

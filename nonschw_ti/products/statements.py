@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..indicators.reading import FLI_THRESHOLD
-from ..scan import Dataset, load_spec, read_dataset, run_scan, shipped_specs_dir
+from ..scan import load_spec, read_dataset, run_scan, shipped_specs_dir
 from ..scan.spec import ScanSpec, derive
 from . import plots
 

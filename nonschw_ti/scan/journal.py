@@ -39,6 +39,7 @@ from mcap_protobuf.schema import register_schema
 
 from .._version import __version__
 from ..errors import NonschwError
+from ..files import MCAP_MAGIC
 from ..indicators.contract import FIRST_FREE_FIELD
 from . import records
 from .lock import is_locked
@@ -103,7 +104,6 @@ SAMPLE_FIELDS = {"w": "w", "tau": "tau", "dJ": "dj", "r": "r", "theta": "theta",
                  "fli": "fli", "megno": "megno"}
 #: Fields of the per-orbit messages that say which orbit they belong to.
 ORBIT_KEYS = ("r0", "panel", "member", "status")
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: The library name a journal's MCAP header carries (with the package version).
 LIBRARY = "nonschw-ti"
 

@@ -26,7 +26,9 @@ import dataclasses
 import struct
 import zlib
 
-MAGIC = b"\x89MCAP0\r\n"
+from ..files import MCAP_MAGIC
+
+MAGIC = MCAP_MAGIC  # (files.MCAP_MAGIC: the one definition)
 HEADER, FOOTER, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, STATISTICS, SUMMARY_OFFSET, DATA_END = (
     0x01, 0x02, 0x06, 0x07, 0x08, 0x0B, 0x0E, 0x0F)
 #: Opcodes a journal's summary section may hold (schema, channel, statistics, chunk index, summary offset).

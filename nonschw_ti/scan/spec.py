@@ -26,6 +26,7 @@ import stat
 
 import numpy as np
 
+from ..engine.batch import MAX_STEPS
 from ..errors import NonschwError, did_you_mean
 from ..indicators import METHODS, carrier
 from ..indicators.two_particle import PULL_BACK
@@ -42,8 +43,6 @@ AXIS_NAMES = PARAM_NAMES + ("r0", "pr0")
 #: The most orbits one scan may hold (a 10^4 x 10^4 map), and the longest spec text.
 MAX_ORBITS = 10**8
 MAX_SPEC_CHARS = 1_000_000
-#: The most steps an orbit can count (the kernels' step counters are 64-bit).
-MAX_STEPS = 2**62
 #: A spec's name: it names the output files.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]{1,100}")
 KINDS = ("fli", "section", "orbit")

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from nonschw_ti._taichi import ti
-from nonschw_ti.integrators import flows, lanemath as lm
+from nonschw_ti.integrators import lanemath as lm
 from nonschw_ti.integrators import reference
 
 LD = np.longdouble

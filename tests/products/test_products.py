@@ -73,7 +73,7 @@ def test_rrd_holds_map_values_sections_and_curves(runs):
 
     ds, files = runs["sections"]
     rec = read_recording(files["rrd"])
-    for o, pts in ds.sections.items():
+    for pts in ds.sections.values():
         key = f"/sections/panel{int(pts['panel'])}/r0_{pts['r0']:g}"
         got = np.asarray([p[0] for p in rec[key]["Points2D:positions"]], dtype=np.float64)
         want = np.stack([pts["r"], pts["p_r"]], axis=-1)
@@ -82,7 +82,7 @@ def test_rrd_holds_map_values_sections_and_curves(runs):
 
     ds, files = runs["orbits"]
     rec = read_recording(files["rrd"])
-    for o, smp in ds.samples.items():
+    for smp in ds.samples.values():
         key = f"/curves/dJ/panel0/{smp['scheme']}_step{smp['step']:g}"
         got = np.asarray([v[0] for v in rec[key]["Scalars:scalars"]])
         np.testing.assert_array_equal(got, smp["dJ"])  # Scalars are float64
@@ -148,7 +148,7 @@ def test_sections_plot_panels_colours_and_legend(runs):
     fig = sections_plot(ds)
     assert len(fig.axes) == 2
     assert fig.axes[0].get_shared_x_axes().joined(fig.axes[0], fig.axes[1])
-    for p, ax in enumerate(fig.axes):
+    for ax in fig.axes:
         lines = ax.get_lines()
         assert [ln.get_label() for ln in lines] == ["r0 = 15", "r0 = 50"]
         assert len({ln.get_color() for ln in lines}) == 2

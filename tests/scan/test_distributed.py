@@ -4,7 +4,6 @@ import signal
 import threading
 import time
 
-import numpy as np
 import pytest
 
 distributed = pytest.importorskip("distributed")  # part of the test extra; skip only without it

@@ -8,6 +8,7 @@ file untouched) - never silent loss.
 import hashlib
 import json
 import os
+import pathlib
 import struct
 import subprocess
 import sys
@@ -199,7 +200,7 @@ def test_journals_of_version_0_1_still_read(tmp_path):
         journal.read_journal(p)
 
 
-def _forged(finished, tmp_path, change) -> "pathlib.Path":
+def _forged(finished, tmp_path, change) -> pathlib.Path:
     """A journal with valid CRCs whose content was changed by ``change(topic, msg)`` (returns the
     message to write, or None to drop it): a lie told through a well-formed file."""
     path = tmp_path / "forged.mcap"

@@ -1,8 +1,6 @@
 """Refined maps (``scan.refine``): the selection on known pictures, the same orbits and bits as
 the dense map, resume from any cut, the full-resolution dataset, compare, the products."""
-import json
 import os
-import pathlib
 import subprocess
 import sys
 

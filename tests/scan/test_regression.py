@@ -1,6 +1,5 @@
 """Archived datasets (tests/data, see its README): recomputed and compared with `compare`'s logic."""
 import pathlib
-import platform
 
 import numpy as np
 import pytest

@@ -1,5 +1,4 @@
 """Scan spec parsing: every shipped spec loads; bad specs fail with one clear line."""
-import pathlib
 
 import numpy as np
 import pytest

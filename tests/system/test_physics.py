@@ -1,4 +1,5 @@
 """Parameters, Hamiltonian, initial states and validity checks (plain NumPy)."""
+import dataclasses
 import math
 
 import numpy as np
@@ -68,7 +69,7 @@ def test_params_reject_bad_values(kwargs, match):
 def test_params_are_frozen_and_keyword_only():
     with pytest.raises(TypeError):
         Params(0.99)  # noqa
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         FIG1.E = 1.0
     with pytest.raises(NonschwError, match="unknown parameter 'K0'"):
         FIG1.replace(K0=1.0)
