@@ -9,7 +9,7 @@ not initialised) with the first that needs it; the first integration initialises
 Layout, following the data: ``system`` (parameters, Hamiltonian, initial conditions, status
 codes) -> ``integrators`` (exact sub-flows, tangent maps, alpha-flows, the one composer, the
 scheme table, the NumPy reference) -> ``indicators`` (the contract and one module per indicator)
--> ``engine`` (Taichi runtime, kernel assembly, history, probes, launches) -> ``api`` ->
+-> ``engine`` (Taichi runtime, kernel assembly, history, launches) -> ``api`` ->
 ``scan`` (specs, tiles, journals, datasets, Dask) -> ``products`` (plots, recordings, compare,
 reproduce) -> ``cli``, ``bench``.
 """

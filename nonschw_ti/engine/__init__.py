@@ -1,3 +1,3 @@
 """The engine: Taichi's runtime (``runtime``), kernel assembly from the composer and the
-indicator hooks (``kernel``), the history rows (``history``), single-flow probe kernels for the
-Jacobian tests (``probes``) and the launch loop with its CPU thread mapping (``batch``)."""
+indicator hooks (``kernel``), the history rows (``history``) and the launch loop with its CPU
+thread mapping (``batch``)."""

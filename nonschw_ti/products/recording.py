@@ -18,7 +18,6 @@ import dataclasses
 import errno
 import hashlib
 import ipaddress
-import json
 import math
 import os
 import pathlib
@@ -604,11 +603,6 @@ def read_recording(path) -> dict:
         for col, values in data.items():
             entry.setdefault(col, []).extend(values)
     return out
-
-
-def recording_fingerprint(path) -> str:
-    """A stable JSON dump of ``read_recording`` (to compare two recordings)."""
-    return json.dumps(read_recording(path), sort_keys=True, default=str)
 
 
 # ---------------------------------------------------------------------------------------------

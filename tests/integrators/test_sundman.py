@@ -17,7 +17,7 @@ SCALE = 15.0  # r at the periapsis of Fig. 1's orbit r0 = 15: steps in w scale a
 
 
 def _probe(name, alpha, states, vecs, params, s, with_tangent):
-    from nonschw_ti.engine.probes import probe_kernel
+    from probes import probe_kernel
 
     runtime.ensure("cpu", runtime.describe()["threads"])
     y = np.ascontiguousarray(states, dtype=np.float64).copy()

@@ -13,7 +13,7 @@ OMEGA = np.block([[np.zeros((2, 2)), np.eye(2)], [-np.eye(2), np.zeros((2, 2))]]
 
 
 def _probe(name, states, vecs, params, s, with_tangent, scheme=None, fused=False):
-    from nonschw_ti.engine.probes import probe_kernel
+    from probes import probe_kernel
 
     runtime.ensure("cpu", runtime.describe()["threads"])
     y = np.ascontiguousarray(states, dtype=np.float64).copy()
@@ -100,7 +100,7 @@ def test_tangent_start_is_on_the_energy_surface():
 def test_k_deviation_vectors_move_as_k_single_ones_bit_for_bit(alpha, fused):
     """One S4 step carrying K = 3 deviation vectors (one Jacobian per sub-flow for all of them)
     gives each vector, and the state, exactly what a step carrying that vector alone gives."""
-    from nonschw_ti.engine.probes import probe_kernel
+    from probes import probe_kernel
 
     runtime.ensure("cpu", runtime.describe()["threads"])
     y, p = _points()[1]

@@ -2,14 +2,14 @@
 batch of states (N, 5) and K deviation vectors each (N, 4K) - for the finite-difference Jacobian
 tests and the test that K vectors move as K single ones."""
 
-from .._taichi import ti
-from ..errors import NonschwError
-from ..integrators.composer import FlowSet, make_step
-from ..integrators.flows import PAPER, vec5, vec7
-from ..integrators.schemes import Scheme
-from ..integrators.sundman import alpha_flows
-from ..integrators.tangent import PAPER_TANGENT
-from . import runtime
+from nonschw_ti._taichi import ti
+from nonschw_ti.errors import NonschwError
+from nonschw_ti.integrators.composer import FlowSet, make_step
+from nonschw_ti.integrators.flows import PAPER, vec5, vec7
+from nonschw_ti.integrators.schemes import Scheme
+from nonschw_ti.integrators.sundman import alpha_flows
+from nonschw_ti.integrators.tangent import PAPER_TANGENT
+from nonschw_ti.engine import runtime
 
 #: What ``probe_kernel`` can apply: the sub-flows A..G, D..G fused, or a whole step of a scheme.
 PROBE_FLOWS = ("A", "B", "C", "D", "E", "F", "G", "DG", "step")
