@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 import os
 import pathlib
 import shutil
@@ -208,7 +209,14 @@ def dataset_to_xarray(ds):
                          cells_computed=int(ds.computed.sum()))
     else:
         variables, coords = _orbit_variables(xr, ds)
-    return xr.Dataset(variables, coords=coords, attrs=attrs)
+    integ = ds.spec["integrator"]
+    attrs.update(alpha=float(integ.get("alpha") or 0.0), sigma=float(integ["step"]),
+                 w_end=math.nan if integ.get("until") is None else float(integ["until"]),
+                 tau_end=math.nan if integ.get("until_tau") is None else float(integ["until_tau"]))
+    out = xr.Dataset(variables, coords=coords, attrs=attrs)
+    if ds.kind == "fli" and len(ds.axes) == 2:  # (the second axis first: plot() draws the first on x, as our figures)
+        out = out.transpose(ds.axes[1]["name"], ds.axes[0]["name"], ...)
+    return out
 
 
 def _fli_variables(xr, ds) -> tuple[dict, dict]:

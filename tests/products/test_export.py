@@ -65,13 +65,23 @@ def _assert_same_dataset(x, y):
 def test_map_converts_on_named_dimensions_with_the_journal_values(journals):
     ds = read_dataset(journals["map"])
     x = ds.to_xarray()
-    assert dict(x.sizes) == {"Q": 6, "k0": 6} and x.fli.dims == ("Q", "k0")
+    assert dict(x.sizes) == {"Q": 6, "k0": 6} and x.fli.dims == ("k0", "Q")  # (the second axis first: see below)
     assert _same(x.Q.values, np.asarray(ds.axes[0]["values"])) and _same(x.k0.values, np.asarray(ds.axes[1]["values"]))
     q, k0 = np.meshgrid(x.Q.values, x.k0.values, indexing="ij")
     assert _same(q, ds.grid("Q")) and _same(k0, ds.grid("k0"))  # the coordinates are the journalled columns
     for name in ("fli", "lyapunov", "megno", "status", "steps", "w", "tau", "max_dj", "final_dj", "crossings",
                  "r0", "pr0", "E", "L", "k1", "k2", "k3"):
-        assert _same(x[name].values, ds.grid(name)), name
+        assert _same(x[name].values, ds.grid(name).T), name
+        assert _same(x[name].sel(Q=x.Q[1], k0=x.k0[4]).values, ds.grid(name)[1, 4]), name  # (by name: either order)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    mesh = x.fli.plot()  # xarray's own plot: the first spec axis on x, as plots.map_plot draws it
+    assert mesh.axes.get_xlabel().startswith("Q") and "k0" in mesh.axes.get_ylabel()
+    matplotlib.pyplot.close("all")
+    integ = ds.spec["integrator"]
+    assert (x.attrs["alpha"], x.attrs["sigma"], x.attrs["tau_end"]) == (integ["alpha"], integ["step"], integ["until_tau"])
+    assert np.isnan(x.attrs["w_end"])  # (the map runs to a proper time)
     assert x.fli.dtype == np.float64 and x.fli.attrs["units"] == "1" and x.tau.attrs["units"] == "M"
     assert "Q" not in x.data_vars and "panel" not in x.variables
     codes = [int(c) for c in x.status.attrs["flag_values"]]
@@ -99,7 +109,7 @@ def test_the_files_open_without_the_package(journals, tmp_path):
             "assert 'nonschw_ti' not in sys.modules; print(a.fli.dims, float(a.fli.sum()), float(b.fli.sum()))")
     out = subprocess.run([sys.executable, "-c", code, str(nc), str(store)], capture_output=True, text=True,
                          timeout=120, check=True).stdout
-    assert out.startswith("('Q', 'k0')")
+    assert out.startswith("('k0', 'Q')")
 
 
 def test_a_section_scan_converts_on_an_orbit_dimension(journals, tmp_path):
