@@ -122,11 +122,16 @@ def _xr():
 
 
 def _attrs(name: str, prefix: str = "", table: dict = VARIABLES) -> dict:
+    """long_name and units: a quantity in geometric units (G = c = 1, lengths and times in units of
+    the hole's mass M: ``M``, ``1/M``, ``M2``, ...) is dimensionless to UDUNITS, so its ``units``
+    are ``1`` and its scale is in ``geometric_units`` and the long_name (CF checkers accept it)."""
     output = declared_outputs().get(name)
     described = (output.long_name, output.units) if output is not None else None
     long_name, units = table.get(name) or described or VARIABLES.get(name, (name, None))
     out = {"long_name": f"{prefix}{long_name}"}
-    if units is not None:
+    if units is not None and "M" in units:
+        out.update(long_name=f"{prefix}{long_name} [{units}, G = c = 1]", units="1", geometric_units=units)
+    elif units is not None:
         out["units"] = units
     return out
 
@@ -191,7 +196,9 @@ def _meta_attrs(meta: dict) -> dict:
 
 
 def _common_attrs(title: str) -> dict:
-    return {"producer": PRODUCER, "producer_version": __version__, "Conventions": "CF-1.10", "title": title}
+    return {"producer": PRODUCER, "producer_version": __version__, "Conventions": "CF-1.10", "title": title,
+            "comment": "geometric units G = c = 1: a variable's geometric_units attribute (M, 1/M, M2, ...) gives "
+                       "its scale in powers of the black hole's mass M; its units are 1 (dimensionless)"}
 
 
 def dataset_to_xarray(ds):

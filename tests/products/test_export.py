@@ -82,7 +82,12 @@ def test_map_converts_on_named_dimensions_with_the_journal_values(journals):
     integ = ds.spec["integrator"]
     assert (x.attrs["alpha"], x.attrs["sigma"], x.attrs["tau_end"]) == (integ["alpha"], integ["step"], integ["until_tau"])
     assert np.isnan(x.attrs["w_end"])  # (the map runs to a proper time)
-    assert x.fli.dtype == np.float64 and x.fli.attrs["units"] == "1" and x.tau.attrs["units"] == "M"
+    assert x.fli.dtype == np.float64 and x.fli.attrs["units"] == "1"
+    assert (x.tau.attrs["units"], x.tau.attrs["geometric_units"]) == ("1", "M") and "[M, G = c = 1]" in x.tau.attrs["long_name"]
+    import cf_units  # (UDUNITS-2, as CF checkers use it; in the test extra)
+    for name, var in x.variables.items():
+        if "units" in var.attrs:
+            cf_units.Unit(var.attrs["units"])  # (raises for a unit UDUNITS does not know)
     assert "Q" not in x.data_vars and "panel" not in x.variables
     codes = [int(c) for c in x.status.attrs["flag_values"]]
     meanings = x.status.attrs["flag_meanings"].split()
