@@ -258,12 +258,12 @@ def _check_options(indicator, d0, escape_radius, dj_stride, samples) -> None:
         raise NonschwError(f"samples = {int(samples)} must be >= 1")
 
 
-def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarray]:
+def _companions(plan, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarray]:
     """The carrier's companion states (N, aux_width) and the accumulators at their start (N, width);
     orbits whose companion cannot start (a forbidden neighbour) get status FORBIDDEN. Dummies
     without one. Given companions keep their first aux_width columns (deviation vectors may come
     as (N, 5), as 0.1 took them)."""
-    carrier, width = indicators.plan(indicator).carrier, indicators.plan(indicator).width
+    carrier, width = plan.carrier, plan.width
     if carrier.start is None:
         return np.zeros((1, 1)), np.zeros((1, max(1, width)))
     n = y.shape[0]
@@ -274,23 +274,23 @@ def _companions(indicator, y, p, status, d0, aux) -> tuple[np.ndarray, np.ndarra
         else:
             aux = np.asarray(aux, dtype=np.float64)[:, :carrier.aux_width]
     aux = np.array(aux, dtype=np.float64).reshape(n, carrier.aux_width)
-    return np.ascontiguousarray(aux), accumulator_start(indicator, n)
+    return np.ascontiguousarray(aux), accumulator_start(plan, n)
 
 
-def _start_arrays(indicator, y, p, st, d0, aux) -> tuple:
+def _start_arrays(plan, y, p, st, d0, aux) -> tuple:
     """|H + 1/2| at the start, the companions and accumulators (``_companions``), and the step
     counts, largest and final |H + 1/2| that the kernel carries (NaN for orbits not ok)."""
     with np.errstate(all="ignore"):
         dj0 = constraint_error(y, p)
-    aux_arr, acc = _companions(indicator, y, p, st, d0, aux)
+    aux_arr, acc = _companions(plan, y, p, st, d0, aux)
     max_dj = np.where(st == Status.OK, dj0, np.nan)
     return dj0, aux_arr, acc, np.zeros(y.shape[0], np.int64), max_dj, max_dj.copy()
 
 
-def _indicator_outputs(indicator, acc, steps, sigma, ok) -> dict:
+def _indicator_outputs(plan, acc, steps, sigma, ok) -> dict:
     """The finished outputs (fli, lyapunov, megno, sup_fli) of the carrier and its observers."""
     out: dict = {}
-    for row, offset in indicators.plan(indicator).layout:
+    for row, offset in plan.layout:
         cols = {name: acc[:, offset + j] for j, name in enumerate(row.columns)}
         out.update(row.finish(cols, steps, sigma, ok))
     return out
@@ -397,7 +397,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     desc = runtime.ensure(arch, threads)
     lanes = check_lanes(lanes, desc["arch"], n / desc["threads"], plan.carrier.lanes)
     stop_value = _check_stop(stop_at_fli, stop_at, plan.carrier)
-    dj0, aux_arr, acc, steps, max_dj, final_dj = _start_arrays(indicator, y, p, st, d0, aux)
+    dj0, aux_arr, acc, steps, max_dj, final_dj = _start_arrays(plan, y, p, st, d0, aux)
     hist = history.allocate(None if samples is None else int(samples), y, dj0, st, target, tau_end,
                             until_tau is not None, plan.carrier.has_fli, len(columns))
     sec = section_event.allocate(section, n)
@@ -436,7 +436,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     batch.run_launches(launch, st, steps, target, desc["threads"], 1 if indicator is None else 2,
                        _progress_report(progress, until_tau, y, st, steps, target, tau_end))
     wall = time.perf_counter() - t0
-    outputs = _indicator_outputs(indicator, acc, steps, s, st == Status.OK) if indicator is not None else {}
+    outputs = _indicator_outputs(plan, acc, steps, s, st == Status.OK) if indicator is not None else {}
     return OrbitResult(
         params=p, initial=np.array(state, dtype=np.float64, ndmin=2), state=y, status=st, steps=steps, sigma=s,
         max_dJ=max_dj, final_dJ=final_dj,

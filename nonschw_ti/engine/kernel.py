@@ -16,6 +16,7 @@ its own target step count, proper time or the threshold of its indicator's readi
                     code = carrier.update         (renormalise, accumulate)
                     per-step observers (if any: they read the carrier's fli)
                     a lane whose step failed, or that is done, keeps its last good state (selects)
+                    carrier.refresh (readings costly to keep: GALI's volumes) where they are read
                     lane by lane: section event, history row, a stop that ends the orbit
     at the launch's end: settling observers read the carrier's peak (the sup-FLI)
 
@@ -57,7 +58,8 @@ i32nd1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 #: A launch's scalar settings, one struct argument of the kernel (``launch_options``): the
 #: two-particle d0; the section's plane, direction, tolerance and iterations; the history's stride
 #: and proper-time spacing; the steps of this launch; the |H + 1/2| stride; the escape radius; the
-#: threshold of the carrier's reading that stops an orbit; and the blocks the groups are spread over (``batch.blocks_for``).
+#: threshold of the carrier's reading that stops an orbit; and the blocks the groups are spread
+#: over (``batch.blocks_for``).
 LaunchOptions = ti.types.struct(
     d0=ti.f64, theta_s=ti.f64, direction=ti.f64, sec_tol=ti.f64, sec_iter=ti.i32, hist_stride=ti.i64,
     hist_dtau=ti.f64, n_launch=ti.i32, dj_stride=ti.i32, escape_radius=ti.f64, stop_at=ti.f64, n_blocks=ti.i32)
@@ -145,11 +147,10 @@ def accumulator_layout(indicator: str | None) -> tuple[tuple, int]:
     return plan.layout, plan.width
 
 
-def accumulator_start(indicator: str | None, n: int):
+def accumulator_start(plan: indicators.Plan, n: int):
     """The accumulators of n orbits at the start: (n, width) of every column's initial value."""
-    rows, width = accumulator_layout(indicator)
-    start = np.zeros(width)
-    for row, offset in rows:
+    start = np.zeros(plan.width)
+    for row, offset in plan.layout:
         start[offset:offset + len(row.columns)] = row.start_values
     return np.tile(start, (n, 1))
 

@@ -408,14 +408,14 @@ def _map_kind(path, ind: dict) -> tuple[str, str]:
             row = carrier(kind)
         except NonschwError:
             _string(path, "indicator.kind", kind, KINDS + METHODS)  # (fails: the nearest kind or method)
-        if method is not None and carrier_name(path, method) != row.name:
+        if method is not None and _carrier_name(path, method) != row.name:
             _fail(path, f"indicator.kind = {kind!r} maps method {row.name!r}, but indicator.method = {method!r}")
         return "fli", row.name
     kind = _string(path, "indicator.kind", kind, KINDS)
-    return kind, carrier_name(path, "two-particle" if method is None else method)
+    return kind, _carrier_name(path, "two-particle" if method is None else method)
 
 
-def carrier_name(path, method) -> str:
+def _carrier_name(path, method) -> str:
     """The registry name of indicator.method (a carrier's name or alias)."""
     if not isinstance(method, str):
         _fail(path, f"indicator.method = {method!r} must be a string")
