@@ -85,7 +85,7 @@ def test_map_converts_on_named_dimensions_with_the_journal_values(journals):
     assert x.fli.dtype == np.float64 and x.fli.attrs["units"] == "1"
     assert (x.tau.attrs["units"], x.tau.attrs["geometric_units"]) == ("1", "M") and "[M, G = c = 1]" in x.tau.attrs["long_name"]
     import cf_units  # (UDUNITS-2, as CF checkers use it; in the test extra)
-    for name, var in x.variables.items():
+    for var in x.variables.values():
         if "units" in var.attrs:
             cf_units.Unit(var.attrs["units"])  # (raises for a unit UDUNITS does not know)
     assert "Q" not in x.data_vars and "panel" not in x.variables

@@ -1,0 +1,33 @@
+"""Every console block of README.md and docs/ that shows a ``nonschw-ti`` command with its output
+gives that output when run (``tools.docs_outputs``: the tolerances and the blocks shown only are
+stated next to each block); ``python -m tools.docs_outputs --write`` regenerates the pages."""
+import pytest
+
+from tools import docs_outputs
+
+PAGES = [p for p in docs_outputs.pages() if any(not b.skip and any(c.shown for c in b.commands)
+                                                for b in docs_outputs.blocks(p))]
+
+
+def test_every_page_with_console_output_is_checked():
+    names = {str(p.relative_to(docs_outputs.ROOT)) for p in PAGES}
+    assert {"README.md", "docs/cli.md", "docs/scans.md"} <= names
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("page", PAGES, ids=[str(p.relative_to(docs_outputs.ROOT)) for p in PAGES])
+def test_the_documented_output_is_what_the_command_prints(page):
+    problems = [line for block, outputs in docs_outputs.run_page(page)
+                for line in docs_outputs.differences(block, outputs)]
+    assert not problems, "\n\n".join(problems) + "\n\n(regenerate: python -m tools.docs_outputs --write PAGE)"
+
+
+def test_the_comparison_reads_numbers_timings_and_elisions():
+    shown = ["  FLI      2.5948  -> regular (threshold 6)", "...", "  wall 0.193 s"]
+    assert docs_outputs._match(shown, ["  FLI      2.5948  -> regular (threshold 6)", "x", "y", "  wall 9.9 s"], 1e-9) is None
+    assert docs_outputs._match(shown[:1], ["  FLI      2.5949  -> regular (threshold 6)"], 1e-9) is not None
+    assert docs_outputs._match(shown[:1], ["  FLI      2.5949  -> regular (threshold 6)"], 1e-3) is None
+    assert docs_outputs._match(shown[:1], ["  FLI      2.5948  -> chaotic (threshold 6)"], 1.0) is not None
+    assert docs_outputs._match(['{"fli": 1.0, "wall_s": 0.1}'], ['{"fli": 1.0, "wall_s": 7.0}'], 1e-9) is None
+    assert docs_outputs._match(['{"fli": 1.0, "wall_s": 0.1}'], ['{"fli": 1.5, "wall_s": 0.1}'], 1e-9) is not None
+    assert docs_outputs._match(['{"fli": 1.0}'], ['{"fli": 1.0, "sali": null}'], 1e-9) is not None
