@@ -53,10 +53,12 @@ def test_the_built_wheel_installs_offline_and_runs_the_readme_command(tmp_path):
     _run([sys.executable, "-m", "venv", str(venv)])
     py = venv / "bin" / "python"
     site = _run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]).stdout.strip()
-    # the dependencies come from this environment (offline); the package itself only from the wheel
-    deps = [p for p in {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}]
-    pathlib.Path(site, "_test_dependencies.pth").write_text("\n".join(deps) + "\n")
     _run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "--no-cache-dir", str(wheel[0])])
+    # then the dependencies from this environment (offline), after the venv's own site-packages: the
+    # package itself only from the wheel (this environment's copy, if installed, comes later on sys.path;
+    # added before the install, pip would have taken it for the wheel and installed nothing)
+    deps = sorted({sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]})
+    pathlib.Path(site, "_test_dependencies.pth").write_text("\n".join(deps) + "\n")
     where = _run([str(py), "-c", "import nonschw_ti, nonschw_ti.scans as s; print(nonschw_ti.__file__); "
                                  "print(len(list(__import__('importlib.resources').resources.files(s).iterdir())))"],
                  cwd=tmp_path)  # (not this checkout's folder: its nonschw_ti would be imported first)

@@ -304,7 +304,7 @@ def test_xarray_and_netcdf_carry_the_full_grid_with_computed_and_level(tmp_path,
     x = refined.to_xarray()
     assert dict(x.sizes) == {"Q": 16, "k0": 16}
     assert x["computed"].dtype == bool and int(x["computed"].sum()) == int(refined.computed.sum())
-    np.testing.assert_array_equal(x["level"].values.ravel(), refined.level)
+    np.testing.assert_array_equal(x["level"].transpose("Q", "k0").values.ravel(), refined.level)  # (by name)
     assert x.attrs["fli_reading"] == "final" and list(x.attrs["refine_start"]) == [4, 4]
     from nonschw_ti.products.export import export_journal
 
