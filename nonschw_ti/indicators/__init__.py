@@ -2,8 +2,8 @@
 
 Carriers (choose one with ``indicator=``): ``two_particle`` (the paper's FLI), ``tangent_map``
 (FLI, lambda and MEGNO from the exact tangent map), ``sali`` (SALI), ``gali`` (GALI_2..4) and
-``spectrum`` (the four Lyapunov exponents), the last three on K deviation vectors. Observers (run with any carrier that gives
-what they read): ``sup_fli``. Also the Poincare ``section`` (an event in the kernel) and
+``spectrum`` (the four Lyapunov exponents), the last three on K deviation vectors. Observers
+(run with any carrier that gives what they read): ``sup_fli``. Also the Poincare ``section`` (an event in the kernel) and
 ``reading`` (threshold classification, transitions along a scan).
 
 A new indicator is one module with an ``INDICATOR`` row (its outputs declared there, ``Output``)

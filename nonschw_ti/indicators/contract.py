@@ -8,8 +8,9 @@ It is either
 - an **observer**, which reads the carrier's FLI (e.g. the sup-FLI); every registered
   observer whose ``requires`` the carrier provides runs with it.
 
-Per orbit, the kernel keeps an ``aux`` state of the carrier's ``aux_width`` floats (its companion:
-5 for a neighbour orbit, 4K for K deviation vectors) and an accumulator vector; each indicator owns the ``columns`` of it that start at its ``offset``
+Per orbit, the kernel keeps an ``aux`` state of the carrier's ``aux_width`` floats (its
+companion: 5 for a neighbour orbit, 4K for K deviation vectors) and an accumulator vector; each
+indicator owns the ``columns`` of it that start at its ``offset``
 (starting at ``initial``, default 0). The hooks are ``ti.func``s built by ``make_hooks(ctx)``
 for a ``HookContext``:
 
@@ -141,10 +142,13 @@ class Output:
         """(score, its threshold) with chaotic where score >= threshold, whichever side this
         output reads chaotic on: the values themselves (above), or minus their log10 (below, so
         that a margin is in decades). For readers written for the FLI (refinement, transitions)."""
+        score = np.asarray(values, dtype=np.float64) if self.chaotic == "above" else -self.shown(values)
+        return score, self.score_threshold(threshold)
+
+    def score_threshold(self, threshold: float | None = None) -> float:
+        """``threshold`` (default its own) on the scale of ``oriented``."""
         limit = self.threshold if threshold is None else float(threshold)
-        if self.chaotic == "above":
-            return np.asarray(values, dtype=np.float64), limit
-        return -self.shown(values), -float(np.log10(limit))
+        return limit if self.chaotic == "above" else -float(np.log10(limit))
 
 
 #: The outputs the FLI carriers share (the FLI of Froeschle, Lega & Gonczi 1997 and lambda).

@@ -9,15 +9,16 @@ from __future__ import annotations
 import numpy as np
 
 from ..system import Status
+from .contract import FLI
 
-#: The paper's reading: FLI >= 6 at w = 2e6 (S4, sigma = 4) means chaotic.
-FLI_THRESHOLD = 6.0
+#: The paper's reading: FLI >= 6 at w = 2e6 (S4, sigma = 4) means chaotic (the FLI's declared threshold).
+FLI_THRESHOLD = FLI.threshold
 
 
 def classify(fli: np.ndarray, threshold: float = FLI_THRESHOLD) -> np.ndarray:
-    """'chaotic' where FLI >= threshold, 'regular' below, 'n/a' where the FLI is NaN."""
-    fli = np.asarray(fli, dtype=np.float64)
-    return np.where(np.isnan(fli), "n/a", np.where(fli >= threshold, "chaotic", "regular"))
+    """'chaotic' where FLI >= threshold, 'regular' below, 'n/a' where the FLI is NaN (the FLI's
+    declared reading, ``Output.read``)."""
+    return FLI.read(fli, threshold)
 
 
 def transitions(axis_name: str, values, fli: np.ndarray, status: np.ndarray, threshold: float,

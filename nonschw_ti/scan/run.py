@@ -271,7 +271,7 @@ class _RefinedStages:
     exactly the orbits the spec gives them."""
 
     def __init__(self, spec: ScanSpec, tile_size: int, recovered: list, path):
-        self.refiner = Refiner(spec.refine, spec.scores({spec.reads.name: np.zeros(0)})[1],
+        self.refiner = Refiner(spec.refine, spec.reads.score_threshold(spec.threshold),
                                first_passage=spec.stop_at_threshold)
         self._spec = spec
         self._levels, self._tile_size, self._path = spec.refine.levels, tile_size, path

@@ -46,9 +46,6 @@ MAX_SPEC_CHARS = 1_000_000
 #: A spec's name: it names the output files.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]{1,100}")
 KINDS = ("fli", "section", "orbit")
-#: The methods a scan's map can use: every carrier (a map shows the output it is read by, or its
-#: first); kind = "<method>" (or one of its aliases) is short for kind = "fli", method = "<method>".
-MAP_METHODS = METHODS
 TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "refine", "presets",
             "claims", "statements")
 CLAIM_KEYS = ("figure", "text", "axis", "value", "side", "state")

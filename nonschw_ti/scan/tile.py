@@ -28,8 +28,8 @@ def stored_outputs(spec: ScanSpec) -> tuple[str, ...]:
     lyapunov, megno, sup_fli; NaN where the run has none, as journals have always held them)
     and every other output its indicator produces; one that cannot be stored is an error
     (``indicators.declared_outputs``), never dropped."""
-    produced = set(outputs_of(spec.method)) if spec.kind == "fli" else set()
-    return tuple(name for name in declared_outputs() if name in legacy_outputs() or name in produced)
+    kept = set(legacy_outputs()) | (set(outputs_of(spec.method)) if spec.kind == "fli" else set())
+    return tuple(name for name in declared_outputs() if name in kept)
 
 
 def tile_orbits(tile: int, tile_size: int, n_orbits: int) -> np.ndarray:
