@@ -17,6 +17,12 @@ theme:
 
 nav:
   - Home: index.md
+  - Gallery:
+      - The notebooks: gallery.md
+      - "Quick start: one orbit": examples/quickstart.ipynb
+      - A 2-D FLI map: examples/map.ipynb
+      - Your own FLI map: examples/own_map.ipynb
+      - Replay in rerun: examples/replay.ipynb
   - Using nonschw-ti:
       - Command line: cli.md
       - Spec files: specs.md
@@ -38,8 +44,22 @@ nav:
   - Tests: testing.md
   - Roadmap: roadmap.md
 
+hooks:
+  - tools/mkdocs_examples.py  # examples/*.ipynb become pages of the site, read from examples/ (their one copy)
+  - tools/docs_tables.py      # the tables that restate code, made afresh from the registries and the parser
+
 plugins:
   - search
+  # the gallery: every notebook is executed during the build, a failing cell fails it; the
+  # rendered page carries the outputs and the .ipynb beside it (include_source). No cache: a
+  # cached page would keep the outputs of an older package.
+  - mkdocs-jupyter:
+      include: ["examples/*.ipynb"]
+      execute: true
+      allow_errors: false
+      include_source: true
+      ignore_h1_titles: true  # (the nav's short titles, not the notebooks' headings)
+      cache: false
   - mkdocstrings:
       default_handler: python
       handlers:

@@ -11,7 +11,7 @@ codes) -> ``integrators`` (exact sub-flows, tangent maps, alpha-flows, the one c
 scheme table, the NumPy reference) -> ``indicators`` (the contract and one module per indicator)
 -> ``engine`` (Taichi runtime, kernel assembly, history, launches) -> ``api`` ->
 ``scan`` (specs, tiles, journals, datasets, Dask) -> ``products`` (plots, recordings, compare,
-reproduce) -> ``cli``, ``bench``.
+exports) -> ``paper`` (the paper's claims, statements, report, reproduce) -> ``cli``, ``bench``.
 """
 from typing import TYPE_CHECKING
 
@@ -26,6 +26,6 @@ if TYPE_CHECKING:  # the same names for static tools (type checkers, the API ref
     from .system import PARAM_NAMES, STATE_NAMES, Params, Status, hamiltonian, initial_states
 
 #: The names above, imported on first use (PEP 562): importing one submodule (e.g.
-#: ``nonschw_ti.peer_heyoka`` in a worker process) does not import Taichi.
+#: ``nonschw_ti.bench.heyoka`` in a worker process) does not import Taichi.
 __getattr__, __dir__, _names = lazy_names(__name__, __file__)
 __all__ = ["__version__", *_names]  # noqa: PLE0604 (the names of the TYPE_CHECKING block, as strings)

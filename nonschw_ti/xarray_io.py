@@ -40,12 +40,10 @@ from ._version import __version__
 from .errors import NonschwError, install_hint
 from .files import naming_errors, replaced_atomically
 from .indicators import declared_outputs
-from .system import PARAM_NAMES, STATE_NAMES, Status
+from .system import NOT_RUN, PARAM_NAMES, STATE_NAMES, Status
 
 #: The ``producer`` global attribute of every file written here (how our files are recognised).
 PRODUCER = "nonschw-ti"
-#: The status flag for an orbit that is not in the journal (its tile was never written).
-NOT_RUN = -1
 
 #: {variable: (long_name, units or None)} for the columns, section points and samples (the
 #: indicator outputs describe themselves: ``indicators.contract.Output``). The deformation is

@@ -1,17 +1,25 @@
 """The documentation site builds without a warning: every page in the nav, every link and anchor
-resolving, every API identifier importable (mkdocs-material + mkdocstrings, strict mode)."""
+resolving, every API identifier importable, every notebook of the gallery executed without an
+error (mkdocs-material + mkdocstrings + mkdocs-jupyter, strict mode). The site is built once per
+session (``docs_site``); tests/products/test_notebooks.py checks the notebooks' outputs on it."""
 import pathlib
-import subprocess
-import sys
+
+import pytest
+
+from docs_site import built_site
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def test_docs_site_builds_strictly(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-f", str(ROOT / "mkdocs.yml"),
-                           "-d", str(tmp_path / "site")], cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert (tmp_path / "site" / "reference" / "index.html").exists()
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    return built_site(tmp_path_factory)
+
+
+def test_docs_site_builds_strictly(site):
+    assert site.returncode == 0, site.stderr[-3000:]
+    assert (site.path / "reference" / "index.html").exists()
+    assert (site.path / "gallery" / "index.html").exists()
 
 
 def test_readme_is_a_front_page_with_the_two_commands_first():

@@ -31,3 +31,40 @@ def test_the_comparison_reads_numbers_timings_and_elisions():
     assert docs_outputs._match(['{"fli": 1.0, "wall_s": 0.1}'], ['{"fli": 1.0, "wall_s": 7.0}'], 1e-9) is None
     assert docs_outputs._match(['{"fli": 1.0, "wall_s": 0.1}'], ['{"fli": 1.5, "wall_s": 0.1}'], 1e-9) is not None
     assert docs_outputs._match(['{"fli": 1.0}'], ['{"fli": 1.0, "sali": null}'], 1e-9) is not None
+
+
+PAGE = """<!-- docs-output: file=data.txt -->
+```text
+hello 3
+```
+
+<!-- docs-output: setup: python -c "open('made.txt', 'w').write('x')" -->
+```pycon
+>>> import pathlib
+>>> pathlib.Path("data.txt").read_text().split()
+['hello', '3']
+>>> sorted(p.name for p in pathlib.Path(".").iterdir())
+['data.txt', 'made.txt']
+>>> # a comment alone prints nothing
+>>> for k in range(2):
+...     print(k)
+...
+0
+1
+>>> 1 / 0
+Traceback (most recent call last):
+  ...
+ZeroDivisionError: division by zero
+```
+"""
+
+
+def test_python_blocks_files_and_setups_run_in_one_session(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text(PAGE)
+    (block_file, block), = [docs_outputs.blocks(page)]
+    assert (block_file.lang, block_file.file, block.lang, len(block.commands)) == ("file", "data.txt", "pycon", 6)
+    assert [docs_outputs.differences(b, out) for b, out in docs_outputs.run_page(page)] == [[], []]
+    page.write_text(PAGE.replace("['hello', '3']", "['hello', '4']"))
+    problems = [d for b, out in docs_outputs.run_page(page) for d in docs_outputs.differences(b, out)]
+    assert len(problems) == 1 and "read_text" in problems[0]

@@ -279,7 +279,7 @@ def test_planted_links_and_fifos_in_the_output_folder_are_refused_before_the_run
 
 
 def test_products_are_named_from_the_journal_file_not_from_its_stored_name(tmp_path):
-    from nonschw_ti.products.reproduce import write_products
+    from nonschw_ti.products.writing import write_products
     from nonschw_ti.scan import journal as storage
     from nonschw_ti.scan import run_scan
 

@@ -25,7 +25,8 @@ LAYERS = (
     ("api", "xarray_io"),
     ("scan",),
     ("products",),
-    ("peer_heyoka", "bench", "startup", "mapbench", "cli", "__main__"),
+    ("paper",),  # the paper's own products: its claims, statements, reports and reproduction
+    ("bench", "cli", "__main__"),
     ("__init__",),  # the package root: the public facade, imported by nobody inside
 )
 #: Packages of data, not code (the shipped scan specs install as nonschw_ti.scans).

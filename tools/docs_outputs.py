@@ -1,17 +1,24 @@
-"""The console blocks of README.md and docs/*.md, run as a user would run them: each line
-``$ nonschw-ti ARGS`` of a fenced ``console`` or ``text`` block runs in a scratch folder (the
-block's commands in order, in one folder), and its output (stdout and stderr together) is
-compared with the lines shown under it, or written in their place.
+"""The console and Python blocks of README.md and docs/*.md, run as a user would run them: each
+line ``$ nonschw-ti ARGS`` of a fenced ``console`` or ``text`` block, and each statement ``>>> ...``
+of a ``pycon`` block, runs in a scratch folder, and its output (stdout and stderr together; a
+statement's value as the interpreter shows it) is compared with the lines shown under it, or
+written in their place.
 
     python -m tools.docs_outputs            check every block; exit 1 if one differs
     python -m tools.docs_outputs --write    run every block and write its output into the page
 
 The blocks of a page run in order in one scratch folder (a later block may read what an
-earlier one wrote). A command shown without output is not run. A comment on the line before a
-block's fence says how to take it:
+earlier one wrote), and its ``pycon`` blocks in one Python session. A command or statement shown
+without output is run all the same. Comments on the lines before a block's fence say how to take
+it:
 
     <!-- docs-output: skip (REASON) -->      shown, not run (a viewer, a GPU, minutes of work)
     <!-- docs-output: rtol=1e-3 (REASON) -->  numbers agree to this relative tolerance
+    <!-- docs-output: setup: nonschw-ti scan fig06a --preset quick -->
+                                             run first, its output not shown (``python ARGS``
+                                             runs this Python); one line each
+    <!-- docs-output: file=bad.toml -->      the block (any language) is a file the next blocks use:
+                                             it is written into the scratch folder, not run
 
 What is compared: the words of each line exactly (runs of spaces count as one), its numbers to
 the block's ``rtol`` (default 1e-9: a result that changes is a stale page); the numbers of a line
@@ -22,6 +29,7 @@ lines (a long table cut short). Paths under ``/tmp/readme_*`` are the scratch fo
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -35,18 +43,43 @@ import tempfile
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PAGES = ("README.md", "docs/*.md")
-FENCE = re.compile(r"^```(console|text)\s*$")
+FENCE = re.compile(r"^```(console|text|pycon)\s*$")
+ANY_FENCE = re.compile(r"^```\w*\s*$")
 DIRECTIVE = re.compile(r"^<!--\s*docs-output:\s*(.*?)\s*-->\s*$")
 NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 TIMING_LINE = re.compile(r"\bwall\b|building kernel|steps/s|\d s\)?$")
 SCRATCH = re.compile(r"/tmp/readme_\w+")
+#: The Python session of a page's ``pycon`` blocks: one statement (JSON) a line in, what the
+#: interactive interpreter would print (JSON) a line out.
+SESSION = r"""
+import contextlib, io, json, sys, traceback
+scope = {"__name__": "__main__"}
+for line in sys.stdin:
+    out, source = io.StringIO(), json.loads(line)
+    if all(not s.strip() or s.lstrip().startswith("#") for s in source.splitlines()):
+        source = "pass"  # (a comment alone, as the interpreter takes it)
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+        try:
+            exec(compile(source, "<stdin>", "single"), scope)
+        except Exception as exc:
+            out.write("Traceback (most recent call last):\n  ...\n")
+            out.write("".join(traceback.format_exception_only(type(exc), exc)))
+    sys.__stdout__.write(json.dumps(out.getvalue()) + "\n")
+    sys.__stdout__.flush()
+"""
 
 
 @dataclasses.dataclass
 class Command:
-    line: int           # 0-based line of the "$ nonschw-ti" line in the page
-    args: list          # the arguments after nonschw-ti
+    line: int           # 0-based line of the page after which its output is shown
+    args: list | None   # the arguments after nonschw-ti (None: another program's, not run)
     shown: list         # the output lines shown under it
+    source: str | None = None  # a pycon statement (args None)
+
+    @property
+    def text(self) -> str:
+        return ">>> " + self.source.split("\n")[0] if self.source is not None else \
+            "$ nonschw-ti " + " ".join(self.args or [])
 
 
 @dataclasses.dataclass
@@ -54,12 +87,20 @@ class Block:
     page: pathlib.Path
     start: int          # line of the opening fence
     commands: list
+    lang: str = "console"
     skip: str | None = None
     rtol: float = 1e-9
+    setup: list = dataclasses.field(default_factory=list)  # commands (word lists) run first
+    file: str | None = None  # the name this block's text is written under (a file block)
+    body: list = dataclasses.field(default_factory=list)
 
     @property
     def name(self) -> str:
-        return f"{self.page.relative_to(ROOT)}:{self.start + 1}"
+        return f"{_shown_path(self.page)}:{self.start + 1}"
+
+
+def _shown_path(page: pathlib.Path) -> str:
+    return str(page.relative_to(ROOT)) if page.is_relative_to(ROOT) else str(page)
 
 
 def pages() -> list[pathlib.Path]:
@@ -67,21 +108,31 @@ def pages() -> list[pathlib.Path]:
 
 
 def blocks(page: pathlib.Path) -> list[Block]:
-    """The blocks of ``page`` that show a ``$ nonschw-ti`` command."""
+    """The blocks of ``page`` that show a ``$ nonschw-ti`` command or ``>>>`` statements, and the
+    file blocks."""
     lines = page.read_text().splitlines()
     out, i = [], 0
     while i < len(lines):
-        if not FENCE.match(lines[i]):
+        if not ANY_FENCE.match(lines[i]) or lines[i].strip() == "```":
             i += 1
             continue
         end = next(j for j in range(i + 1, len(lines)) if lines[j].startswith("```"))
-        body = lines[i + 1:end]
-        if any(b.startswith("$ nonschw-ti") for b in body):
-            block = Block(page, i, _commands(body, i + 1))
-            directive = DIRECTIVE.match(lines[i - 1]) if i > 0 else None
-            if directive:
-                _apply(block, directive.group(1))
-            out.append(block)
+        body, fence = lines[i + 1:end], FENCE.match(lines[i])
+        block = Block(page, i, [], body=body)
+        k = i - 1
+        while k >= 0 and DIRECTIVE.match(lines[k]):  # (the directives right above the fence)
+            _apply(block, DIRECTIVE.match(lines[k]).group(1))
+            k -= 1
+        if block.file is not None:
+            block.lang = "file"
+        elif fence and fence.group(1) == "pycon" and any(b.startswith(">>> ") for b in body):
+            block.lang, block.commands = "pycon", _statements(body, i + 1)
+        elif fence and any(b.startswith("$ nonschw-ti") for b in body):
+            block.commands = _commands(body, i + 1)
+        else:
+            i = end + 1
+            continue
+        out.append(block)
         i = end + 1
     return out
 
@@ -97,29 +148,99 @@ def _commands(body: list, first: int) -> list[Command]:
     return out
 
 
+def _statements(body: list, first: int) -> list[Command]:
+    out = []
+    for k, text in enumerate(body):
+        if text.startswith(">>> ") or text == ">>>":
+            out.append(Command(first + k, None, [], text[4:]))
+        elif (text.startswith("... ") or text == "...") and out and not out[-1].shown:
+            out[-1].source += "\n" + text[4:]
+            out[-1].line = first + k
+        elif out:
+            out[-1].shown.append(text)
+    return out
+
+
 def _apply(block: Block, text: str) -> None:
+    if text.startswith("setup:"):
+        block.setup.insert(0, shlex.split(text[6:]))  # (read bottom up)
+        return
     for part in (p.strip() for p in text.split(";")):
         if part.startswith("skip"):
             block.skip = part[4:].strip(" ()") or "shown only"
         elif part.startswith("rtol="):
             block.rtol = float(part.split("=", 1)[1].split()[0])
+        elif part.startswith("file="):
+            block.file = part.split("=", 1)[1].split()[0]
 
 
-def run(block: Block, scratch: pathlib.Path) -> list[list[str]]:
-    """Every command of the block, in order, in ``scratch``: its output lines, the scratch
-    folder's path written back as the page's /tmp/readme_* path."""
+def _environment() -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("NONSCHW_TI_") and k != "PYTHONPATH"}
     env.update(TI_SKIP_VERSION_CHECK="ON", COLUMNS="100")  # (a user's defaults: no test settings)
-    shown_paths = {m for c in block.commands for m in SCRATCH.findall(" ".join(c.args or []))}
+    return env
+
+
+class Session:
+    """The Python session of a page's pycon blocks, started on its first statement."""
+
+    def __init__(self, scratch: pathlib.Path):
+        self.scratch, self.proc = scratch, None
+
+    def run(self, source: str) -> list[str]:
+        if self.proc is None:
+            self.proc = subprocess.Popen([sys.executable, "-c", SESSION], cwd=self.scratch, env=_environment(),
+                                         text=True, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self.proc.stdin.write(json.dumps(source) + "\n")
+        self.proc.stdin.flush()
+        reply = self.proc.stdout.readline()
+        if not reply:
+            raise RuntimeError(f"the Python session ended at {source!r}")
+        return json.loads(reply).rstrip("\n").splitlines()
+
+    def close(self) -> None:
+        if self.proc is not None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=60)
+            finally:
+                with contextlib.suppress(ProcessLookupError):
+                    self.proc.kill()
+
+
+def _program(args: list) -> list:
+    if args[0] == "nonschw-ti":
+        return [sys.executable, "-m", "nonschw_ti", *args[1:]]
+    if args[0] == "python":
+        return [sys.executable, *args[1:]]
+    raise ValueError(f"a docs-output setup runs nonschw-ti or python, not {args[0]!r}")
+
+
+def run(block: Block, scratch: pathlib.Path, session: Session | None = None) -> list[list[str]]:
+    """Every command of the block, in order, in ``scratch``: its output lines, the scratch
+    folder's path written back as the page's /tmp/readme_* path."""
+    shown_paths = {m for c in block.commands for m in SCRATCH.findall(" ".join(c.args or [c.source or ""]))}
+    shown_paths |= {m for s in block.setup for m in SCRATCH.findall(" ".join(s))}
+    for args in block.setup:
+        proc = subprocess.run(_program([_to_scratch(a, shown_paths, scratch) for a in args]), cwd=scratch,
+                              env=_environment(), text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              timeout=900)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{block.name}: setup {' '.join(args)} failed:\n{proc.stdout}")
+    if block.lang == "file":
+        (scratch / block.file).write_text("\n".join(block.body) + "\n")
+        return []
     outs = []
     for command in block.commands:
-        if command.args is None or not command.shown:  # (not ours, or shown without its output)
+        if command.source is not None:
+            text = "\n".join((session or Session(scratch)).run(_to_scratch(command.source, shown_paths, scratch)))
+        elif command.args is None or not command.shown:  # (not ours, or shown without its output)
             outs.append(command.shown)
             continue
-        args = [_to_scratch(a, shown_paths, scratch) for a in command.args]
-        proc = subprocess.run([sys.executable, "-m", "nonschw_ti", *args], cwd=scratch, env=env, text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=900)
-        text = proc.stdout.replace(str(pathlib.Path(sys.executable).parent) + os.sep, "")  # (the venv's bin/)
+        else:
+            args = [_to_scratch(a, shown_paths, scratch) for a in command.args]
+            text = subprocess.run([sys.executable, "-m", "nonschw_ti", *args], cwd=scratch, env=_environment(),
+                                  text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=900).stdout
+        text = text.replace(str(pathlib.Path(sys.executable).parent) + os.sep, "")  # (the venv's bin/)
         for shown in shown_paths:
             text = text.replace(str(scratch / pathlib.Path(shown).name), shown)
         outs.append(text.rstrip("\n").splitlines())
@@ -138,8 +259,7 @@ def differences(block: Block, outputs: list) -> list[str]:
     for command, got in zip(block.commands, outputs):
         problem = _match(command.shown, got, block.rtol)
         if problem:
-            out.append(f"{block.page.relative_to(ROOT)}:{command.line + 1}: $ nonschw-ti "
-                       f"{' '.join(command.args or [])}: {problem}")
+            out.append(f"{_shown_path(block.page)}:{command.line + 1}: {command.text}: {problem}")
     return out
 
 
@@ -231,7 +351,7 @@ def write(block: Block, outputs: list) -> None:
     with ``...`` keeps them)."""
     lines = block.page.read_text().splitlines()
     for command, got in sorted(zip(block.commands, outputs), key=lambda cg: -cg[0].line):
-        if any(s.strip() == "..." for s in command.shown) or command.args is None:
+        if any(s.strip() == "..." for s in command.shown) or (command.args is None and command.source is None):
             continue
         lines[command.line + 1:command.line + 1 + len(command.shown)] = got
     block.page.write_text("\n".join(lines) + "\n")
@@ -262,7 +382,11 @@ def main(argv=None) -> int:
 def run_page(page: pathlib.Path) -> list[tuple[Block, list]]:
     """Every block of ``page`` that is not skipped, run in order in one scratch folder, with its outputs."""
     with tempfile.TemporaryDirectory() as tmp:
-        return [(block, run(block, pathlib.Path(tmp))) for block in blocks(page) if not block.skip]
+        session = Session(pathlib.Path(tmp))
+        try:
+            return [(block, run(block, pathlib.Path(tmp), session)) for block in blocks(page) if not block.skip]
+        finally:
+            session.close()
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from nonschw_ti import NonschwError, classify, propagate
-from nonschw_ti.bench import SIGMA, fig6a_batch
+from nonschw_ti.bench.rates import SIGMA, fig6a_batch
 from nonschw_ti.engine import runtime
 from nonschw_ti.scan import compute_tile, find_spec, load_spec
 

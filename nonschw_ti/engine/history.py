@@ -8,6 +8,7 @@ import numpy as np
 
 from .._taichi import ti
 from ..indicators import LEGACY_FIELDS
+from ..system import Status
 
 #: The columns of the orbit itself, first in every row.
 ORBIT_COLS = ("w", "tau", "dJ", "r", "theta", "p_r", "p_theta")
@@ -80,6 +81,6 @@ def allocate(samples: int | None, state: np.ndarray, dj0: np.ndarray, status: np
     hist[:, 0, 3:7] = state[:, :4]
     if has_fli:
         hist[:, 0, 7] = 0.0
-    ok = status == 0
+    ok = status == Status.OK
     hist[~ok] = np.nan
     return {"hist": hist, "hist_count": np.where(ok, 1, 0).astype(np.int32), "stride": stride, "dtau": dtau}

@@ -67,7 +67,7 @@ def make_hooks(ctx: HookContext) -> Hooks:
         v = [full_like(y[0], 0.0) for _ in ti.static(range(4))]  # (no deviation vector: plain steps)
         code = classify_step(y, ctx.step(y, v, p, s), escape_radius)
         bn = ctx.step(aux, v, p, s)
-        return ti.select(code == 0, classify_step(aux, bn, escape_radius), code)
+        return ti.select(code == OK, classify_step(aux, bn, escape_radius), code)
 
     @ti.func
     def update(y: ti.template(), aux: ti.template(), acc: ti.template(), k, d0: ti.f64):

@@ -144,9 +144,9 @@ def propagate(state, params, sigma, n_steps, *, scheme="S4", fused=False, escape
             bmin = step(y, p, s, scheme, fused)
             code = classify(y, bmin, escape_radius)
             dj = constraint_error(y, p)
-            code[(code == 0) & ~np.isfinite(dj)] = Status.NONFINITE
-            code[~live] = 0
-            failed = code != 0
+            code[(code == Status.OK) & ~np.isfinite(dj)] = Status.NONFINITE
+            code[~live] = Status.OK
+            failed = code != Status.OK
             y[~live | failed] = prev[~live | failed]
             status[failed] = code[failed]
             advanced = live & ~failed

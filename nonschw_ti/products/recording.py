@@ -5,7 +5,7 @@ bar; Delta J / tau / FLI curves against w; a blueprint and the run's metadata.
 
 rerun's 2-D views draw both axes on one scale and without ticks, so every 2-D plot here is a
 ``Transform3D`` scale on the plot's entity (the data keep their own values: hovering a point
-shows r and p_r) and a frame with tick labels logged beside the data (``_log_frame``).
+shows r and p_r) and a frame with tick labels logged beside the data (``axes.log_frame``).
 
 Everything is logged with ``send_columns`` or as static data, so a recording holds no
 wall-clock timeline and the same dataset always gives the same recording (``export_rrd`` of a
@@ -15,33 +15,19 @@ stored MCAP equals what ``scan`` wrote). Timelines: ``grid`` (index along a 1-D 
 from __future__ import annotations
 
 import dataclasses
-import errno
 import hashlib
-import ipaddress
-import math
-import os
 import pathlib
-import re
-import shutil
-import signal
-import socket
-import threading
-import subprocess
-import sys
-import tempfile
-import time
-import urllib.parse
 import warnings
 
 import numpy as np
 
-from .._children import child_env, die_with_parent, set_own_default
-from ..errors import NonschwError
 from .. import files
+from ..errors import NonschwError
 from ..files import check_output, is_our_recording, replaced_atomically
 from ..indicators import transitions
 from ..scan.dataset import Dataset, read_dataset
 from ..system import status_counts
+from .axes import INK, Frame, _rr, fmt, limits, log_frame, log_legend, nice
 from .colors import FILLED, fli_scale, status_grey_name
 from .plots import AXIS_LABELS, _panel_titles, _span_label, first_passage_picture, quantity
 
@@ -49,22 +35,9 @@ APP_ID = files.APP_ID.decode()  # (the one definition: files.APP_ID)
 #: One colour per orbit of a panel: matplotlib's default cycle, as in ``plots.sections_plot``.
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
-INK, GREY, WHITE = (0, 0, 0), (150, 150, 150), (255, 255, 255)
+GREY, WHITE = (150, 150, 150), (255, 255, 255)
 REGULAR, CHAOTIC, TRANSITION, MEGNO = (31, 119, 180), (214, 39, 40), (44, 160, 44), (120, 60, 160)
 BORDERLINE = (255, 127, 14)
-#: The size of a plot's frame in the view, in scene units (width, height) of 1-D scans.
-SCAN_SIZE = (1000.0, 600.0)
-
-
-def _rr():
-    """rerun and its blueprint module, imported on first use (about 0.8 s). rerun's own log lines
-    (a failed write prints several) are off unless RUST_LOG asks for them: its errors reach us as
-    exceptions, reported in one line."""
-    set_own_default("RUST_LOG", "off")
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    return rr, rrb
 
 
 def metadata_markdown(ds: Dataset) -> str:
@@ -92,102 +65,6 @@ def _label(ds: Dataset, orbit: int, store: dict) -> str:
 
 def _legend_text(ds: Dataset, d: dict) -> str:
     return f"{d['scheme']}, sigma = {d['step']:g}" if ds.kind == "orbit" else f"r0 = {d['r0']:g}"
-
-
-# ---------------------------------------------------------------------------------------------
-# Plot frames: nice limits and ticks, a frame with tick labels, a legend, the view's bounds.
-
-
-def nice(x: float, *, up: bool = False) -> float:
-    """1, 2 or 5 times a power of ten: the nearest to ``x`` (in log), or the smallest >= x (``up``)."""
-    e = math.floor(math.log10(x))
-    f = x / 10.0 ** e
-    m = next(m for m in (1, 2, 5, 10) if m >= f * (1 - 1e-9)) if up else min((1, 2, 5, 10),
-                                                                             key=lambda m: abs(math.log(m / f)))
-    return m * 10.0 ** e
-
-
-def limits(lo: float, hi: float, n: int = 5) -> tuple[float, float, list[float]]:
-    """Nice limits enclosing [lo, hi] and the ticks between them (about ``n`` steps)."""
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        lo, hi = 0.0, 1.0
-    if hi <= lo:
-        d = abs(lo) * 0.1 or 1.0
-        lo, hi = lo - d, hi + d
-    step = nice((hi - lo) / n, up=True)
-    k0, k1 = math.floor(lo / step + 1e-9), math.ceil(hi / step - 1e-9)
-    ticks = [float(f"{k * step:.12g}") for k in range(k0, k1 + 1)]
-    return ticks[0], ticks[-1], ticks
-
-
-def fmt(v: float) -> str:
-    """A tick label: 0.0006, 1.2e-5, 200 (no -0, no e-05)."""
-    text = f"{float(f'{v:.6g}'):g}".replace("e-0", "e-").replace("e+0", "e").replace("e+", "e")
-    return "0" if text in ("-0", "0") else text
-
-
-@dataclasses.dataclass(frozen=True)
-class Frame:
-    """A plot's frame in data coordinates, drawn in a 2-D view scaled by (sx, sy) (y upwards)."""
-
-    x0: float
-    x1: float
-    y0: float
-    y1: float
-    sx: float
-    sy: float
-    xticks: tuple
-    yticks: tuple
-
-    @classmethod
-    def around(cls, x, y, size=SCAN_SIZE, *, sx=None, sy=None) -> "Frame":
-        x0, x1, xt = limits(float(np.min(x)), float(np.max(x)))
-        y0, y1, yt = limits(float(np.min(y)), float(np.max(y)))
-        return cls(x0, x1, y0, y1, sx or size[0] / (x1 - x0), sy or size[1] / (y1 - y0), tuple(xt), tuple(yt))
-
-    @property
-    def size(self) -> float:
-        """The frame's larger side in scene units (offsets are fractions of it)."""
-        return max((self.x1 - self.x0) * self.sx, (self.y1 - self.y0) * self.sy)
-
-    def dx(self, f: float) -> float:
-        return f * self.size / self.sx
-
-    def dy(self, f: float) -> float:
-        return f * self.size / self.sy
-
-    def bounds(self, rrb, *, left=0.13, right=0.04, bottom=0.12, top=0.06):
-        """The view's visual bounds (scene coordinates: y is -sy * data y)."""
-        s = self.size
-        return rrb.VisualBounds2D(x_range=[self.x0 * self.sx - left * s, self.x1 * self.sx + right * s],
-                                  y_range=[-self.y1 * self.sy - top * s, -self.y0 * self.sy + bottom * s])
-
-
-def _log_frame(rec, path: str, fr: Frame, xlabel: str, ylabel: str) -> None:
-    """At ``path``: the transform (sx, -sy); ``path/frame``, the box and its tick marks;
-    ``path/labels``, the tick labels and the axis names."""
-    rr, _ = _rr()
-    rec.log(path, rr.Transform3D(scale=[fr.sx, -fr.sy, 1.0]), static=True)
-    box = [[fr.x0, fr.y0], [fr.x1, fr.y0], [fr.x1, fr.y1], [fr.x0, fr.y1], [fr.x0, fr.y0]]
-    marks = ([[[x, fr.y0], [x, fr.y0 + fr.dy(0.015)]] for x in fr.xticks]
-             + [[[fr.x0, y], [fr.x0 + fr.dx(0.015), y]] for y in fr.yticks])
-    rec.log(f"{path}/frame", rr.LineStrips2D([box, *marks], radii=-0.75, colors=[INK]), static=True)
-    pos = ([[x, fr.y0 - fr.dy(0.012)] for x in fr.xticks]
-           + [[fr.x0 - fr.dx(0.055), y + fr.dy(0.018)] for y in fr.yticks]
-           + [[0.5 * (fr.x0 + fr.x1), fr.y0 - fr.dy(0.065)], [fr.x0, fr.y1 + fr.dy(0.05)]])
-    labels = [fmt(x) for x in fr.xticks] + [fmt(y) for y in fr.yticks] + [xlabel, ylabel]
-    rec.log(f"{path}/labels", rr.Points2D(pos, radii=0.0, colors=[INK], labels=labels, show_labels=True),
-            static=True)
-
-
-def _log_legend(rec, path: str, fr: Frame, entries: list[tuple[str, tuple]]) -> None:
-    """``path/legend``: a coloured dot and its label per entry, in a column right of the frame."""
-    rr, _ = _rr()
-    if not entries:
-        return
-    pos = [[fr.x1 + fr.dx(0.1), fr.y1 - fr.dy(0.03 + 0.07 * i)] for i in range(len(entries))]
-    rec.log(f"{path}/legend", rr.Points2D(pos, radii=-4.0, colors=[c for _, c in entries],
-                                          labels=[t for t, _ in entries], show_labels=True), static=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -223,7 +100,7 @@ def _log_sections(rec, ds: Dataset) -> list:
     views = []
     for panel, orbits in sorted(by_panel.items()):
         base = f"sections/panel{panel}"
-        _log_frame(rec, base, fr, "r [M]", "p_r")
+        log_frame(rec, base, fr, "r [M]", "p_r")
         entries = []
         for i, o in enumerate(orbits):
             pts, colour = ds.sections[o], PALETTE[i % len(PALETTE)]
@@ -234,7 +111,7 @@ def _log_sections(rec, ds: Dataset) -> list:
                                                              radii=np.full(pts["r"].size, -1.5)))
                 rec.log(path, rr.Points2D.from_fields(colors=[colour]), static=True)
             entries.append((_legend_text(ds, pts) + ("" if pts["r"].size else " (no crossing)"), colour))
-        _log_legend(rec, base, fr, entries)
+        log_legend(rec, base, fr, entries)
         title = titles[panel] if panel < len(titles) else f"panel {panel}"
         views.append(rrb.Spatial2DView(origin="sections", contents=[f"{base}/**"], background=WHITE,
                                        name=f"({chr(97 + panel % 26)}) {title}: section (r, {s:g} p_r)",
@@ -250,7 +127,7 @@ def _log_points_plot(rec, base: str, x, y, classes, *, xlabel: str, ylabel: str,
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     ok = np.isfinite(y)
     fr = Frame.around(x, np.concatenate([y[ok], [v for *_, v, _ in lines]]) if ok.any() or lines else [0.0, 1.0])
-    _log_frame(rec, base, fr, xlabel, ylabel)
+    log_frame(rec, base, fr, xlabel, ylabel)
     order = np.argsort(x, kind="stable")
     runs = np.split(order, np.flatnonzero(~ok[order]))  # the line breaks where a value is missing
     strips = [np.stack([x[r[ok[r]]], y[r[ok[r]]]], -1) for r in runs if ok[r].sum() > 1]
@@ -263,7 +140,7 @@ def _log_points_plot(rec, base: str, x, y, classes, *, xlabel: str, ylabel: str,
                     static=True)
     for key, _, v, colour in lines:
         rec.log(f"{base}/{key}", rr.LineStrips2D([[[fr.x0, v], [fr.x1, v]]], radii=-0.9, colors=[colour]), static=True)
-    _log_legend(rec, base, fr, [(t, c) for _, t, m, c in classes if m.any()] + [(t, c) for _, t, _, c in lines])
+    log_legend(rec, base, fr, [(t, c) for _, t, m, c in classes if m.any()] + [(t, c) for _, t, _, c in lines])
     return fr
 
 
@@ -603,167 +480,3 @@ def read_recording(path) -> dict:
         for col, values in data.items():
             entry.setdefault(col, []).extend(values)
     return out
-
-
-# ---------------------------------------------------------------------------------------------
-# Serving recordings in rerun's web viewer (``nonschw-ti view --web``, the browser test).
-
-
-def rerun_program() -> str:
-    """The ``rerun`` program: the viewer binary of rerun-sdk's ``rerun_cli`` package where it is
-    there (the ``rerun`` launcher script would start it as a grandchild, out of reach of our
-    parent-death signal), else ``rerun`` on the PATH or beside this Python."""
-    try:
-        import rerun_cli
-
-        binary = pathlib.Path(rerun_cli.__file__).with_name("rerun")
-        if binary.is_file() and os.access(binary, os.X_OK) and "RERUN_CLI_PATH" not in os.environ:
-            return str(binary)
-    except ImportError:
-        pass
-    found = shutil.which("rerun") or shutil.which("rerun", path=str(pathlib.Path(sys.executable).parent))
-    if not found:
-        raise NonschwError("the rerun program (rerun-sdk's command line) is neither on the PATH nor beside "
-                           f"{sys.executable}")
-    return found
-
-
-def resolve_bind(host: str) -> str:
-    """The numeric address ``--bind`` names (rerun wants one: "localhost" becomes 127.0.0.1), or a
-    one-line ``NonschwError`` for a name that resolves to nothing."""
-    if host == "localhost":
-        return "127.0.0.1"
-    try:
-        return socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)[0][4][0]
-    except (socket.gaierror, UnicodeError, IndexError):
-        raise NonschwError(f"--bind {host!r} is not an address of this machine") from None
-
-
-def _family(host: str):
-    return socket.AF_INET6 if ":" in host else socket.AF_INET
-
-
-def _port_free(host: str, port: int) -> bool:
-    """Whether ``port`` can be bound on ``host``; an address this machine does not have is one
-    line, not "port in use"."""
-    with socket.socket(_family(host)) as s:
-        try:
-            s.bind((host, port))
-        except OSError as exc:
-            if exc.errno == errno.EADDRNOTAVAIL:
-                raise NonschwError(f"--bind {host}: this machine has no such address") from None
-            return False
-    return True
-
-
-def _listening(port: int, host: str = "127.0.0.1") -> bool:
-    """Whether something accepts connections on ``port``, asked where it was bound (the wildcard
-    addresses are asked on the loopback of their family)."""
-    target = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host)
-    with socket.socket(_family(target)) as s:
-        s.settimeout(0.5)
-        return s.connect_ex((target, port)) == 0
-
-
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
-class WebViewer:
-    """rerun's web viewer serving recordings, a context manager around
-    ``rerun --serve-web FILE.rrd ... --web-viewer-port PORT --port PORT+1 --bind BIND``: the web
-    page on ``port``, the recordings (rerun's gRPC proxy) on ``port + 1``; no browser is opened.
-    Entering waits until both ports listen; leaving terminates the rerun process."""
-
-    def __init__(self, paths, port: int = 9090, bind: str = "127.0.0.1", *, start_timeout: float = 30.0):
-        if not 1 <= port <= 65534:
-            raise NonschwError(f"--port {port}: choose a port from 1 to 65534 (the recordings use the next one)")
-        self.paths = [pathlib.Path(p) for p in paths]
-        self.port, self.grpc_port, self.bind = port, port + 1, resolve_bind(bind)
-        self.start_timeout = start_timeout
-        self.proc = None
-
-    @property
-    def command(self) -> list[str]:
-        return [rerun_program(), "--serve-web", *map(str, self.paths), "--web-viewer-port", str(self.port),
-                "--port", str(self.grpc_port), "--bind", self.bind]
-
-    @property
-    def host(self) -> str:
-        """The host of the page's address: localhost where that reaches the viewer (127.0.0.1, ::1,
-        every interface), else the one address it listens on."""
-        if self.bind in ("127.0.0.1", "::1", "0.0.0.0", "::"):
-            return "localhost"
-        return f"[{self.bind}]" if ":" in self.bind else self.bind
-
-    @property
-    def url(self) -> str:
-        """The page to open (on this machine, or wherever both ports are forwarded to)."""
-        proxy = urllib.parse.quote(f"rerun+http://{self.host}:{self.grpc_port}/proxy", safe="")
-        return f"http://{self.host}:{self.port}/?url={proxy}"
-
-    def remote_hint(self) -> str:
-        """How to open the page from another machine."""
-        if self.bind in ("0.0.0.0", "::"):
-            return "from another machine, put this machine's name in place of localhost (twice)"
-        if not ipaddress.ip_address(self.bind).is_loopback:
-            return f"from another machine, open the same address (the viewer listens on {self.bind} only)"
-        target = "localhost" if self.bind == "127.0.0.1" else self.host
-        return ("from another machine, forward both ports first: ssh "
-                + " ".join(f"-L {p}:{target}:{p}" for p in (self.port, self.grpc_port)) + " THIS_HOST")
-
-    def __enter__(self) -> "WebViewer":
-        for port in (self.port, self.grpc_port):
-            if not _port_free(self.bind, port):
-                raise NonschwError(f"port {port} on {self.bind} is in use; choose other ports with --port")
-        self._log = tempfile.TemporaryFile()
-        self.proc = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
-                                     start_new_session=True,  # Ctrl-C reaches us, and we stop rerun
-                                     preexec_fn=die_with_parent, env=child_env())  # (even when we are killed)
-        deadline = time.monotonic() + self.start_timeout
-        while not (_listening(self.port, self.bind) and _listening(self.grpc_port, self.bind)):
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                self.stop()
-                self._log.seek(0)
-                text = re.sub(r"\x1b\[[0-9;]*m", "", self._log.read().decode(errors="replace"))
-                self._log.close()
-                last = [ln.split(": ", 1)[-1] for ln in text.splitlines() if ln.strip()]
-                raise NonschwError(f"rerun's web viewer did not start: {last[-1][-200:] if last else 'no output'}")
-            time.sleep(0.1)
-        return self
-
-    def wait(self) -> int:
-        """Until the rerun process ends; Ctrl-C (and, in the main thread, SIGTERM) raise
-        KeyboardInterrupt, and leaving the context then stops rerun."""
-        if threading.current_thread() is not threading.main_thread():
-            return self.proc.wait()
-        # Ctrl-C stops the viewer even where this process was started with SIGINT ignored (a
-        # background job of a script), as a scan's Ctrl-C guard does
-        previous = signal.signal(signal.SIGTERM, _interrupt), signal.signal(signal.SIGINT, _interrupt)
-        try:
-            return self.proc.wait()
-        finally:
-            signal.signal(signal.SIGTERM, previous[0])
-            signal.signal(signal.SIGINT, previous[1])
-
-    def stop(self) -> None:
-        """Terminate rerun: its whole process group (the ``rerun`` of a virtual environment is a
-        Python launcher that starts the real program as its child), then wait for the ports to close."""
-        if self.proc is None or self.proc.poll() is not None and not _listening(self.port, self.bind):
-            return
-        for sig, patience in ((signal.SIGTERM, 10.0), (signal.SIGKILL, 5.0)):
-            try:
-                os.killpg(self.proc.pid, sig)
-            except ProcessLookupError:
-                pass
-            deadline = time.monotonic() + patience
-            while time.monotonic() < deadline and (self.proc.poll() is None or _listening(self.port, self.bind)
-                                                   or _listening(self.grpc_port, self.bind)):
-                time.sleep(0.1)
-            if self.proc.poll() is not None and not _listening(self.port, self.bind):
-                break
-        self.proc.wait()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-        self._log.close()

@@ -6,7 +6,7 @@ steps orbits, the helper imports the writers, rerun-sdk and matplotlib, and logs
 recording into memory (rerun's first use costs about as much as its import), then waits for one
 request on its standard input. It draws no throwaway figure: that cost 0.5 s of a core the run
 needs and saved 0.1 s of the real figure. It imports no pandas either (``_WithoutPandas``).
-Once the run is stored, the command checks every output path (``reproduce.check_products``) and
+Once the run is stored, the command checks every output path (``writing.check_products``) and
 hands the journal's path to the helper, which writes the products, answers, and exits without
 tearing rerun and matplotlib down (0.3 s). A helper that is missing or fails unexpectedly is
 replaced by the same writer in the command's own process, so the products never depend on it;
@@ -37,7 +37,7 @@ def _warm_up() -> None:
     """Import the writers' libraries and use rerun once, on throwaway data kept in memory."""
     import numpy as np
 
-    from . import reproduce  # noqa: F401  (the writers and their checks)
+    from . import writing  # noqa: F401  (the writers and their checks)
     from .plots import _pyplot
     from .recording import _rr
 
@@ -80,7 +80,7 @@ def main() -> int:
     if not line.strip():
         return 0  # nothing asked: the command ended or wrote nothing
     request = json.loads(line)
-    from .reproduce import write_products
+    from .writing import write_products
 
     try:
         answer = {"ok": write_products(request["mcap"], plots=bool(request["plots"]), checked=True)}
@@ -115,7 +115,7 @@ class Writers:
 
     def write(self, mcap, *, plots: bool = True) -> dict:
         """Write the run's products: {"rrd": path, "figures": [paths]} (no figures without ``plots``)."""
-        from .reproduce import check_products, write_products
+        from .writing import check_products, write_products
 
         check_products(mcap, plots=plots)
         answer = self._answer() if self._ask(str(mcap), plots) else None

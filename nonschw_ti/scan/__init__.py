@@ -1,6 +1,7 @@
-"""Scans: TOML specs (``spec``), tiles of orbits (``tile``), the run with resume, lock and Ctrl-C
-(``run``), the crash-safe MCAP journal (``journal``), stored datasets read back (``dataset``),
-Dask (``distributed``) and what every dataset records of how it was made (``metadata``)."""
+"""Scans: specs (``spec``, the resolved model; ``spec_toml``, its TOML files read, checked and
+written), tiles of orbits (``tile``), the run with resume, lock and Ctrl-C (``run``), the
+crash-safe MCAP journal (``journal``), stored datasets read back (``dataset``), Dask
+(``distributed``) and what every dataset records of how it was made (``metadata``)."""
 from typing import TYPE_CHECKING
 
 from .._lazy import lazy_names
@@ -10,7 +11,8 @@ if TYPE_CHECKING:  # the public names; imported on first use (``_lazy``): readin
     from .dataset import Dataset, read_dataset
     from .journal import JournalError
     from .run import ScanError, ScanOutcome, run_scan
-    from .spec import ScanSpec, SpecError, find_spec, load_spec, parse_spec, shipped_specs_dir, spec_from_meta
+    from .spec import ScanSpec, SpecError
+    from .spec_toml import derive, find_spec, load_spec, parse_spec, shipped_specs_dir, spec_from_meta
     from .tile import compute_tile
 
 __getattr__, __dir__, __all__ = lazy_names(__name__, __file__)

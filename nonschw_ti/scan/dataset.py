@@ -113,7 +113,7 @@ class Dataset:
 
     @property
     def status(self) -> np.ndarray:
-        """status code (-1 where not present) (N,)."""
+        """status code (``system.NOT_RUN`` where not present) (N,)."""
         return self.arrays["status"]
 
     @property

@@ -34,7 +34,7 @@ import dataclasses
 
 import numpy as np
 
-from ..system import Status
+from ..system import NOT_RUN, Status
 
 #: Class codes of a cell's picture: regular, chaotic, ended (ENDED + status), unknown.
 REGULAR, CHAOTIC, ENDED, UNKNOWN = 0, 1, 100, -1
@@ -101,12 +101,12 @@ def _dilate(mask: np.ndarray, width: int) -> np.ndarray:
 
 def cell_class(fli: np.ndarray, status: np.ndarray, threshold: float) -> np.ndarray:
     """REGULAR / CHAOTIC for orbits that ran to the end, ENDED + status for the others,
-    UNKNOWN where nothing is known (status -1)."""
+    UNKNOWN where nothing is known (status NOT_RUN)."""
     status = np.asarray(status)
     ok = status == int(Status.OK)
     with np.errstate(invalid="ignore"):
         chaotic = np.asarray(fli) >= threshold
-    return np.where(status < 0, UNKNOWN, np.where(ok, np.where(chaotic, CHAOTIC, REGULAR), ENDED + status))
+    return np.where(status == NOT_RUN, UNKNOWN, np.where(ok, np.where(chaotic, CHAOTIC, REGULAR), ENDED + status))
 
 
 def flags(refine: Refine, fli: np.ndarray, sup_fli: np.ndarray, status: np.ndarray, threshold: float,
@@ -142,7 +142,7 @@ class Refiner:
         self.level = np.full(n, -1, dtype=np.int64)
         self.fli = np.full(n, np.nan)
         self.sup_fli = np.full(n, np.nan)
-        self.status = np.full(n, -1, dtype=np.int64)
+        self.status = np.full(n, NOT_RUN, dtype=np.int64)
 
     def add(self, orbits, level: int, fli, sup_fli, status) -> None:
         """Record computed orbits (flat fine indices) of ``level``."""
@@ -165,7 +165,7 @@ class Refiner:
         known = src >= 0
         fli = np.where(known, self.fli[take], np.nan)
         sup = np.where(known, self.sup_fli[take], np.nan)
-        status = np.where(known, self.status[take], -1)
+        status = np.where(known, self.status[take], NOT_RUN)
         refined = _upsample(flags(self.refine, fli, sup, status, self.threshold, self.first_passage))
         pts = self.refine.points(level)[refined]
         return np.sort(pts[self.level[pts] < 0])

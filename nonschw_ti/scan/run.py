@@ -35,7 +35,8 @@ from .dataset import read_dataset
 from .distributed import dask_client, run_tiles
 from .lock import OutputLock
 from .refine import Refiner
-from .spec import ScanSpec, differing_keys, spec_from_meta
+from .spec import ScanSpec, differing_keys
+from .spec_toml import spec_from_meta
 from .tile import compute_tile, default_tile_size, preflight, prepare_kernels, scan_lanes, tile_messages, tile_orbits
 
 

@@ -30,6 +30,11 @@ class Status(enum.IntEnum):
         return self.name.lower().replace("nonfinite", "non-finite")
 
 
+#: The status stored for an orbit that was not run (its tile is missing, or a refined map did not
+#: compute it); no kernel writes it.
+NOT_RUN = -1
+
+
 def status_counts(codes: np.ndarray) -> dict[str, int]:
     """Count the status codes of a batch: ``{"ok": n0, "captured": n2, ...}`` (non-zero only)."""
     codes = np.asarray(codes).ravel()

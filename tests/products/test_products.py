@@ -50,7 +50,7 @@ def _spec(name):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    from nonschw_ti.products.reproduce import write_products
+    from nonschw_ti.products.writing import write_products
 
     out = tmp_path_factory.mktemp("runs")
     result = {}
@@ -191,7 +191,7 @@ def test_view_hands_out_a_recording_only_if_it_shows_its_journal_whole(tmp_path)
     import pathlib
     import shutil
 
-    from nonschw_ti.cli import _view_targets
+    from nonschw_ti.cli.stored import _view_targets
     from nonschw_ti.files import stored_recording_id
     from nonschw_ti.products.recording import recording_id, unreadable
 

@@ -27,7 +27,7 @@ def _png_pixels(path):
 
 
 def test_helpers_write_what_the_command_itself_writes(stored, tmp_path):
-    from nonschw_ti.products.reproduce import write_products
+    from nonschw_ti.products.writing import write_products
 
     here = tmp_path / "here"
     here.mkdir()
@@ -94,7 +94,7 @@ def test_products_and_the_command_line_are_written_and_parsed_without_taichi(sto
     copy = tmp_path / stored.name
     copy.write_bytes(stored.read_bytes())
     code = ("import sys\n"
-            "from nonschw_ti.products.reproduce import write_products\n"
+            "from nonschw_ti.products.writing import write_products\n"
             f"out = write_products({str(copy)!r})\n"
             "from nonschw_ti import cli\n"
             "cli.build_parser().parse_args(['scan', 'fig06a', '--preset', 'quick'])\n"

@@ -379,7 +379,7 @@ def test_ended_cells_have_a_grey_per_status_and_no_contour():
 
 
 def test_the_map_bench_comparison_lists_every_differing_cell(refined, dense):
-    from nonschw_ti.mapbench import compare_maps
+    from nonschw_ti.bench.maps import compare_maps
 
     r = compare_maps(refined, dense)
     differ = refined.classification() != dense.classification()
@@ -401,7 +401,7 @@ def test_bench_map_flags_are_checked(args, words):
 
 def test_a_one_axis_refined_scan_keeps_the_dense_bits_and_reads_its_own_points(tmp_path):
     from nonschw_ti.products import plots
-    from nonschw_ti.products.claims import judge
+    from nonschw_ti.paper.claims import judge
     from nonschw_ti.scan.spec import Claim
 
     line = map_spec("line", refine="").split("[[axes]]\nname = \"k0\"")[0]

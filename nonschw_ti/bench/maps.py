@@ -51,7 +51,7 @@ def _scan(preset: str, out: Path) -> dict:
 
 def _facts(path) -> dict:
     """Orbits computed, orbit-steps and the tiles' wall time of a stored map."""
-    from .scan import read_dataset
+    from ..scan import read_dataset
 
     ds = read_dataset(path)
     return {"dataset": ds, "computed": int(ds.computed.sum()), "cells": ds.n_orbits,

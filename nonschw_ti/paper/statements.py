@@ -18,9 +18,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..indicators.reading import FLI_THRESHOLD
+from ..products import plots
 from ..scan import load_spec, read_dataset, run_scan, shipped_specs_dir
-from ..scan.spec import ScanSpec, derive
-from . import plots
+from ..scan.spec import ScanSpec
+from ..scan.spec_toml import derive
 
 STATEMENT_RULE = ("consistent when, along the panels in the order listed, the fraction of chaotic orbits (robust "
                   "reading, two-particle FLI at w = 2e6, S4, sigma = 4) never moves against the stated trend and the "

@@ -43,8 +43,8 @@ import traceback
 
 import numpy as np
 
-from .errors import install_hint
-from .system import hamiltonian
+from ..errors import install_hint
+from ..system import Status, hamiltonian
 
 #: How to install the optional peer.
 INSTALL_HINT = install_hint("peer")
@@ -103,7 +103,7 @@ def run_batch(hy, ta, y, nb, pars, *, d0: float, until: float, chunk_w: float = 
     ``indicators.two_particle.PULL_BACK`` (given by the parent to worker processes, which then
     need not import the Taichi side of the package)."""
     if pull_back is None:
-        from .indicators.two_particle import PULL_BACK as pull_back
+        from ..indicators.two_particle import PULL_BACK as pull_back
     B = ta.batch_size
     y, nb, pars = (np.asarray(a, dtype=np.float64) for a in (y, nb, pars))
     ta.set_time(np.zeros(B))
@@ -235,7 +235,7 @@ def two_particle_fli(state, neighbour, params, *, d0: float, until: float, tol: 
 
     ``cache_dir``: heyoka's disk cache to use and keep (a fresh process then builds from it when
     an earlier one filled it); default a private one, emptied, so that compile_cold_s is a cold build."""
-    from .indicators.two_particle import PULL_BACK
+    from ..indicators.two_particle import PULL_BACK
 
     hy = import_heyoka()
     if hy is None:
@@ -308,26 +308,26 @@ def two_particle_fli(state, neighbour, params, *, d0: float, until: float, tol: 
 def fig06a_points(spec):
     """(state (N, 5), neighbour (N, 5), params (N, 7), ok (N,)) of a fig06a-like FLI spec: our
     initial states and two-particle neighbours (the same points our scan integrates)."""
-    from .indicators.two_particle import neighbour_states
-    from .system import initial_states
+    from ..indicators.two_particle import neighbour_states
+    from ..system import initial_states
 
     params, r0, pr0, _, _ = spec.orbit_table()
     state, status = initial_states(params, r0, pr0=pr0)
     nb, ok = neighbour_states(state, params, spec.d0)
-    return state, nb, params, (status == 0) & ok
+    return state, nb, params, (status == Status.OK) & ok
 
 
 def main(argv=None) -> None:
-    """``python -m nonschw_ti.peer_heyoka [--tol T] [--cache DIR]``: the fig06a quick points (all
+    """``python -m nonschw_ti.bench.heyoka [--tol T] [--cache DIR]``: the fig06a quick points (all
     of them, one process per core) as one fresh process would run them; one JSON line: the FLIs
     (null where the start is forbidden), "wall_s" (the integration), "compile_s" (the parent's
     build), "processes", "batch_size", "heyoka"."""
     import argparse
     import json
 
-    from .scan import find_spec, load_spec
+    from ..scan import find_spec, load_spec
 
-    parser = argparse.ArgumentParser(prog="python -m nonschw_ti.peer_heyoka")
+    parser = argparse.ArgumentParser(prog="python -m nonschw_ti.bench.heyoka")
     parser.add_argument("--tol", type=float, default=TOLS[-1])
     parser.add_argument("--cache", default=None, help="heyoka disk cache folder (kept; default a private one)")
     args = parser.parse_args(argv)

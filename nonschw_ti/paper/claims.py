@@ -21,8 +21,8 @@ import pathlib
 import numpy as np
 
 from ..indicators import transitions
+from ..products import plots
 from ..scan import Dataset, load_spec, read_dataset, run_scan, shipped_specs_dir
-from . import plots
 
 RULE = ("reproduced when a transition into the claimed state (moving from the claimed value into the claimed side) "
         "has its bracket's midpoint within +-10 % of the scanned span of the value, and at least 2/3 of the "

@@ -1,6 +1,6 @@
 """Why a claim does not reproduce as printed: the same window scanned again, one change at a time.
 
-For a claim of ``products.claims`` the window (the claimed value +- 10 % of the spec's scanned
+For a claim of ``paper.claims`` the window (the claimed value +- 10 % of the spec's scanned
 span) is scanned with the shipped settings and then with one change each (``VARIANTS``):
 
 - **convergence of the reading**: sigma/2, a sixth-order scheme (S6-KahanLi), the alpha = 3/2
@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..products import plots
 from ..scan import load_spec, read_dataset, run_scan
-from ..scan.spec import derive
+from ..scan.spec_toml import derive
 from ..system import Status, initial_states
-from . import plots
 from .claims import judge
 
 #: The starting radii of the paper's FLI figures (Zhang, Zhou, Liu & Wu, Universe 8 (2022)).

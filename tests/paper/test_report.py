@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 
 from nonschw_ti.errors import NonschwError
-from nonschw_ti.products import claims, investigate, plots, report, statements
+from nonschw_ti.paper import claims, investigate, report, statements
+from nonschw_ti.products import plots
 from nonschw_ti.scan import SpecError, find_spec, load_spec, parse_spec, read_dataset, run_scan
-from nonschw_ti.scan.spec import Statement, derive
+from nonschw_ti.scan.spec import Statement
+from nonschw_ti.scan.spec_toml import derive
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 SECTION_FIGURES = ["fig02", "fig03", "fig05abc", "fig05def", "fig07abc", "fig07def", "fig09abc", "fig09def",

@@ -1,4 +1,4 @@
-"""The paper's claims as data, judged by one rule (``products.claims``), on stored and fresh scans."""
+"""The paper's claims as data, judged by one rule (``paper.claims``), on stored and fresh scans."""
 import json
 import os
 import pathlib
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from nonschw_ti.indicators import reading
-from nonschw_ti.products import claims, report
+from nonschw_ti.paper import claims, report
 from nonschw_ti.scan import find_spec, load_spec, read_dataset
 from nonschw_ti.scan.spec import Claim
 

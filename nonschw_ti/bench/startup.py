@@ -12,7 +12,7 @@ Python's bytecode of this package is compiled once before the cases, as ``pip in
 (``installed_env``): the costs are those of an installed package, also where the environment
 sets PYTHONDONTWRITEBYTECODE.
 
-The peer: the fig06a quick points with heyoka (``peer_heyoka``, tol 1e-12, one process per
+The peer: the fig06a quick points with heyoka (``bench.heyoka``, tol 1e-12, one process per
 core) as fresh processes too, cold (empty heyoka disk cache) and warm, against our fig06a quick
 at alpha = 3/2 (sigma = 0.04 to tau = 2e6) as a fresh ``nonschw-ti scan``; the readings
 (FLI >= threshold) are compared at every point.
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import install_hint
+from ..errors import install_hint
 
 #: (label, the command's arguments) of the cases; "{alpha_spec}" is the fig06a alpha = 3/2 spec file.
 CASES = (
@@ -67,7 +67,7 @@ def installed_env(pycache: Path) -> dict:
     (which would have every process compile the package's modules from source again)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPYCACHEPREFIX"] = str(pycache)
-    subprocess.run([sys.executable, "-m", "compileall", "-q", str(Path(__file__).parent)], env=env,
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(Path(__file__).parents[1])], env=env,
                    stdout=subprocess.DEVNULL, check=True, timeout=TIMEOUT_S)
     return env
 
@@ -86,7 +86,7 @@ def _case_row(label: str, args: list[str], cache: str, scratch: Path, phase: str
 def startup_table(cases=CASES, env: dict | None = None) -> list[dict]:
     """Every case cold then warm (module doc), each in its own fresh offline cache; ``env``: the
     processes' environment (default ``installed_env`` in a temporary folder)."""
-    from .bench import fig06a_alpha_text
+    from .peer import fig06a_alpha_text
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="nonschw-startup-") as tmp:
@@ -108,7 +108,7 @@ def startup_table(cases=CASES, env: dict | None = None) -> list[dict]:
 
 
 def _scan_fli(mcap: str) -> list:
-    from .scan.dataset import read_dataset
+    from ..scan.dataset import read_dataset
 
     ds = read_dataset(mcap)
     return [None if not np.isfinite(v) else float(v) for v in np.asarray(ds.fli, dtype=np.float64)]
@@ -118,14 +118,14 @@ def heyoka_fresh(tol: float = PEER_TOL, env: dict | None = None) -> list[dict] |
     """heyoka on the fig06a quick points as fresh processes, cold then warm (a heyoka disk cache
     of its own; ``env``: the processes' environment, default this one); None when heyoka is not
     installed."""
-    from . import peer_heyoka as ph
+    from . import heyoka as ph
 
     if ph.import_heyoka() is None:
         return None
     rows = []
     with tempfile.TemporaryDirectory(prefix="nonschw-heyoka-cache-") as cache:
         for phase in ("cold", "warm"):
-            argv = [sys.executable, "-m", "nonschw_ti.peer_heyoka", "--tol", repr(tol), "--cache", cache]
+            argv = [sys.executable, "-m", "nonschw_ti.bench.heyoka", "--tol", repr(tol), "--cache", cache]
             wall, out = _run(argv, dict(os.environ if env is None else env))
             rows.append({"cache": phase, "wall_s": wall, "tol": tol, "work_s": out["wall_s"],
                          "compile_s": out["compile_s"], "processes": out["processes"],

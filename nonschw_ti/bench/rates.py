@@ -1,0 +1,88 @@
+"""Kernel rates: S4 orbit-steps per second of the batch kernels on the Fig. 6a orbits (sigma = 4).
+
+Variants (``VARIANTS``): the literal seven-operator product, the fused one, and the indicators
+on the literal product (the two FLI methods: a neighbour orbit, or the exact tangent map; SALI,
+GALI, the Lyapunov spectrum). ``time_kernel`` times one of them on a batch (the full bench runs
+each on one thread and on all threads for several batch sizes, ``bench.suite``); ``lane_sweep``
+times each at W = 1, 2, 4, 8 lanes on one thread. The kernels run with |H + 1/2| checked only at
+the end of each launch (plain stepping, as a C loop would). ``scan_efficiency``: the share of an
+end-to-end scan's wall time spent in its kernels.
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+
+import numpy as np
+
+from ..api import propagate
+from ..engine import runtime
+from ..indicators import carrier
+from ..scan import find_spec, load_spec, run_scan
+from ..system import Params, initial_states
+
+
+FIG6A = Params(E=0.9915, L=4.0, Q=8e-4, k0=1e-4, k1=1e-2, k2=0.1, k3=1.0)
+SIGMA = 4.0
+
+
+def fig6a_batch(n: int):
+    """n orbits of Fig. 6a, r0 = 70, Q spread over [5e-4, 1.2e-3] (as the C baseline)."""
+    q = 5e-4 + 7e-4 * np.arange(n) / max(n - 1, 1)
+    params = np.tile(FIG6A.as_row(), (n, 1))
+    params[:, 2] = q
+    state, status = initial_states(params, 70.0)
+    return state, params, status
+
+
+#: (name, fused, indicator) of the timed variants; the FLI variants use the literal product.
+VARIANTS = (("literal", False, None), ("fused", True, None),
+            ("fli-two-particle", False, "two-particle"), ("fli-tangent", False, "tangent"), ("sali", False, "sali"),
+            ("gali", False, "gali"), ("spectrum", False, "spectrum"))
+
+
+def time_kernel(n: int, steps: int, variant: tuple, threads: int, lanes: int | None = None) -> dict:
+    name, fused, indicator = variant
+    state, params, status = fig6a_batch(n)
+    most = carrier(indicator).lanes if indicator is not None else None
+    lanes = runtime.default_lanes("cpu", n / threads, most) if lanes is None else int(lanes)
+    opts = dict(fused=fused, indicator=indicator, threads=threads, lanes=lanes)
+    propagate(state, params, SIGMA, 10, dj_stride=10, **opts)  # compile
+    c0 = time.process_time()
+    res = propagate(state, params, SIGMA, steps, dj_stride=steps, status=status, **opts)
+    cpu = time.process_time() - c0
+    done = int(res.steps.sum())
+    return {"variant": name, "threads": threads, "orbits": n, "steps": steps, "lanes": lanes,
+            "orbit_steps_per_s": done / res.wall_s, "cpu_per_wall": cpu / res.wall_s, "wall_s": res.wall_s}
+
+
+def lane_sweep(steps: int, variants=VARIANTS, n: int = 64) -> list[dict]:
+    """One thread, ``n`` orbits: each variant at W = 1, 2, 4, 8 lanes, with its speed-up over W = 1."""
+    runtime.ensure("cpu", 1)
+    rows = []
+    for variant in variants:
+        one = None
+        for lanes in runtime.LANES:
+            row = time_kernel(n, steps, variant, 1, lanes)
+            one = row["orbit_steps_per_s"] if one is None else one
+            row["vs_one_lane"] = row["orbit_steps_per_s"] / one
+            rows.append(row)
+    return rows
+
+
+def format_lanes(rows: list[dict]) -> list[str]:
+    lines = [f"lane sweep (one thread, {rows[0]['orbits']} orbits; default lanes = {runtime.default_lanes()}):",
+             f"{'variant':18} {'lanes':>5} {'orbit-steps/s':>14} {'vs 1 lane':>9}"]
+    for r in rows:
+        lines.append(f"{r['variant']:18} {r['lanes']:5d} {r['orbit_steps_per_s']:14.4e} {r['vs_one_lane']:8.2f}x")
+    return lines
+
+
+def scan_efficiency(spec_name: str = "fig06a", preset: str = "full", threads: int | None = None) -> dict:
+    """An end-to-end scan (spec, preset) into a temporary folder: the share of its wall time
+    spent in the kernels."""
+    spec = load_spec(find_spec(spec_name), preset)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = run_scan(spec, tmp, threads=threads, show_progress=False)
+    return {"spec": f"{spec_name} --preset {preset}", "orbits": out.orbits, "wall_s": out.wall_s,
+            "kernel_s": out.kernel_s, "kernel_share": out.kernel_s / out.wall_s}

@@ -1,0 +1,124 @@
+"""The commands that run and compare scans: ``scan`` and ``compare``, each parser beside its command."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import sys
+
+from ..errors import NonschwError
+from .common import (
+    LANES_HELP,
+    count,
+    finite,
+)
+
+
+def scan_parser(sub) -> None:
+    p = sub.add_parser("scan", help="run a TOML scan spec (tiles journalled to DIR/NAME.mcap, resumable)")
+    p.add_argument("spec", metavar="SPEC", help="a spec file, or the name of a shipped spec (e.g. fig06a)")
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="apply the spec's [presets.NAME] overrides (every shipped spec has quick and full)")
+    p.add_argument("--out", default="runs", metavar="DIR",
+                   help="output folder: DIR/NAME.mcap, .rrd, .png and .pdf (default ./runs)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the journal DIR/NAME.mcap after a crash, a kill or Ctrl-C")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/NAME.mcap")
+    p.add_argument("--alpha", type=finite, default=None, metavar="A",
+                   help="replace the spec's integrator.alpha (A in [-4, 4]); part of the resolved spec "
+                        "(default: the spec's)")
+    p.add_argument("--arch", default="cpu", metavar="ARCH", help="Taichi backend: cpu or cuda (default cpu)")
+    p.add_argument("--threads", type=count, default=None, metavar="N",
+                   help="CPU threads; with Dask, the Taichi threads inside each task (default: all cores; "
+                        "with Dask 1)")
+    p.add_argument("--lanes", type=int, default=None, choices=(1, 2, 4, 8), metavar="W",
+                   help=LANES_HELP)
+    p.add_argument("--tile-size", type=count, default=None, metavar="N",
+                   help="orbits per tile; ignored by --resume, which keeps the journal's "
+                        "(default: about 2e7 orbit-steps per thread)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="run the tiles on this Dask cluster (workers with one thread each)")
+    p.add_argument("--workers", type=count, default=None, metavar="N",
+                   help="start a local Dask cluster of N single-threaded worker processes")
+    p.add_argument("--no-plots", action="store_true", help="do not write DIR/NAME.png and DIR/NAME.pdf")
+    p.add_argument("--json", action="store_true", help="print one JSON object (and no progress bar)")
+    p.set_defaults(func=cmd_scan)
+
+
+def cmd_scan(args) -> int:
+    from ..products import workers as product_writers
+
+    with product_writers.Writers() as writers:  # (first: it warms up while this process imports and builds)
+        return _scan(args, writers)
+
+
+def _scan(args, writers) -> int:
+    from ..integrators.sundman import alpha_problem
+    from ..products.writing import check_product_paths
+    from ..scan import find_spec, load_spec, run_scan
+
+    spec = load_spec(find_spec(args.spec), args.preset)
+    if args.alpha is not None:
+        if alpha_problem(args.alpha):
+            raise NonschwError(f"--alpha {alpha_problem(args.alpha)}")
+        spec = dataclasses.replace(spec, alpha=float(args.alpha))
+    log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
+    if args.workers is not None and args.workers < 1:
+        raise NonschwError(f"--workers {args.workers} must be >= 1")
+    if args.scheduler and args.workers:
+        raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
+    plots_too = not args.no_plots
+    if pathlib.Path(args.out).is_dir():  # products that could not be written are refused before the run
+        check_product_paths(args.out, spec.name, plots=plots_too)
+    outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
+                       threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
+                       scheduler=args.scheduler, workers=args.workers)
+    result = outcome.as_json()
+    if outcome.complete or outcome.interrupted:
+        result.update(writers.write(outcome.mcap, plots=plots_too))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        if spec.refine is None:
+            print(f"{spec.name}: {outcome.orbits} orbits -> {outcome.mcap}")
+        else:
+            print(f"{spec.name}: {outcome.orbits} cells, {outcome.orbits_computed} orbits computed "
+                  f"({100.0 * outcome.orbits_computed / outcome.orbits:.1f} %, start grid "
+                  f"{' x '.join(map(str, spec.refine.start))} and {spec.refine.levels} levels) -> {outcome.mcap}")
+        print(f"  rerun    {result['rrd']}" + (f"   plots {', '.join(result['figures'])}" if "figures" in result else ""))
+        print(f"  status   {', '.join(f'{k} {v}' for k, v in outcome.status_counts.items())}")
+        for tr in outcome.transitions:
+            print(f"  {tr['axis']} in [{tr['between'][0]:.6g}, {tr['between'][1]:.6g}]: -> {tr['to']}")
+        if outcome.tiles_recovered:
+            print(f"  resumed: {outcome.tiles_recovered} tiles recovered from the journal, {outcome.tiles_run} run")
+        print(f"  wall     {outcome.wall_s:.2f} s")
+    if outcome.interrupted:
+        print(f"nonschw-ti scan: interrupted; {outcome.mcap} holds the finished tiles; "
+              f"continue with --resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+def compare_parser(sub) -> None:
+    p = sub.add_parser("compare", help="compare two stored scans; exit 1 when they differ beyond --rtol")
+    p.add_argument("a", metavar="A.mcap", help="a stored scan")
+    p.add_argument("b", metavar="B.mcap", help="a stored scan of the same grid (a refined and a dense map of it too)")
+    p.add_argument("--rtol", type=finite, default=0.0, metavar="R", help="relative tolerance (default 0: exact)")
+    p.add_argument("--readings-differ", action="store_true",
+                   help="compare FLI scans that read the FLI differently (the final FLI against its first "
+                        "passage with stop_at_threshold); without it they are refused")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args) -> int:
+    from ..products import compare
+
+    if not (args.rtol >= 0.0):
+        raise NonschwError(f"--rtol {args.rtol!r} must be >= 0")
+    a, b, comparison = compare.compare_files(args.a, args.b, args.rtol, readings_differ=args.readings_differ)
+    if args.json:
+        print(json.dumps(dataclasses.asdict(comparison)))
+    else:
+        print(compare.format_comparison(a, b, comparison, args.rtol))
+    return 0 if comparison.within_tolerance else 1

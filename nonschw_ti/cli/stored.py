@@ -1,0 +1,141 @@
+"""The commands on stored runs: ``export``, ``export-rrd`` and ``view``, each parser beside its command."""
+from __future__ import annotations
+
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+
+from ..errors import NonschwError
+from ..files import check_output, is_our_recording, is_recording, stored_recording_id
+
+
+def export_parser(sub) -> None:
+    p = sub.add_parser("export", help="write a stored run as netCDF, Zarr (for xarray) or a rerun recording")
+    p.add_argument("journal", metavar="RUN.mcap", help="a stored run (a finalised journal)")
+    from ..products.export import FORMATS
+
+    p.add_argument("--format", choices=tuple(FORMATS), default=None,
+                   help="netcdf: a netCDF-4 file; zarr: a Zarr store (a folder); rrd: the rerun recording "
+                        "(default: from the suffix of --out, .nc, .zarr or .rrd)")
+    p.add_argument("--out", default=None, metavar="PATH",
+                   help="the file or store to write (default: beside the .mcap, with the format's suffix)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a file, or a Zarr store, that nonschw-ti did not write")
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_export(args) -> int:
+    from ..products import export
+
+    path = export.export_journal(args.journal, args.format, args.out, overwrite=args.overwrite)
+    print(path)
+    return 0
+
+
+def export_rrd_parser(sub) -> None:
+    p = sub.add_parser("export-rrd", help="write the rerun recording (.rrd) of a stored run (= export --format rrd)")
+    p.add_argument("run", metavar="RUN.mcap", help="a stored run (a finalised journal)")
+    p.add_argument("--out", default=None, metavar="FILE.rrd",
+                   help="the recording to write (default: beside the .mcap, with the same name)")
+    p.add_argument("--overwrite", action="store_true", help="replace a file that nonschw-ti did not write")
+    p.set_defaults(func=cmd_export_rrd)
+
+
+def cmd_export_rrd(args) -> int:  # the older name of export --format rrd
+    from ..products import export
+
+    path = export.export_journal(args.run, "rrd", args.out, overwrite=args.overwrite)
+    print(path)
+    return 0
+
+
+def _whole(rrd: pathlib.Path) -> pathlib.Path:
+    """``rrd`` if it reads to its end, else one line (a cut recording is not handed out)."""
+    from ..products import recording
+
+    problem = recording.unreadable(rrd)
+    if problem:
+        raise NonschwError(f"{rrd}: the recording {problem} (cut short?); make it again from its journal with "
+                           f"nonschw-ti export JOURNAL --format rrd --overwrite")
+    return rrd
+
+
+def _view_targets(run: pathlib.Path) -> list[pathlib.Path]:
+    """The recordings to open for a run folder, a journal (its recording, made if missing or
+    stale, after the journal is checked) or a recording (checked to be one)."""
+    from ..products import recording
+    from ..scan import read_dataset
+
+    if run.is_dir():
+        found = sorted(run.glob("*.rrd"))
+        if not found:
+            raise NonschwError(f"{run} holds no .rrd recordings (run a scan or export-rrd first)")
+        bad = [str(f) for f in found if not is_recording(f)]
+        if bad:
+            raise NonschwError(f"{bad[0]} is not a rerun recording")
+        for f in found:
+            _whole(f)
+        return found
+    if run.suffix == ".mcap":
+        ds = read_dataset(run, tolerate_truncation=False)  # a damaged or lying journal is refused
+        rrd = run.with_suffix(".rrd")
+        if stored_recording_id(rrd) == recording.recording_id(ds) and not recording.unreadable(rrd):
+            return [rrd]  # (its id names the data it shows; and it reads whole)
+        if rrd.exists() and not is_our_recording(rrd):
+            raise NonschwError(f"{rrd} exists and was not written by nonschw-ti; move it away, or make the recording "
+                               f"elsewhere with: nonschw-ti export {run} --format rrd --out OTHER.rrd")
+        check_output(rrd, inputs=[run], ours=is_our_recording, what="its recording")
+        return [recording.build_recording(ds, rrd)]
+    if run.suffix == ".rrd" and run.is_file():
+        if not is_recording(run):
+            raise NonschwError(f"{run} is not a rerun recording")
+        return [_whole(run)]
+    raise NonschwError(f"{run}: not a run folder, .mcap or .rrd file")
+
+
+def view_parser(sub) -> None:
+    p = sub.add_parser("view", help="open a run in the rerun viewer, serve it to a browser (--web) or print the command")
+    p.add_argument("run", metavar="RUN",
+                   help="a run folder (every .rrd in it), a .mcap (the .rrd beside it, exported first if there is "
+                        "none) or a .rrd")
+    p.add_argument("--print-only", action="store_true", help="only print the viewer command")
+    p.add_argument("--web", action="store_true",
+                   help="serve rerun's web viewer (no screen needed) and print the address to open; Ctrl-C stops "
+                        "it (exit code 130)")
+    p.add_argument("--port", type=int, default=9090, metavar="N",
+                   help="with --web: the web page's port; the recordings are served on the next port (default 9090)")
+    p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
+                   help="with --web: the address both ports listen on, 0.0.0.0 for every interface "
+                        "(default 127.0.0.1)")
+    p.set_defaults(func=cmd_view)
+
+
+def cmd_view(args) -> int:
+    from ..products.viewer import WebViewer
+
+    targets = _view_targets(pathlib.Path(args.run))
+    if args.web:
+        viewer = WebViewer(targets, port=args.port, bind=args.bind)
+        try:
+            with viewer:
+                print(f"serving {', '.join(map(str, targets))} in rerun's web viewer (Ctrl-C stops it); open",
+                      flush=True)
+                print(f"  {viewer.url}", flush=True)
+                print(viewer.remote_hint(), flush=True)
+                code = viewer.wait()
+        except KeyboardInterrupt:
+            print("nonschw-ti view: interrupted; the web viewer is stopped", file=sys.stderr)
+            return 130
+        raise NonschwError(f"rerun's web viewer stopped by itself (exit code {code})")
+    viewer = shutil.which("rerun")
+    command = [viewer or "rerun", *map(str, targets)]
+    has_screen = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform == "darwin"
+    if viewer and has_screen and not args.print_only:
+        subprocess.Popen(command, start_new_session=True)
+        print(f"opened the rerun viewer on {', '.join(map(str, targets))}")
+    else:
+        print("no screen here to open the viewer on; open the recording with:")
+        print("  " + " ".join(command))
+    return 0

@@ -1,0 +1,586 @@
+"""Scan specifications: TOML files that describe a parameter scan or a figure reproduction.
+
+    name = "fig06a"                  description = "..."
+    [params]      E L Q k0 k1 k2 k3 r0 pr0     (the base point; every key may be scanned)
+    [integrator]  scheme step until | until_tau, alpha, fused, variants=[{scheme, step}, ...] (kind "orbit")
+    [indicator]   kind = "fli" | "section" | "orbit" (or an indicator's name: a map of it), method,
+                  d0, threshold, samples
+    [[axes]]      name (one of E L Q k0 k1 k2 k3 r0 pr0), start stop num | values
+    [section]     r0 = [...] (the orbits of every panel) or [[...], ...] (one list per panel), capacity
+    [refine]      start = [per axis] (FLI maps computed level by level; scan.refine), near, guard
+    [presets.N]   overrides: until step scheme samples capacity r0 num = [per axis], stop_at_threshold,
+                  refine = {start, near, guard}
+
+Unknown keys are rejected with the nearest valid one; every error is one line that names the
+file and the key. ``load_spec(path, preset)`` returns a frozen, fully resolved ``ScanSpec`` (``spec``); ``derive``
+writes a changed spec as TOML and reads it back.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+import stat
+
+import numpy as np
+
+from ..engine.batch import MAX_STEPS
+from ..errors import NonschwError, did_you_mean
+from ..indicators import METHODS, carrier
+from ..indicators.two_particle import PULL_BACK
+from ..integrators.schemes import SCHEMES, get_scheme
+from ..system import PARAM_NAMES, Params
+from .refine import Refine
+from .spec import (AXIS_NAMES, KINDS, MAX_ORBITS, NAME_PATTERN, SIDES, STATES, TRENDS, Axis, Claim, ScanSpec,
+                   SpecError, Statement, Variant)
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+#: The longest spec text, in characters.
+MAX_SPEC_CHARS = 1_000_000
+TOP_KEYS = ("name", "description", "params", "integrator", "indicator", "axes", "section", "refine", "presets",
+            "claims", "statements")
+CLAIM_KEYS = ("figure", "text", "axis", "value", "side", "state")
+STATEMENT_KEYS = ("figure", "text", "trend")
+INTEGRATOR_KEYS = ("scheme", "step", "until", "until_tau", "alpha", "fused", "variants")
+INDICATOR_KEYS = ("kind", "method", "d0", "threshold", "samples", "stop_at_threshold")
+AXIS_KEYS = ("name", "start", "stop", "num", "values")
+SECTION_KEYS = ("r0", "capacity")
+PRESET_KEYS = ("until", "until_tau", "step", "scheme", "samples", "capacity", "r0", "num", "stop_at_threshold",
+               "refine")
+REFINE_KEYS = ("start", "near", "guard")
+VARIANT_KEYS = ("scheme", "step")
+
+
+def _fail(path, message: str):
+    raise SpecError(f"{path}: {message}")
+
+
+def _check_keys(path, where: str, table: dict, allowed: tuple) -> None:
+    if not isinstance(table, dict):
+        _fail(path, f"{where} must be a table")
+    for key in table:
+        if key not in allowed:
+            full = f"{where}.{key}" if where else key
+            _fail(path, f"unknown key {full!r}{did_you_mean(key, allowed)}")
+
+
+def _number(path, where: str, value, *, positive=False, nonzero=False, allow_none=False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(path, f"{where} = {value!r} must be a number")
+    value = float(value)
+    if not math.isfinite(value):
+        _fail(path, f"{where} = {value!r} must be finite")
+    if positive and value <= 0:
+        _fail(path, f"{where} = {value!r} must be > 0")
+    if nonzero and value == 0:
+        _fail(path, f"{where} = {value!r} must be non-zero")
+    return value
+
+
+def _integer(path, where: str, value, minimum: int):
+    if isinstance(value, bool) or not isinstance(value, int):
+        _fail(path, f"{where} = {value!r} must be an integer")
+    if value < minimum:
+        _fail(path, f"{where} = {value!r} must be >= {minimum}")
+    return int(value)
+
+
+def _string(path, where: str, value, choices=None):
+    if not isinstance(value, str):
+        _fail(path, f"{where} = {value!r} must be a string")
+    if choices is not None and value not in choices:
+        _fail(path, f"{where} = {value!r} is not one of {', '.join(choices)}{did_you_mean(value, choices)}")
+    return value
+
+
+def _scheme(path, where: str, value):
+    value = _string(path, where, value)
+    if value not in SCHEMES:
+        try:
+            get_scheme(value)
+        except NonschwError as exc:
+            _fail(path, f"{where}: {exc}")
+    return value
+
+
+def _axis(path, i: int, table: dict, num_override=None) -> Axis:
+    where = f"axes[{i}]"
+    _check_keys(path, where, table, AXIS_KEYS)
+    if "name" not in table:
+        _fail(path, f"{where}.name is missing")
+    name = _string(path, f"{where}.name", table["name"], AXIS_NAMES)
+    has_values = "values" in table
+    has_range = any(k in table for k in ("start", "stop", "num"))
+    if has_values and has_range:
+        _fail(path, f"{where} ({name}): give either values or start/stop/num, not both")
+    if has_values:
+        vals = table["values"]
+        if not isinstance(vals, list):
+            _fail(path, f"{where}.values must be a list of numbers")
+        if not vals:
+            _fail(path, f"{where} ({name}): values is empty")
+        values = tuple(_number(path, f"{where}.values[{j}]", v) for j, v in enumerate(vals))
+        if num_override is not None:
+            _fail(path, f"preset num cannot resize axis {name!r}, which lists its values")
+    else:
+        for key in ("start", "stop", "num"):
+            if key not in table:
+                _fail(path, f"{where} ({name}): {key} is missing (or give values = [...])")
+        start = _number(path, f"{where}.start", table["start"])
+        stop = _number(path, f"{where}.stop", table["stop"])
+        num = _integer(path, f"{where}.num", table["num"], 0)
+        if num_override is not None:
+            num = _integer(path, f"preset num for axis {name!r}", num_override, 0)
+        if num > MAX_ORBITS:
+            _fail(path, f"{where} ({name}): num = {num}; a scan has at most {MAX_ORBITS} orbits")
+        if num < 1:
+            _fail(path, f"{where} ({name}): num = {num} leaves the axis empty")
+        values = tuple(float(v) for v in np.linspace(start, stop, num))
+    return Axis(name, values)
+
+
+def _read_toml(path, text: str) -> dict:
+    if len(text) > MAX_SPEC_CHARS:
+        _fail(path, f"{len(text)} characters; a spec file holds at most {MAX_SPEC_CHARS}")
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        _fail(path, f"not valid TOML: {str(exc).splitlines()[0]}")
+    except RecursionError:
+        _fail(path, "not valid TOML here: arrays or tables nested too deeply")
+    _check_keys(path, "", raw, TOP_KEYS)
+    for key in ("name", "params", "integrator", "indicator"):
+        if key not in raw:
+            _fail(path, f"missing [{key}]" if key != "name" else "missing name")
+    return raw
+
+
+def _header(path, raw: dict) -> tuple[str, str]:
+    """name (a plain file name) and description."""
+    name = _string(path, "name", raw["name"])
+    if not NAME_PATTERN.fullmatch(name) or name.startswith("."):
+        _fail(path, f"name = {name!r} must be a plain file name (letters, digits, '.', '_', '-'; at most 100)")
+    description = _string(path, "description", raw.get("description", ""))
+    if "\x00" in description:  # (netCDF attributes and many readers cannot hold one)
+        _fail(path, "description holds a NUL character")
+    return name, description
+
+
+def _preset_table(path, raw: dict, preset: str | None) -> tuple[dict, tuple]:
+    """[presets.NAME]: the overrides of the chosen preset, and the names of all presets."""
+    presets = raw.get("presets", {})
+    if not isinstance(presets, dict):
+        _fail(path, "presets must be a table of [presets.NAME] tables")
+    for name, table in presets.items():
+        _check_keys(path, f"presets.{name}", table, PRESET_KEYS)
+    if preset is None:
+        return {}, tuple(presets)
+    if preset not in presets:
+        choices = tuple(presets) or ("(none defined)",)
+        _fail(path, f"unknown preset {preset!r}{did_you_mean(preset, presets)}; defined: {', '.join(choices)}")
+    _check_keys(path, f"presets.{preset}", presets[preset], PRESET_KEYS)
+    return presets[preset], tuple(presets)
+
+
+def _params_table(path, params: dict) -> dict:
+    """[params]: the base point (every key may be scanned); r0 may be left to the axes or sections."""
+    _check_keys(path, "params", params, AXIS_NAMES)
+    defaults = dataclasses.asdict(Params())
+    resolved = {}
+    for key in AXIS_NAMES:
+        if key in params:
+            resolved[key] = _number(path, f"params.{key}", params[key])
+        elif key in defaults:
+            _fail(path, f"params.{key} is missing")
+        else:
+            resolved[key] = None if key == "r0" else 0.0
+    try:
+        Params(**{k: resolved[k] for k in PARAM_NAMES})
+    except NonschwError as exc:
+        _fail(path, f"params: {exc}")
+    return resolved
+
+
+def _integrator_table(path, integ: dict, over: dict) -> dict:
+    """[integrator]: scheme, step, until | until_tau, alpha, fused (variants are read apart)."""
+    from ..integrators.sundman import alpha_problem  # (Taichi functions: imported only where a spec is parsed)
+
+    _check_keys(path, "integrator", integ, INTEGRATOR_KEYS)
+    has_w = "until" in integ or "until" in over
+    has_tau = "until_tau" in integ or "until_tau" in over
+    if has_w == has_tau:
+        _fail(path, "integrator needs exactly one of until (in w) and until_tau (in proper time)")
+    alpha = _number(path, "integrator.alpha", integ.get("alpha", 0.0))
+    if alpha_problem(alpha):
+        _fail(path, f"integrator.alpha = {alpha_problem(alpha)}")
+    fused = integ.get("fused", False)
+    if not isinstance(fused, bool):
+        _fail(path, f"integrator.fused = {fused!r} must be true or false")
+    span = {key: (_number(path, f"integrator.{key}", over.get(key, integ.get(key)), positive=True) if has else None)
+            for key, has in (("until", has_w), ("until_tau", has_tau))}
+    step = _number(path, "integrator.step", over.get("step", integ.get("step", 4.0)), nonzero=True)
+    _check_steps(path, span["until"] or span["until_tau"], step, "integrator")
+    return {"scheme": _scheme(path, "integrator.scheme", over.get("scheme", integ.get("scheme", "S4"))),
+            "step": step, **span, "alpha": alpha, "fused": fused}
+
+
+def _check_steps(path, span: float, step: float, where: str) -> None:
+    """until (or until_tau) / |step| must be a number of steps the kernels can count."""
+    if span / abs(step) > MAX_STEPS:
+        _fail(path, f"{where}: {span:g} / step {step:g} = {span / abs(step):.3g} steps; at most {MAX_STEPS:.3g} (2^62)")
+
+
+def _map_kind(path, ind: dict) -> tuple[str, str]:
+    """(kind, method) of [indicator]: kind = "<indicator>" (a registered carrier or an alias of
+    one: "sali", "gali", "lyapunov_spectrum", ...) is a map of it, kind "fli" with that method."""
+    kind, method = ind.get("kind", "fli"), ind.get("method")
+    if isinstance(kind, str) and kind not in KINDS:
+        try:
+            row = carrier(kind)
+        except NonschwError:
+            _string(path, "indicator.kind", kind, KINDS + METHODS)  # (fails: the nearest kind or method)
+        if method is not None and _carrier_name(path, method) != row.name:
+            _fail(path, f"indicator.kind = {kind!r} maps method {row.name!r}, but indicator.method = {method!r}")
+        return "fli", row.name
+    kind = _string(path, "indicator.kind", kind, KINDS)
+    return kind, _carrier_name(path, "two-particle" if method is None else method)
+
+
+def _carrier_name(path, method) -> str:
+    """The registry name of indicator.method (a carrier's name or alias)."""
+    if not isinstance(method, str):
+        _fail(path, f"indicator.method = {method!r} must be a string")
+    try:
+        return carrier(method).name
+    except NonschwError:
+        return _string(path, "indicator.method", method, METHODS)  # (fails, naming the nearest)
+
+
+def _indicator_table(path, ind: dict, over: dict) -> dict:
+    """[indicator]: kind, method, d0, threshold (default: the method's reading's; none for a
+    method without one), samples, stop_at_threshold."""
+    _check_keys(path, "indicator", ind, INDICATOR_KEYS)
+    kind, method = _map_kind(path, ind)
+    reads = carrier(method).reads
+    d0 = _number(path, "indicator.d0", ind.get("d0", 1e-8), positive=True)
+    if d0 >= PULL_BACK:
+        _fail(path, f"indicator.d0 = {d0!r} must be < {PULL_BACK:g} (the pull-back distance)")
+    samples = over.get("samples", ind.get("samples"))
+    samples = None if samples is None else _integer(path, "indicator.samples", samples, 1)
+    stop = over.get("stop_at_threshold", ind.get("stop_at_threshold", False))
+    if not isinstance(stop, bool):
+        _fail(path, f"indicator.stop_at_threshold = {stop!r} must be true or false")
+    if stop and kind != "fli":
+        _fail(path, "indicator.stop_at_threshold is for indicator.kind = \"fli\" (it ends an orbit at the threshold)")
+    if reads is None and kind == "fli":
+        if ind.get("threshold") is not None or stop:
+            _fail(path, f"indicator.method = {method!r} has no reading (no output read against a threshold): "
+                        "leave out indicator.threshold and stop_at_threshold")
+        threshold = None
+    else:
+        default = reads.threshold if kind == "fli" else 6.0  # (sections and orbits keep 0.2's digests)
+        threshold = _number(path, "indicator.threshold", ind.get("threshold", default))
+        if kind == "fli" and reads.chaotic == "below" and not threshold > 0.0:
+            _fail(path, f"indicator.threshold = {threshold!r} must be > 0 ({reads.name} reads chaotic below it)")
+    return {"kind": kind, "method": method, "d0": d0, "threshold": threshold,
+            "samples": 1000 if kind == "orbit" and samples is None else samples, "stop_at_threshold": stop}
+
+
+def _variants(path, integ: dict, kind: str, scheme: str, step: float) -> tuple:
+    """integrator.variants: the {scheme, step} of each orbit of a panel (kind "orbit" only)."""
+    if "variants" not in integ:
+        return (Variant(scheme, step),) if kind == "orbit" else ()
+    if kind != "orbit":
+        _fail(path, "integrator.variants is only for indicator.kind = \"orbit\"")
+    if not isinstance(integ["variants"], list) or not integ["variants"]:
+        _fail(path, "integrator.variants must be a non-empty list of {scheme, step} tables")
+    out = []
+    for j, v in enumerate(integ["variants"]):
+        _check_keys(path, f"integrator.variants[{j}]", v, VARIANT_KEYS)
+        out.append(Variant(_scheme(path, f"integrator.variants[{j}].scheme", v.get("scheme", scheme)),
+                           _number(path, f"integrator.variants[{j}].step", v.get("step", step), nonzero=True)))
+    return tuple(out)
+
+
+def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None) -> tuple[Axis, ...]:
+    """[[axes]]: at most two scanned names, each start/stop/num or values (preset num resizes)."""
+    axes_raw = raw.get("axes", [])
+    if not isinstance(axes_raw, list):
+        _fail(path, "axes must be an array of tables ([[axes]])")
+    if len(axes_raw) > 2:
+        _fail(path, f"{len(axes_raw)} axes given; a scan has at most 2")
+    if kind == "fli" and not axes_raw:
+        _fail(path, "indicator.kind = \"fli\" needs one or two [[axes]]")
+    nums = over.get("num")
+    if nums is not None and (not isinstance(nums, list) or len(nums) != len(axes_raw)):
+        _fail(path, f"presets.{preset}.num must list one count per axis ({len(axes_raw)})")
+    axes = tuple(_axis(path, i, a, None if nums is None else nums[i]) for i, a in enumerate(axes_raw))
+    names = [a.name for a in axes]
+    if len(set(names)) != len(names):
+        _fail(path, f"axis {names[0]!r} is scanned twice")
+    total = int(np.prod([a.num for a in axes], dtype=np.float64)) if axes else 1
+    if total > MAX_ORBITS:
+        _fail(path, f"the axes make {total} grid points; a scan has at most {MAX_ORBITS} orbits")
+    return axes
+
+
+def _refine_table(path, raw: dict, over: dict, kind: str, axes: tuple, preset: str | None) -> Refine | None:
+    """[refine]: the start grid (one count per axis; every axis' num must be start * 2^K with one
+    K for all), the FLI margin ``near`` (> 0) and the ``guard`` ring (cells, >= 0)."""
+    table = raw.get("refine")
+    if "refine" in over:
+        _check_keys(path, f"presets.{preset}.refine", over["refine"], REFINE_KEYS)
+        table = {**(table or {}), **over["refine"]}
+    if table is None:
+        return None
+    _check_keys(path, "refine", table, REFINE_KEYS)
+    if kind != "fli":
+        _fail(path, "[refine] is for indicator.kind = \"fli\" (maps of the FLI)")
+    start = table.get("start")
+    if not isinstance(start, list) or len(start) != len(axes):
+        _fail(path, f"refine.start must list one count per axis ({len(axes)})")
+    start = tuple(_integer(path, f"refine.start[{i}]", n, 1) for i, n in enumerate(start))
+    levels = set()
+    for i, (axis, n) in enumerate(zip(axes, start)):
+        ratio = axis.num // n
+        if axis.num % n or ratio & (ratio - 1):
+            _fail(path, f"axes[{i}] ({axis.name}): num = {axis.num} is not refine.start = {n} times a power of 2 "
+                        f"({', '.join(str(n << k) for k in range(5))}, ...)")
+        levels.add(ratio.bit_length() - 1)
+    if len(levels) != 1:
+        _fail(path, f"refine.start = {list(start)}: every axis needs the same number of doublings to its num "
+                    f"({', '.join(str(a.num) for a in axes)})")
+    near = _number(path, "refine.near", table.get("near", 0.5), positive=True)
+    guard = _integer(path, "refine.guard", table.get("guard", 1), 0)
+    return Refine(start=start, levels=levels.pop(), near=near, guard=guard)
+
+
+def _section_r0(path, r0_list, n_panels: int) -> tuple:
+    """section.r0: one list of orbits for every panel, or one list per panel."""
+    if not isinstance(r0_list, list) or not r0_list:
+        _fail(path, "indicator.kind = \"section\" needs section.r0 = [ ... ] (the orbits to draw)")
+    if not all(isinstance(v, list) for v in r0_list):
+        flat = tuple(_number(path, f"section.r0[{j}]", v, positive=True) for j, v in enumerate(r0_list))
+        return tuple(flat for _ in range(n_panels))
+    if len(r0_list) != n_panels:
+        _fail(path, f"section.r0 gives {len(r0_list)} lists of orbits for {n_panels} panels")
+    if len({len(v) for v in r0_list}) != 1 or not r0_list[0]:
+        _fail(path, "section.r0: every panel needs the same (non-zero) number of orbits")
+    return tuple(tuple(_number(path, f"section.r0[{i}][{j}]", v, positive=True) for j, v in enumerate(row))
+                 for i, row in enumerate(r0_list))
+
+
+def _section_table(path, raw: dict, over: dict, kind: str, axes: tuple, params: dict) -> tuple[tuple, int]:
+    """[section]: the orbits of every panel and the capacity; fills params.r0 where sections give it."""
+    sec = raw.get("section", {})
+    _check_keys(path, "section", sec, SECTION_KEYS)
+    r0_list = over.get("r0", sec.get("r0"))
+    capacity = _integer(path, "section.capacity", over.get("capacity", sec.get("capacity", 4096)), 1)
+    names = [a.name for a in axes]
+    section_r0: tuple = ()
+    if kind == "section":
+        section_r0 = _section_r0(path, r0_list, int(np.prod([a.num for a in axes])) if axes else 1)
+        if "r0" in names:
+            _fail(path, "a section scan cannot also scan r0 (section.r0 lists the orbits)")
+    elif r0_list is not None:
+        _fail(path, "section.r0 is only for indicator.kind = \"section\"")
+    if kind != "section" and params["r0"] is None and "r0" not in names:
+        _fail(path, "params.r0 is missing")
+    if params["r0"] is None:
+        params["r0"] = float("nan")
+    return section_r0, capacity
+
+
+def _table_rows(path, raw: dict, name: str, keys: tuple, fits: bool, what: str) -> list:
+    """[(where, row)] of the array of tables ``name``, every row with exactly ``keys``; the
+    tables are refused where the scan does not ``fit`` them (they are for ``what``)."""
+    rows = raw.get(name, [])
+    if not isinstance(rows, list):
+        _fail(path, f"{name} must be an array of tables ([[{name}]])")
+    if rows and not fits:
+        _fail(path, f"[[{name}]] are for {what}")
+    out = []
+    for i, row in enumerate(rows):
+        where = f"{name}[{i}]"
+        _check_keys(path, where, row, keys)
+        for key in keys:
+            if key not in row:
+                _fail(path, f"{where}.{key} is missing")
+        out.append((where, row))
+    return out
+
+
+def _claims_table(path, raw: dict, kind: str, axes: tuple) -> tuple:
+    """[[claims]]: the paper's statements about a 1-D FLI scan, each strictly inside the scanned
+    range (so the scan brackets it)."""
+    rows = _table_rows(path, raw, "claims", CLAIM_KEYS, kind == "fli" and len(axes) == 1, "1-D FLI scans")
+    out = []
+    for where, row in rows:
+        claim = Claim(figure=_string(path, f"{where}.figure", row["figure"]), text=_string(path, f"{where}.text", row["text"]),
+                      axis=_string(path, f"{where}.axis", row["axis"], (axes[0].name,)),
+                      value=_number(path, f"{where}.value", row["value"]),
+                      side=_string(path, f"{where}.side", row["side"], SIDES),
+                      state=_string(path, f"{where}.state", row["state"], STATES))
+        lo, hi = min(axes[0].values), max(axes[0].values)
+        if not lo < claim.value < hi:
+            _fail(path, f"{where}.value = {claim.value!r} lies outside the scanned {claim.axis} in [{lo:g}, {hi:g}]")
+        out.append(claim)
+    return tuple(out)
+
+
+def _statements_table(path, raw: dict, kind: str, axes: tuple) -> tuple:
+    """[[statements]]: the paper's qualitative statements about the panels of a 1-D scan."""
+    fits = kind in ("fli", "section") and len(axes) == 1 and axes[0].num >= 2
+    out = []
+    for where, row in _table_rows(path, raw, "statements", STATEMENT_KEYS, fits,
+                                  "1-D FLI or section scans of at least two panels"):
+        out.append(Statement(figure=_string(path, f"{where}.figure", row["figure"]),
+                             text=_string(path, f"{where}.text", row["text"]),
+                             trend=_string(path, f"{where}.trend", row["trend"], TRENDS)))
+    return tuple(out)
+
+
+def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_presets: bool = True) -> ScanSpec:
+    """Parse and validate the TOML ``text`` of a scan spec, applying ``preset`` if given; every
+    other preset is validated too (``check_presets``), so a typo in an unused preset is caught."""
+    raw = _read_toml(path, text)
+    name, description = _header(path, raw)
+    over, presets = _preset_table(path, raw, preset)
+    params = _params_table(path, raw["params"])
+    integ = _integrator_table(path, raw["integrator"], over)
+    ind = _indicator_table(path, raw["indicator"], over)
+    variants = _variants(path, raw["integrator"], ind["kind"], integ["scheme"], integ["step"])
+    for j, v in enumerate(variants):
+        _check_steps(path, integ["until"] or integ["until_tau"], v.step, f"integrator.variants[{j}]")
+    axes = _axes_table(path, raw, over, ind["kind"], preset)
+    section_r0, capacity = _section_table(path, raw, over, ind["kind"], axes, params)
+    refine = _refine_table(path, raw, over, ind["kind"], axes, preset)
+    if refine is not None and ind["threshold"] is None:
+        _fail(path, f"[refine] refines where the reading changes; indicator.method = {ind['method']!r} has no reading")
+    claims = _claims_table(path, raw, ind["kind"], axes)
+    statements = _statements_table(path, raw, ind["kind"], axes)
+    if check_presets:
+        for other in presets:
+            if other != preset:
+                try:
+                    parse_spec(text, path, other, check_presets=False)
+                except SpecError as exc:
+                    raise SpecError(str(exc).replace(f"{path}: ", f"{path}: with preset {other!r}: ", 1)) from None
+    if ind["kind"] == "section" and len(section_r0[0]) * (int(np.prod([a.num for a in axes])) if axes else 1) > MAX_ORBITS:
+        _fail(path, f"the sections make more than {MAX_ORBITS} orbits")
+    return ScanSpec(name=name, description=description, params=params, variants=variants, axes=axes,
+                    section_r0=section_r0, capacity=capacity, preset=preset, presets=presets, source=text,
+                    refine=refine, claims=claims, statements=statements, **integ, **ind)
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # (NumPy 2 scalars repr as np.float64(...))
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)  # a JSON string is a TOML basic string
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+
+
+def derive(spec: ScanSpec, name: str, description: str, **changes) -> ScanSpec:
+    """A new spec made from ``spec`` with some tables changed (and no claims, statements or
+    presets): ``params``, ``integrator`` and ``indicator`` update those tables key by key;
+    ``axes`` ([(name, values)]) and ``section_r0`` replace them. The result is parsed from the
+    TOML text it is written as, so it passes every check of a spec file and its journal can be
+    reread like any other."""
+    unknown = set(changes) - {"params", "integrator", "indicator", "axes", "section_r0"}
+    if unknown:
+        raise ValueError(f"derive: unknown table(s) {sorted(unknown)}")
+    params = {k: v for k, v in {**spec.params, **changes.get("params", {})}.items()
+              if v is not None and not (isinstance(v, float) and math.isnan(v))}
+    integ = {"scheme": spec.scheme, "step": spec.step, "fused": spec.fused, "alpha": spec.alpha,
+             **({"until": spec.until} if spec.until is not None else {"until_tau": spec.until_tau})}
+    if spec.kind == "orbit":
+        integ["variants"] = [dataclasses.asdict(v) for v in spec.variants]
+    for key, value in changes.get("integrator", {}).items():
+        if key in ("until", "until_tau"):
+            integ.pop("until", None), integ.pop("until_tau", None)
+        integ[key] = value
+    ind = {"kind": spec.kind, "method": spec.method, "d0": spec.d0, "threshold": spec.threshold,
+           "samples": spec.samples, **({"stop_at_threshold": True} if spec.stop_at_threshold else {}),
+           **changes.get("indicator", {})}
+    axes = changes.get("axes", [(a.name, a.values) for a in spec.axes])
+    section_r0 = changes.get("section_r0", spec.section_r0)
+    lines = [f"name = {_toml_value(name)}", f"description = {_toml_value(description)}", "", "[params]"]
+    lines += [f"{k} = {_toml_value(v)}" for k, v in params.items()]
+    lines += ["", "[integrator]"] + [f"{k} = {_toml_value(v)}" for k, v in integ.items() if v is not None]
+    lines += ["", "[indicator]"] + [f"{k} = {_toml_value(v)}" for k, v in ind.items() if v is not None]
+    for axis_name, values in axes:
+        lines += ["", "[[axes]]", f"name = {_toml_value(axis_name)}", f"values = {_toml_value(list(values))}"]
+    if ind["kind"] == "section":
+        lines += ["", "[section]", f"r0 = {_toml_value([list(r) for r in section_r0])}",
+                  f"capacity = {int(spec.capacity)}"]
+    return parse_spec("\n".join(lines) + "\n", f"<{name}, derived from {spec.name}>")
+
+
+def spec_from_meta(meta: dict) -> ScanSpec:
+    """The ScanSpec a journal was made with (from its stored TOML and preset)."""
+    return parse_spec(meta["spec_toml"], f"<{meta['name']} journal>", meta["preset"] or None)
+
+
+def load_spec(path, preset: str | None = None) -> ScanSpec:
+    """Read and validate a scan spec file (``SpecError`` with one line on any problem)."""
+    path = pathlib.Path(path)
+    try:
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):  # a FIFO would block open(), /dev/zero never end
+            raise SpecError(f"{path}: is not a regular file")
+        if info.st_size > 4 * MAX_SPEC_CHARS:  # (UTF-8: at most 4 bytes a character)
+            raise SpecError(f"{path}: {info.st_size} bytes; a spec file holds at most {MAX_SPEC_CHARS} characters")
+        with open(path, "rb") as fh:
+            text = fh.read(4 * MAX_SPEC_CHARS + 1).decode("utf-8")
+    except FileNotFoundError:
+        raise SpecError(f"{path}: no such spec file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(f"{path}: cannot be read ({exc.__class__.__name__})") from None
+    return parse_spec(text, path, preset)
+
+
+def shipped_specs_dir() -> pathlib.Path:
+    """The shipped figure specs: ``scans/`` of a source checkout, else the installed copy
+    (``nonschw_ti.scans``)."""
+    checkout = pathlib.Path(__file__).resolve().parents[2] / "scans"
+    if checkout.is_dir():
+        return checkout
+    try:
+        import nonschw_ti.scans as installed  # a namespace package holding the .toml files
+
+        return pathlib.Path(list(installed.__path__)[0])
+    except (ModuleNotFoundError, IndexError):  # pragma: no cover
+        return checkout
+
+
+def find_spec(name_or_path: str) -> pathlib.Path:
+    """A spec path, or the shipped spec called ``name`` (e.g. ``fig06a``). A bare name (no folder,
+    no ``.toml``) that a shipped spec has is that spec, even where a file of that name lies in
+    the working folder (give ``./NAME`` for the file)."""
+    p = pathlib.Path(name_or_path)
+    shipped = shipped_specs_dir() / f"{name_or_path}.toml"
+    bare = p.name == name_or_path and p.suffix != ".toml" and NAME_PATTERN.fullmatch(name_or_path)
+    if bare and shipped.is_file():
+        return shipped
+    if p.exists() or p.suffix == ".toml":
+        return p
+    if shipped.exists():
+        return shipped
+    names = sorted(q.stem for q in shipped_specs_dir().glob("*.toml"))
+    raise SpecError(f"no spec file or shipped spec named {name_or_path!r}{did_you_mean(name_or_path, names)}")
