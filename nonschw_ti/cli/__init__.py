@@ -11,32 +11,17 @@ benchmarks): ``from ..x import y`` inside each command.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import dataclasses
-import json
-import logging
-import math
-import os
-import pathlib
-import re
-import shutil
 import signal
-import subprocess
 import sys
 import threading
 
 from .._version import __version__
 from ..engine import runtime
-from ..engine.runtime import BUILD_LOG
 from ..errors import NonschwError
-from ..files import check_folder, check_output, is_our_recording, is_recording, stored_recording_id
-from ..indicators import METHODS, REGISTRY, declared_outputs
-from ..integrators.schemes import SCHEMES
-from ..system import PARAM_NAMES, Params, Status, require_allowed
 from . import bench, orbits, paper, scans, stored
 from .common import Parser, build_lines
 
-#: The commands in the order ``--help`` lists them: (module, parser function).
+#: Each command's parser function, in the order ``--help`` lists the commands.
 COMMANDS = (orbits.orbit_parser, orbits.fli_parser, orbits.section_parser, scans.scan_parser, stored.export_parser,
             stored.export_rrd_parser, stored.view_parser, paper.reproduce_parser, paper.claims_parser,
             scans.compare_parser, bench.bench_parser)

@@ -15,8 +15,9 @@ def claims_parser(sub) -> None:
                    help="the specs' preset: quick or full (default quick)")
     p.add_argument("--out", default="runs", metavar="DIR",
                    help="where the journals are reused or written (default ./runs)")
-    p.add_argument("--docs", default="docs", metavar="DIR",
-                   help="write DIR/reproduction.md and its figures; '' skips it (default docs)")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="write DIR/reproduction.md and its figures there instead; '' writes no page; --docs docs "
+                        "renews the site's report in a checkout (default: the --out folder)")
     p.add_argument("--threads", type=count, default=None, metavar="N", help="CPU threads (default: all cores)")
     p.add_argument("--figures", default=None, metavar="LIST",
                    help="only these figures' claims and statements, comma-separated, e.g. 6a,8b,3; an unknown "
@@ -36,8 +37,9 @@ def cmd_claims(args) -> int:
     figures = [f.strip() for f in args.figures.split(",") if f.strip()] if args.figures is not None else None
     rep = report.build(args.preset, args.out, investigate_failures=args.investigate, threads=args.threads,
                        show_progress=not args.json, log=log, figures=figures)
-    page = (report.write_page(rep["claims"], rep["datasets"], args.docs, statement_rows=rep["statements"],
-                              investigations=rep["investigations"]) if args.docs else None)
+    docs = args.out if args.docs is None else args.docs  # (never a tracked file unless asked for)
+    page = (report.write_page(rep["claims"], rep["datasets"], docs, statement_rows=rep["statements"],
+                              investigations=rep["investigations"]) if docs else None)
     if args.json:
         print(json.dumps({**report.public(rep), "page": str(page) if page else None}))
         return 0

@@ -1,7 +1,10 @@
-"""docs/reproduction.md: the claims, why some do not reproduce, and the qualitative statements.
+"""The reproduction report (reproduction.md): the claims, why some do not reproduce, and the
+qualitative statements.
 
 ``build(preset, out_dir, investigate=...)`` runs (or reuses) every scan the report needs;
-``write_page`` turns the rows into the generated page and its figures (docs/reproduction/).
+``write_page`` turns the rows into the page and its figures (DIR/reproduction.md and
+DIR/reproduction/; the command writes them under ``--out`` unless ``--docs DIR`` says where, and
+the site's own page is docs/reproduction.md).
 The page is made only from the journals, so the same journals give the same page.
 """
 from __future__ import annotations
@@ -118,8 +121,8 @@ def _statement_lines(rows: list[dict], docs_dir) -> list[str]:
     return lines
 
 
-def write_page(rows: list[dict], datasets: dict, docs_dir="docs", *, statement_rows=(), investigations=()):
-    """docs/reproduction.md and its figures (in docs/reproduction/)."""
+def write_page(rows: list[dict], datasets: dict, docs_dir, *, statement_rows=(), investigations=()):
+    """DOCS_DIR/reproduction.md and its figures (in DOCS_DIR/reproduction/)."""
     docs_dir = check_folder(docs_dir, what="--docs")
     page = docs_dir / "reproduction.md"
     check_output(page, ours=lambda p: MARKER in p.read_text(errors="replace")[:400], what="page")

@@ -18,6 +18,7 @@ from nonschw_ti.scan.spec import Statement
 from nonschw_ti.scan.spec_toml import derive
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 SECTION_FIGURES = ["fig02", "fig03", "fig05abc", "fig05def", "fig07abc", "fig07def", "fig09abc", "fig09def",
                    "fig11abc", "fig11def", "fig13abc", "fig13def"]
 
@@ -222,11 +223,15 @@ def test_unknown_figures_are_refused_with_the_known_ones():
 
 
 def test_claims_command_measures_a_statement(tmp_path):
-    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON")
-    proc = subprocess.run([sys.executable, "-m", "nonschw_ti", "claims", "--figures", "4b", "--json", "--out",
-                           str(tmp_path / "runs"), "--docs", ""], capture_output=True, text=True, env=env, timeout=900)
+    """... and writes its page under --out, not into the docs/ of the folder it runs in."""
+    env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", PYTHONPATH=str(ROOT))
+    (tmp_path / "docs").mkdir()
+    proc = subprocess.run([sys.executable, "-m", "nonschw_ti", "claims", "--figures", "4b", "--json", "--out", "runs"],
+                          capture_output=True, text=True, env=env, timeout=900, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout)
+    assert out["page"] == "runs/reproduction.md" and (tmp_path / "runs" / "reproduction.md").is_file()
+    assert not any((tmp_path / "docs").iterdir())
     assert out["claims"] == [] and [s["figure"] for s in out["statements"]] == ["4b"]
     (st,) = out["statements"]
     assert [p["value"] for p in st["panels"]] == [3.85, 4.0, 4.4] and st["verdict"] in ("consistent", "not consistent")
