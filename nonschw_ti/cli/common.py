@@ -113,6 +113,12 @@ def add_integrator(p: argparse.ArgumentParser, *, step: float, until: float) -> 
     g.add_argument("--lanes", type=int, default=None, choices=(1, 2, 4, 8), metavar="W", help=LANES_HELP)
 
 
+def add_style(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--style", choices=("screen", "paper"), default="screen", metavar="NAME",
+                   help="the figures' style: screen, or paper (single-column, 3.4 in wide, 8 pt type, TrueType "
+                        "fonts embedded in the PDF, 300 dpi) (default screen)")
+
+
 def params_from(args) -> Params:
     return Params(**{name: getattr(args, name) for name in PARAM_NAMES})
 

@@ -5,6 +5,7 @@ import json
 import sys
 
 from .common import (
+    add_style,
     count,
 )
 
@@ -68,6 +69,7 @@ def reproduce_parser(sub) -> None:
     p.add_argument("--arch", default="cpu", metavar="ARCH", help="Taichi backend: cpu or cuda (default cpu)")
     p.add_argument("--threads", type=count, default=None, metavar="N", help="CPU threads (default: all cores)")
     p.add_argument("--no-plots", action="store_true", help="write the MCAP and .rrd only")
+    add_style(p)
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(func=cmd_reproduce)
 
@@ -77,6 +79,6 @@ def cmd_reproduce(args) -> int:
 
     log = (lambda msg: print(f"nonschw-ti reproduce: {msg}", file=sys.stderr))
     rows = reproduce.reproduce(args.figure, preset=args.preset, out_dir=args.out, arch=args.arch, threads=args.threads,
-                     plots=not args.no_plots, show_progress=not args.json, log=log)
+                     plots=not args.no_plots, show_progress=not args.json, log=log, style=args.style)
     print(json.dumps(rows) if args.json else reproduce.format_table(rows))
     return 0

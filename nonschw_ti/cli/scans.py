@@ -8,6 +8,7 @@ import sys
 
 from ..errors import NonschwError
 from .common import (
+    add_style,
     LANES_HELP,
     count,
     finite,
@@ -41,6 +42,7 @@ def scan_parser(sub) -> None:
     p.add_argument("--workers", type=count, default=None, metavar="N",
                    help="start a local Dask cluster of N single-threaded worker processes")
     p.add_argument("--no-plots", action="store_true", help="do not write DIR/NAME.png and DIR/NAME.pdf")
+    add_style(p)
     p.add_argument("--json", action="store_true", help="print one JSON object (and no progress bar)")
     p.set_defaults(func=cmd_scan)
 
@@ -75,7 +77,7 @@ def _scan(args, writers) -> int:
                        scheduler=args.scheduler, workers=args.workers)
     result = outcome.as_json()
     if outcome.complete or outcome.interrupted:
-        result.update(writers.write(outcome.mcap, plots=plots_too))
+        result.update(writers.write(outcome.mcap, plots=plots_too, style=args.style))
     if args.json:
         print(json.dumps(result))
     else:

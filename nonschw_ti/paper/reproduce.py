@@ -23,9 +23,11 @@ def figure_specs(which: str) -> list[pathlib.Path]:
 
 
 def reproduce(which: str, *, preset: str | None = "quick", out_dir="figures", arch: str = "cpu",
-              threads: int | None = None, plots: bool = True, show_progress: bool = True, log=None) -> list[dict]:
+              threads: int | None = None, plots: bool = True, show_progress: bool = True, log=None,
+              style: str = "screen") -> list[dict]:
     """Run each chosen spec (continuing an existing journal of the same spec) and write its
-    products; returns one row per figure: name, orbits, wall_s, transitions, files."""
+    products (figures in ``style``, ``products.plots.STYLES``); returns one row per figure: name,
+    orbits, wall_s, transitions, files."""
     from ..scan import run_scan  # (Taichi: not imported where only products are written)
 
     rows = []
@@ -36,7 +38,7 @@ def reproduce(which: str, *, preset: str | None = "quick", out_dir="figures", ar
                            log=log)
         if outcome.interrupted:
             raise KeyboardInterrupt
-        files = write_products(outcome.mcap, plots=plots)
+        files = write_products(outcome.mcap, plots=plots, style=style)
         rows.append({"figure": spec.name, "orbits": outcome.orbits, "wall_s": time.perf_counter() - t0,
                      "tiles_run": outcome.tiles_run,
                      "transitions": outcome.transitions, "status_counts": outcome.status_counts,

@@ -1,8 +1,12 @@
-"""Figures from results (matplotlib, Agg backend; PNG or PDF by the file's suffix)."""
+"""Figures from results (matplotlib, Agg backend; PNG or PDF by the file's suffix), in one of
+two styles (``styled``): "screen", the default, and "paper", single-column figures for a journal
+(3.4 in wide, 8 pt type, TrueType fonts embedded in the PDF, 300 dpi)."""
 from __future__ import annotations
 
+import contextlib
 import math
 import pathlib
+import textwrap
 
 import numpy as np
 
@@ -23,12 +27,41 @@ def _pyplot():
     return plt
 
 
+#: The figure styles: matplotlib settings over the defaults. "paper" is for a journal's single
+#: column: the figures take PAPER_WIDTH inches (their own aspect ratio) and embed TrueType fonts.
+STYLES = {"screen": {},
+          "paper": {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize": 7,
+                    "ytick.labelsize": 7, "legend.fontsize": 6, "lines.markersize": 2.5, "lines.linewidth": 0.8,
+                    "axes.linewidth": 0.6, "pdf.fonttype": 42, "ps.fonttype": 42, "savefig.dpi": 300}}
+PAPER_WIDTH = 3.4
+_style = ["screen"]  # (the style being drawn: ``styled`` sets it)
+
+
+@contextlib.contextmanager
+def styled(name: str):
+    """Draw and write the figures made inside in style ``name`` (a key of ``STYLES``)."""
+    if name not in STYLES:
+        raise NonschwError(f"unknown figure style {name!r}; the styles are {', '.join(STYLES)}")
+    with _pyplot().rc_context(STYLES[name]):
+        _style.append(name)
+        try:
+            yield
+        finally:
+            _style.pop()
+
+
+def _size(width: float, height: float) -> tuple[float, float]:
+    """A figure's size: its own on screen, PAPER_WIDTH wide (same aspect) in the paper style."""
+    return (PAPER_WIDTH, PAPER_WIDTH * height / width) if _style[-1] == "paper" else (width, height)
+
+
 def _write(fig, path: pathlib.Path) -> None:
     """savefig with the package's name in the metadata (so ``files.is_our_figure`` knows the
     file), written aside and moved in complete (``files.replaced_atomically``)."""
     key = "Creator" if path.suffix.lower() == ".pdf" else "Software"
     with replaced_atomically(path) as tmp:
-        fig.savefig(tmp, dpi=150, metadata={key: "nonschw-ti"}, format=path.suffix.lower().lstrip("."))
+        dpi = 300 if _style[-1] == "paper" else 150
+        fig.savefig(tmp, dpi=dpi, metadata={key: "nonschw-ti"}, format=path.suffix.lower().lstrip("."))
 
 
 def check_figure_path(path, *, overwrite: bool = False) -> pathlib.Path:
@@ -55,7 +88,7 @@ def section_figure(result, labels=None, ax=None):
     plt = _pyplot()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(5.5, 4.5), constrained_layout=True)
+        fig, ax = plt.subplots(figsize=_size(5.5, 4.5), constrained_layout=True)
     pts = result.section
     for i in range(result.n):
         d = pts.points(i)
@@ -73,7 +106,7 @@ def fli_curve_figure(result, threshold: float = 6.0, ax=None):
     plt = _pyplot()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(5.5, 4.0), constrained_layout=True)
+        fig, ax = plt.subplots(figsize=_size(5.5, 4.0), constrained_layout=True)
     h = result.history
     for i in range(result.n):
         m = int(result.history_count[i])
@@ -90,14 +123,33 @@ def fli_curve_figure(result, threshold: float = 6.0, ax=None):
 # ---------------------------------------------------------------------------------------------
 # Paper-style figures from stored datasets (nonschw_ti.dataset.Dataset): no re-running.
 
-AXIS_LABELS = {"E": "E", "L": "L", "Q": "Q = qB", "k0": "k0", "k1": "k1", "k2": "k2", "k3": "k3",
-               "r0": "r0  [M]", "pr0": "p_r0"}
+#: Axis labels with their units (geometric units, G = c = M = 1 written out: lengths in M; h(r) =
+#: k0 + k1/r + k2/r^2 + k3/r^3 is dimensionless, so k_n carries M^n), in plain text: the
+#: recordings show them too.
+AXIS_LABELS = {"E": "E", "L": "L  [M]", "Q": "Q = qB  [1/M]", "k0": "k0", "k1": "k1  [M]", "k2": "k2  [M²]",
+               "k3": "k3  [M³]", "r0": "r0  [M]", "pr0": "p_r0"}
+
+
+def _title(ds) -> str:
+    """A stored run's title: the first clause of its spec's description (up to the first ';'),
+    wrapped; the run's name where it has none."""
+    text = (ds.spec.get("description") or "").split(";")[0].strip() or ds.name
+    width = 70 if _style[-1] == "paper" else 90
+    return "\n".join(textwrap.wrap(text, width)[:3])
+
+
+def _scientific(ax, *axes: str) -> None:
+    """Tick labels of plain numbers with a common x10^n offset where they are small or large."""
+    for which in axes:
+        with contextlib.suppress(AttributeError):  # (a log or categorical axis has no offset)
+            ax.ticklabel_format(axis=which, style="sci", scilimits=(-3, 4), useMathText=True)
 
 
 def _span_label(ds) -> str:
     """'w = 2e+06' or 'tau = 2e+06' (runs given in proper time), with alpha when not the paper's."""
     integ = ds.spec["integrator"]
-    span = f"tau = {integ['until_tau']:g}" if integ.get("until_tau") is not None else f"w = {integ['until']:g}"
+    short = lambda x: f"{x:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+    span = f"tau = {short(integ['until_tau'])}" if integ.get("until_tau") is not None else f"w = {short(integ['until'])}"
     alpha = integ.get("alpha", 0.0) or 0.0
     return span + (f", alpha = {alpha:g}" if alpha else "")
 
@@ -137,7 +189,7 @@ def threshold_plot(ds, ax=None):
     plt = _pyplot()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
+        fig, ax = plt.subplots(figsize=_size(6.0, 4.2), constrained_layout=True)
     axis = ds.axes[0]
     keep = ds.own_points
     x = np.asarray(axis["values"])[keep]
@@ -161,18 +213,29 @@ def threshold_plot(ds, ax=None):
                 color="k", ms=4, label=f"no {label} (status not ok)")
     if np.isfinite(thr):
         ax.axhline(thr, ls="--", color="k", lw=1.0, label=f"threshold {thr:g}")
-    for tr in _transitions(ds):
-        mid = 0.5 * (tr["between"][0] + tr["between"][1])
-        ax.axvline(mid, color="tab:green", lw=0.8, ls=":")
-        note = " (borderline inside)" if tr.get("borderline") else ""
-        ax.annotate(f"{axis['name']} = {mid:.4g}\n-> {tr['to']}{note}", xy=(mid, thr), xytext=(4, 8),
-                    textcoords="offset points", fontsize=7, color="tab:green", rotation=90, va="bottom")
+    _mark_transitions(ax, _transitions(ds))
     ax.set_xlabel(AXIS_LABELS.get(axis["name"], axis["name"]))
     ax.set_ylabel(f"{label} at {_span_label(ds)} ({ds.reading_name} reading)")
-    refined = f": {int(keep.sum())} of {ds.n_orbits} points computed (refined)" if ds.filled.any() else ""
-    ax.set_title(ds.name + refined, fontsize=9)
-    ax.legend(fontsize="x-small", loc="upper left")
+    _scientific(ax, "x")
+    refined = f"\n{int(keep.sum())} of {ds.n_orbits} points computed (refined)" if ds.filled.any() else ""
+    ax.set_title(_title(ds) + refined, fontsize="small")
+    ax.legend(fontsize="x-small", loc="best", framealpha=0.85)
     return fig if fig is not None else ax.figure
+
+
+def _mark_transitions(ax, found: list) -> None:
+    """The measured transitions: a dotted line each (one legend entry) and, on a top axis outside
+    the data, its value and the state it goes to ("c" chaotic, "r" regular; "*" with a borderline
+    point inside its bracket)."""
+    if not found:
+        return
+    mids = [0.5 * (tr["between"][0] + tr["between"][1]) for tr in found]
+    for k, mid in enumerate(mids):
+        ax.axvline(mid, color="tab:green", lw=0.8, ls=":", label="measured transition" if k == 0 else None)
+    top = ax.secondary_xaxis("top")
+    top.set_xticks(mids, [f"{m:.4g} {tr['to'][0]}{'*' if tr.get('borderline') else ''}" for m, tr in zip(mids, found)],
+                   fontsize="xx-small", color="tab:green", rotation=90 if len(mids) > 3 else 0)
+    top.tick_params(length=2, color="tab:green")
 
 
 def _ended_cells(ds, ax, x, y, status) -> list:
@@ -236,7 +299,7 @@ def map_plot(ds, ax=None):
     plt = _pyplot()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(6.0, 4.8), constrained_layout=True)
+        fig, ax = plt.subplots(figsize=_size(6.0, 4.8), constrained_layout=True)
     a0, a1 = ds.axes
     x, y = np.asarray(a0["values"]), np.asarray(a1["values"])
     values, thr, label = quantity(ds)
@@ -271,8 +334,9 @@ def map_plot(ds, ax=None):
         ax.legend(handles=handles, fontsize="x-small", loc="upper right", framealpha=0.8)
     ax.set_xlabel(AXIS_LABELS.get(a0["name"], a0["name"]))
     ax.set_ylabel(AXIS_LABELS.get(a1["name"], a1["name"]))
+    _scientific(ax, "x", "y")
     contour = f" (black contour: threshold {thr:g})" if np.isfinite(thr) else ""
-    ax.set_title(f"{ds.name}: {label}, {ds.reading_name} reading{contour}", fontsize=9)
+    ax.set_title(f"{_title(ds)}\n{label}, {ds.reading_name} reading{contour}", fontsize="small")
     return fig if fig is not None else ax.figure
 
 
@@ -291,7 +355,7 @@ def sections_plot(ds):
     plt = _pyplot()
     titles = _panel_titles(ds)
     n = len(titles)
-    fig, axs = plt.subplots(1, n, figsize=(4.2 * n, 4.0), sharex=True, sharey=True, constrained_layout=True,
+    fig, axs = plt.subplots(1, n, figsize=_size(4.2 * n, 4.0), sharex=True, sharey=True, constrained_layout=True,
                             squeeze=False)
     for p, ax in enumerate(axs[0]):
         for _, pts in sorted(ds.sections.items()):
@@ -303,7 +367,7 @@ def sections_plot(ds):
         if p == 0:
             ax.set_ylabel("p_r")
         ax.legend(markerscale=6, fontsize="xx-small", loc="upper right")
-    fig.suptitle(f"{ds.name}: Poincare sections theta = pi/2, p_theta > 0", fontsize=10)
+    fig.suptitle(f"{_title(ds)}\nPoincare sections theta = pi/2, p_theta > 0", fontsize="medium")
     return fig
 
 
@@ -317,7 +381,7 @@ def curves_plot(ds):
     own = ds.shows if ds.shows.name != "fli" and any(ds.shows.name in s for s in smp.values()) else None
     kinds += ["own"] if own is not None else []  # (a map of SALI, GALI, ...: its own curves)
     kinds = kinds or ["dJ"]
-    fig, axs = plt.subplots(1, len(kinds), figsize=(4.8 * len(kinds), 4.0), constrained_layout=True, squeeze=False)
+    fig, axs = plt.subplots(1, len(kinds), figsize=_size(4.8 * len(kinds), 4.0), constrained_layout=True, squeeze=False)
     titles = _panel_titles(ds)
     for ax, kind in zip(axs[0], kinds):
         for _, s in sorted(smp.items()):
@@ -344,7 +408,7 @@ def curves_plot(ds):
             line = float(own.shown(ds.threshold))
             ax.axhline(line, ls="--", color="k", lw=0.9, label=f"threshold {ds.threshold:g}")
         ax.legend(fontsize="xx-small")
-    fig.suptitle(ds.name, fontsize=10)
+    fig.suptitle(_title(ds), fontsize="medium")
     return fig
 
 
@@ -361,16 +425,18 @@ def dataset_figure(ds):
     return curves_plot(ds)
 
 
-def export_figures(ds, out_dir=None) -> list:
+def export_figures(ds, out_dir=None, *, style: str = "screen") -> list:
     """Write NAME.png and NAME.pdf of ``ds`` (default: beside its MCAP file), NAME being the
-    journal's file name (never the name stored inside it: a crafted one could point anywhere)."""
+    journal's file name (never the name stored inside it: a crafted one could point anywhere),
+    in ``style`` (``STYLES``)."""
     out_dir = pathlib.Path(out_dir) if out_dir else ds.path.parent
     paths = []
-    fig = dataset_figure(ds)
-    for suffix in (".png", ".pdf"):
-        path = out_dir / f"{ds.path.stem}{suffix}"
-        _write(fig, path)
-        fig.set_layout_engine("none")  # (the PDF keeps the PNG's layout: one layout pass, not two)
-        paths.append(path)
+    with styled(style):
+        fig = dataset_figure(ds)
+        for suffix in (".png", ".pdf"):
+            path = out_dir / f"{ds.path.stem}{suffix}"
+            _write(fig, path)
+            fig.set_layout_engine("none")  # (the PDF keeps the PNG's layout: one layout pass, not two)
+            paths.append(path)
     _pyplot().close(fig)
     return paths

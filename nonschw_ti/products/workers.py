@@ -70,7 +70,7 @@ class _WithoutPandas(importlib.abc.MetaPathFinder):
 
 def main() -> int:
     """The helper: warm up, then write the products of the run named on stdin (one JSON line
-    {"mcap": PATH, "plots": bool}); answer one JSON line {"ok": {...}} or {"refused": "one line"}."""
+    {"mcap": PATH, "plots": bool, "style": NAME}); answer one JSON line {"ok": {...}} or {"refused": "one line"}."""
     sys.meta_path.insert(0, _WithoutPandas())
     try:
         _warm_up()
@@ -83,7 +83,8 @@ def main() -> int:
     from .writing import write_products
 
     try:
-        answer = {"ok": write_products(request["mcap"], plots=bool(request["plots"]), checked=True)}
+        answer = {"ok": write_products(request["mcap"], plots=bool(request["plots"]), checked=True,
+                                       style=str(request.get("style", "screen")))}
     except NonschwError as exc:
         answer = {"refused": str(exc)}
     sys.stdout.write(json.dumps(answer) + "\n")
@@ -113,24 +114,25 @@ class Writers:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def write(self, mcap, *, plots: bool = True) -> dict:
-        """Write the run's products: {"rrd": path, "figures": [paths]} (no figures without ``plots``)."""
+    def write(self, mcap, *, plots: bool = True, style: str = "screen") -> dict:
+        """Write the run's products: {"rrd": path, "figures": [paths]} (no figures without ``plots``;
+        in ``style``, ``plots.STYLES``)."""
         from .writing import check_products, write_products
 
         check_products(mcap, plots=plots)
-        answer = self._answer() if self._ask(str(mcap), plots) else None
+        answer = self._answer() if self._ask(str(mcap), plots, style) else None
         if answer is None:  # no helper, or it failed: the same writer here
-            answer = {"ok": write_products(mcap, plots=plots, checked=True)}
+            answer = {"ok": write_products(mcap, plots=plots, checked=True, style=style)}
         if "refused" in answer:
             raise NonschwError(answer["refused"])
         return answer["ok"]
 
-    def _ask(self, mcap: str, plots: bool) -> bool:
+    def _ask(self, mcap: str, plots: bool, style: str) -> bool:
         proc = self.proc
         if proc is None or proc.poll() is not None:
             return False
         try:
-            proc.stdin.write(json.dumps({"mcap": mcap, "plots": plots}) + "\n")
+            proc.stdin.write(json.dumps({"mcap": mcap, "plots": plots, "style": style}) + "\n")
             proc.stdin.close()
             proc.stdin = None  # (so that communicate() only reads)
             return True

@@ -31,10 +31,12 @@ def check_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=N
     return ds, out_dir
 
 
-def write_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=None, checked: bool = False) -> dict:
+def write_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=None, checked: bool = False,
+                   style: str = "screen") -> dict:
     """The products of a stored run: the .rrd (unless ``rrd`` is False) and the PNG/PDF figure
-    (unless ``plots`` is False), written to ``out_dir`` (default: beside the MCAP), every output
-    checked first (``check_products``; ``checked``: the caller has just done so)."""
+    (unless ``plots`` is False; in ``style``, ``plots.STYLES``), written to ``out_dir`` (default:
+    beside the MCAP), every output checked first (``check_products``; ``checked``: the caller has
+    just done so)."""
     if checked:
         ds = read_dataset(mcap_path, tolerate_truncation=False)
         out_dir = pathlib.Path(out_dir) if out_dir is not None else pathlib.Path(mcap_path).parent
@@ -44,5 +46,5 @@ def write_products(mcap_path, *, plots: bool = True, rrd: bool = True, out_dir=N
     if rrd:
         out["rrd"] = str(build_recording(ds, out_dir / f"{pathlib.Path(mcap_path).stem}.rrd"))
     if plots:
-        out["figures"] = [str(p) for p in export_figures(ds, out_dir)]
+        out["figures"] = [str(p) for p in export_figures(ds, out_dir, style=style)]
     return out

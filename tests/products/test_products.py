@@ -115,8 +115,8 @@ def test_threshold_plot_has_threshold_marks_and_annotations(runs):
     assert "chaotic" in labels and "regular" in labels
     chaotic = next(ln for ln in lines if ln.get_label() == "chaotic")
     assert len(chaotic.get_xdata()) == int(np.sum(ds.fli >= ds.threshold)) >= 1
-    texts = [t.get_text() for t in ax.texts]
-    assert any("-> chaotic" in t or "-> regular" in t for t in texts)
+    marks = [t.get_text() for child in ax.child_axes for t in child.get_xticklabels()]  # (the transitions, on top)
+    assert marks and all(m.rstrip("*").endswith((" c", " r")) for m in marks) and not ax.texts
     assert ax.get_xlabel() == "r0  [M]" and "FLI" in ax.get_ylabel()
     for f in files["figures"]:
         assert os.path.getsize(f) > 5000
