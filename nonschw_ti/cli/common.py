@@ -43,6 +43,17 @@ def count(text: str) -> int:
     return value
 
 
+def cells(text: str) -> int:
+    """A whole number >= 0 (0: none)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
+    return value
+
+
 def polar_angle(text: str) -> float:
     """theta0 in (0, pi): the coordinates fail on the axis."""
     value = finite(text)

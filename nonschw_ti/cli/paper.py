@@ -5,6 +5,7 @@ import json
 import sys
 
 from .common import (
+    cells,
     add_style,
     count,
 )
@@ -23,6 +24,9 @@ def claims_parser(sub) -> None:
     p.add_argument("--figures", default=None, metavar="LIST",
                    help="only these figures' claims and statements, comma-separated, e.g. 6a,8b,3; an unknown "
                         "label is refused with the known ones (default: all)")
+    p.add_argument("--phase-space", type=cells, default=None, metavar="N",
+                   help="the cells per axis of each statement panel's phase-space map over its allowed section; 0 "
+                        "judges the statements on the drawn orbits only (default: 32 with quick, 128 with full)")
     p.add_argument("--investigate", action="store_true",
                    help="scan the window of every claim that does not reproduce again, one change at a time: "
                         "sigma/2, S6-KahanLi, alpha = 3/2, tangent FLI, w = 1e7, the paper's other r0, E +- 5e-4, "
@@ -37,10 +41,10 @@ def cmd_claims(args) -> int:
     log = (lambda msg: print(f"nonschw-ti claims: {msg}", file=sys.stderr))
     figures = [f.strip() for f in args.figures.split(",") if f.strip()] if args.figures is not None else None
     rep = report.build(args.preset, args.out, investigate_failures=args.investigate, threads=args.threads,
-                       show_progress=not args.json, log=log, figures=figures)
+                       show_progress=not args.json, log=log, figures=figures, grid=args.phase_space)
     docs = args.out if args.docs is None else args.docs  # (never a tracked file unless asked for)
     page = (report.write_page(rep["claims"], rep["datasets"], docs, statement_rows=rep["statements"],
-                              investigations=rep["investigations"]) if docs else None)
+                              investigations=rep["investigations"], measured=rep["measured"]) if docs else None)
     if args.json:
         print(json.dumps({**report.public(rep), "page": str(page) if page else None}))
         return 0
@@ -52,7 +56,10 @@ def cmd_claims(args) -> int:
         print(f"  why Fig. {r['figure']}: {r['summary']}")
     for r in rep["statements"]:
         frac = ", ".join(f"{p['chaotic']}/{p['classified']}" for p in r["panels"])
-        print(f"Fig. {r['figure']:5} {r['trend']} along {r['axis']}: {r['verdict']} (chaotic per panel: {frac})")
+        maps = "; ".join(f"{f['fraction']:.2f} [{f['low']:.2f}, {f['high']:.2f}]" for f in r["fractions"])
+        print(f"Fig. {r['figure']:5} {r['trend']} along {r['axis']}: {r['verdict']}"
+              + (f" (chaotic fraction per panel: {maps}; the drawn orbits: {frac}, {r['seven_orbit_verdict']})" if maps
+                 else f" (chaotic per panel: {frac})"))
     if page:
         print(f"page written to {page}")
     return 0

@@ -9,9 +9,12 @@ over r0 per panel; a 1-D FLI figure such as Fig. 4 is re-read at w = 2e6 on its 
 Per panel the measured figure is the **fraction of chaotic orbits** (robust reading: borderline
 points count for neither state) and their **mean Lyapunov exponent** lambda = ln(10) FLI / w.
 
-Verdict (``STATEMENT_RULE``): a statement is **consistent** when, along the panels in the order
-listed, the fraction of chaotic orbits never moves against the stated trend and the mean FLI of
-the last panel differs from the first in the stated direction; otherwise **not consistent**.
+The seven-orbit verdict (``STATEMENT_RULE``): a statement is **consistent** when, along the panels
+in the order listed, the fraction of chaotic orbits never moves against the stated trend and the
+mean FLI of the last panel differs from the first in the stated direction; otherwise **not
+consistent**. A verdict that moves with one orbit of seven is not evidence, so the statement's
+verdict is that of its panels' phase-space maps (``phase_space``: the chaotic fraction of the
+whole allowed section, with its interval); the seven-orbit verdict stays beside it.
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ from ..products import plots
 from ..scan import load_spec, read_dataset, run_scan, shipped_specs_dir
 from ..scan.spec import ScanSpec
 from ..scan.spec_toml import derive
+from . import phase_space
 
 STATEMENT_RULE = ("consistent when, along the panels in the order listed, the fraction of chaotic orbits (robust "
                   "reading, two-particle FLI at w = 2e6, S4, sigma = 4) never moves against the stated trend and the "
@@ -79,36 +83,48 @@ def panel_figures(spec: ScanSpec, datasets: list) -> list[dict]:
     return rows
 
 
-def judge_statement(statement, spec: ScanSpec, panels: list[dict]) -> dict:
-    """The verdict on one statement from its panels' measured figures (module doc)."""
+def judge_statement(statement, spec: ScanSpec, panels: list[dict], fractions: list[dict] | None = None) -> dict:
+    """The verdict on one statement from its panels' measured figures (module doc): that of the
+    phase-space ``fractions`` where they were measured, else the seven-orbit one."""
     sign = 1.0 if statement.trend == "stronger" else -1.0
     frac = np.array([p["fraction_chaotic"] for p in panels])
     steps = sign * np.diff(frac)
     mean_first, mean_last = panels[0]["mean_fli"], panels[-1]["mean_fli"]
     ok = bool(np.all(steps >= 0.0)) and bool(sign * (mean_last - mean_first) > 0.0)
+    seven = "consistent" if ok else "not consistent"
     return {"figure": statement.figure, "text": statement.text, "axis": spec.axes[0].name,
-            "trend": statement.trend, "verdict": "consistent" if ok else "not consistent",
-            "panels": panels, "spec": spec.name}
+            "trend": statement.trend, "verdict": phase_space.verdict(statement.trend, fractions) if fractions else seven,
+            "seven_orbit_verdict": seven, "panels": panels, "fractions": fractions or [], "spec": spec.name}
 
 
-def run_statements(out_dir="runs", *, threads=None, show_progress=True, log=None, figures=None) -> tuple:
-    """Run (or reuse) the measuring scans of every statement (or those of ``figures``); returns
-    (rows, {spec name: datasets})."""
+def run_statements(out_dir="runs", *, preset: str = "quick", grid: int | None = None, threads=None,
+                   show_progress=True, log=None, figures=None) -> tuple:
+    """Run (or reuse) the measuring scans of every statement (or those of ``figures``): the
+    panels' orbits, and their phase-space maps at ``grid`` x ``grid`` cells (default by
+    ``preset``, ``phase_space.GRID``; 0: none). Returns (rows, {spec name: {"orbits": datasets,
+    "maps": [(map, map at sigma/2) per panel], "sections": the section scan or None}})."""
+    n = phase_space.GRID[preset] if grid is None else grid
+    run = lambda s: _run(s, out_dir, threads=threads, show_progress=show_progress, log=log)
     rows, measured = [], {}
     for path in statement_specs():
         spec = load_spec(path)
         if figures is not None and not {st.figure for st in spec.statements} & set(figures):
             continue
-        datasets = []
-        for m in measuring_specs(spec):
-            outcome = run_scan(m, out_dir, resume=True, threads=threads, show_progress=show_progress, log=log)
-            if outcome.interrupted:
-                raise KeyboardInterrupt
-            datasets.append(read_dataset(outcome.mcap, tolerate_truncation=False))
-        measured[spec.name] = datasets
+        datasets = [run(m) for m in measuring_specs(spec)]
+        maps = [(run(m), run(h)) for m, h in phase_space.panel_maps(spec, n, READING)] if n else []
+        fractions = [phase_space.panel_fraction(v, m, h) for v, (m, h) in zip(spec.axes[0].values, maps)]
+        sections = run(load_spec(path, preset)) if maps and spec.kind == "section" else None
+        measured[spec.name] = {"orbits": datasets, "maps": maps, "sections": sections}
         panels = panel_figures(spec, datasets)
-        rows += [judge_statement(st, spec, panels) for st in spec.statements]
+        rows += [judge_statement(st, spec, panels, fractions) for st in spec.statements]
     return rows, measured
+
+
+def _run(spec: ScanSpec, out_dir, **kwargs):
+    outcome = run_scan(spec, out_dir, resume=True, **kwargs)
+    if outcome.interrupted:
+        raise KeyboardInterrupt
+    return read_dataset(outcome.mcap, tolerate_truncation=False)
 
 
 def statement_figure(row: dict):

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from nonschw_ti.errors import NonschwError
-from nonschw_ti.paper import claims, investigate, report, statements
+from nonschw_ti.paper import claims, investigate, phase_space, report, statements
 from nonschw_ti.products import plots
 from nonschw_ti.scan import SpecError, find_spec, load_spec, parse_spec, read_dataset, run_scan
 from nonschw_ti.scan.spec import Statement
@@ -226,15 +226,25 @@ def test_claims_command_measures_a_statement(tmp_path):
     """... and writes its page under --out, not into the docs/ of the folder it runs in."""
     env = dict(os.environ, TI_SKIP_VERSION_CHECK="ON", PYTHONPATH=str(ROOT))
     (tmp_path / "docs").mkdir()
-    proc = subprocess.run([sys.executable, "-m", "nonschw_ti", "claims", "--figures", "4b", "--json", "--out", "runs"],
-                          capture_output=True, text=True, env=env, timeout=900, cwd=tmp_path)
+    proc = subprocess.run([sys.executable, "-m", "nonschw_ti", "claims", "--figures", "4b", "--json", "--out", "runs",
+                           "--phase-space", "4"], capture_output=True, text=True, env=env, timeout=900, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout)
     assert out["page"] == "runs/reproduction.md" and (tmp_path / "runs" / "reproduction.md").is_file()
     assert not any((tmp_path / "docs").iterdir())
     assert out["claims"] == [] and [s["figure"] for s in out["statements"]] == ["4b"]
     (st,) = out["statements"]
-    assert [p["value"] for p in st["panels"]] == [3.85, 4.0, 4.4] and st["verdict"] in ("consistent", "not consistent")
+    assert [p["value"] for p in st["panels"]] == [3.85, 4.0, 4.4] and st["seven_orbit_verdict"] in ("consistent",
+                                                                                                  "not consistent")
+    # each panel's phase-space map (4 x 4 over its allowed section) and its sigma/2 twin were run; the
+    # fraction lies in its interval, forbidden cells are not counted, and the verdict follows the rule
+    fr = st["fractions"]
+    assert [f["value"] for f in fr] == [3.85, 4.0, 4.4] and out["phase_space_rule"] == phase_space.RULE
+    for f in fr:
+        assert f["cells"] + f["borderline"] + f["ended"] <= f["allowed"] and f["allowed"] + f["forbidden"] == 16
+        assert f["low"] <= f["fraction"] <= f["high"] and f["numerical"] == abs(f["fraction"] - f["fraction_half_step"])
+    assert st["verdict"] == phase_space.verdict(st["trend"], fr)
+    assert (tmp_path / "runs" / "fig04b-panel0-map4-half.mcap").is_file()
     bad = subprocess.run([sys.executable, "-m", "nonschw_ti", "claims", "--figures", "4c", "--docs", ""],
                          capture_output=True, text=True, env=env, timeout=300)
     assert bad.returncode == 2 and "'4c'" in bad.stderr and "Traceback" not in bad.stderr

@@ -1,0 +1,53 @@
+"""The statements' phase-space maps (issue 25): the allowed region of a section, the Wilson
+interval, the verdict rule on intervals."""
+import math
+
+import numpy as np
+import pytest
+
+from nonschw_ti.paper import phase_space
+from nonschw_ti.system import Params, p_theta_squared
+
+FIG1 = Params()
+ROW = np.array([FIG1.E, FIG1.L, FIG1.Q, FIG1.k0, FIG1.k1, FIG1.k2, FIG1.k3])
+
+
+def test_the_box_holds_the_allowed_region_of_the_section_and_no_more():
+    r_lo, r_hi, p_max = phase_space.allowed_box(FIG1, 15.0)
+    assert r_lo < 15.0 < 50.0 < r_hi  # (both orbits of Fig. 1)
+    r = np.linspace(r_lo, r_hi, 4001)
+    c = p_theta_squared(r, math.pi / 2, 0.0, ROW)
+    assert c[0] < 0 and c[-1] < 0 and np.all(c[1:-1] > 0)  # the edges just outside, all inside allowed
+    # no allowed point beyond |p_r| = p_max, and one just inside it
+    assert np.all(p_theta_squared(r, math.pi / 2, 1.001 * p_max, ROW) < 0)
+    assert np.any(p_theta_squared(r, math.pi / 2, 0.999 * p_max, ROW) > 0)
+    with pytest.raises(Exception, match="not in the allowed region"):
+        phase_space.allowed_box(FIG1, 1000.0)
+
+
+def test_the_wilson_interval():
+    lo, hi = phase_space.wilson(5, 10)
+    assert (lo, hi) == pytest.approx((0.2366, 0.7634), abs=1e-4)  # the textbook value
+    assert phase_space.wilson(0, 0) == (0.0, 1.0) and phase_space.wilson(0, 20)[0] == 0.0
+    # it shrinks as 1/sqrt(n)
+    w = [np.subtract(*phase_space.wilson(n // 2, n)[::-1]) for n in (100, 400)]
+    assert w[0] / w[1] == pytest.approx(2.0, rel=0.02)
+
+
+def _panels(*bounds):
+    return [{"low": lo, "high": hi} for lo, hi in bounds]
+
+
+def test_the_verdict_reads_steps_whose_intervals_do_not_overlap():
+    rising = _panels((0.1, 0.2), (0.3, 0.4), (0.5, 0.6))
+    assert phase_space.verdict("stronger", rising) == "consistent"
+    assert phase_space.verdict("weaker", rising) == "not consistent"
+    overlapping = _panels((0.1, 0.35), (0.3, 0.4), (0.5, 0.6))
+    assert phase_space.verdict("stronger", overlapping) == "not resolved"
+    # one resolved step against the trend decides, even where another overlaps
+    assert phase_space.verdict("weaker", overlapping) == "not consistent"
+
+
+def test_the_cells_span_the_box():
+    v = phase_space.cell_centres(0.0, 1.0, 4)
+    assert v == pytest.approx((0.125, 0.375, 0.625, 0.875))
