@@ -199,21 +199,27 @@ def test_the_page_is_reproducible_and_carries_every_part(tmp_path):
     ds = read_dataset(DATA / "fig06a.mcap")
     (claim,) = load_spec(find_spec("fig06a")).claims
     row = claims.judge(claim, ds)
+    fractions = [{"value": v, "fraction": f, "low": lo, "high": hi, "cells": 40, "chaotic": round(40 * f),
+                  "mean_lyapunov_chaotic": 1e-5} for v, f, lo, hi in ((3.85, 0.5, 0.35, 0.65), (4.0, 0.1, 0.03, 0.24))]
     st = {"figure": "3", "text": "weaker along L", "axis": "L", "trend": "weaker", "verdict": "consistent",
-          "spec": "fig03", "panels": [_panel(3.85, 3, 7, 9.0), _panel(4.0, 2, 6, 7.0)]}
+          "seven_orbit_verdict": "not consistent", "spec": "fig03", "fractions": fractions,
+          "panels": [_panel(3.85, 3, 7, 9.0), _panel(4.0, 2, 6, 7.0)]}
+    a_map = read_dataset(DATA / "map_Q_k0.mcap")  # (a stand-in for the panels' phase-space maps)
+    measured = {"fig03": {"maps": [(a_map, a_map), (a_map, a_map)], "sections": None}}
     pages = []
     for k in range(2):
         docs = tmp_path / f"docs{k}"
         docs.mkdir()
-        page = report.write_page([row], {ds.name: ds}, docs, statement_rows=[st], investigations=[_fake_investigation()])
+        page = report.write_page([row], {ds.name: ds}, docs, statement_rows=[st], investigations=[_fake_investigation()],
+                                 measured=measured)
         pictures = sorted((docs / "reproduction").iterdir())
         pages.append((page.read_bytes(), [p.name for p in pictures], [p.read_bytes() for p in pictures]))
     assert pages[0] == pages[1]
     text = pages[0][0].decode()
-    assert pages[0][1] == ["fig6a.png", "statement3.png", "why6a.png"]
+    assert pages[0][1] == ["fig6a.png", "phase3.png", "statement3.png", "why6a.png"]
     assert "| [6a](#fig6a) |" in text and "## Qualitative statements" in text and "**consistent**" in text
     assert "## Why some claims do not reproduce" in text and "(skipped: a start is not allowed" in text
-    assert "L = 3.85: 3/7" in text
+    assert "L = 3.85: 0.50 [0.35, 0.65] (40)" in text and "| 3/7, 2/6 | not consistent |" in text
 
 
 def test_unknown_figures_are_refused_with_the_known_ones():
