@@ -31,6 +31,10 @@ from ..system import Params, Status, p_theta_squared
 
 #: Cells per axis of a panel's map, by the claims' preset.
 GRID = {"quick": 32, "full": 128}
+#: Maps of more cells a side than this are refined from a start grid of this many
+#: (``scan.refine``: computed only where order meets chaos; every cell it computes is the dense
+#: map's, the others take a coarser cell's class), where their size is REFINE_FROM times a power of 2.
+REFINE_FROM = 32
 #: The two-sided 95 % quantile of the normal distribution.
 Z95 = 1.959963984540054
 RULE = ("per panel, the chaotic fraction of the allowed cells of its section's phase-space map (robust reading; "
@@ -68,9 +72,18 @@ def cell_centres(lo: float, hi: float, n: int) -> tuple[float, ...]:
     return tuple(float(v) for v in lo + (np.arange(n) + 0.5) * (hi - lo) / n)
 
 
+def refine_table(n: int) -> dict | None:
+    """The [refine] table of an n x n map (None: dense)."""
+    ratio = n // REFINE_FROM
+    if n > REFINE_FROM and n % REFINE_FROM == 0 and ratio & (ratio - 1) == 0:
+        return {"start": [REFINE_FROM, REFINE_FROM]}
+    return None
+
+
 def panel_maps(spec: ScanSpec, n: int, reading: dict) -> list[tuple[ScanSpec, ScanSpec]]:
     """Per panel of ``spec``: its phase-space map and the same map at sigma / 2, each an n x n FLI
-    scan over (r0, pr0) with ``reading`` (the paper's: ``statements.READING``)."""
+    scan over (r0, pr0) with ``reading`` (the paper's: ``statements.READING``), refined where
+    ``refine_table`` says so."""
     axis = spec.axes[0]
     out = []
     for p, value in enumerate(axis.values):
@@ -88,7 +101,8 @@ def panel_maps(spec: ScanSpec, n: int, reading: dict) -> list[tuple[ScanSpec, Sc
                                integrator={"scheme": reading["scheme"], "step": step, "until": reading["until"],
                                            "alpha": 0.0, "fused": False},
                                indicator={"kind": "fli", "method": "two-particle", "d0": reading["d0"],
-                                          "threshold": reading["threshold"], "samples": None}))
+                                          "threshold": reading["threshold"], "samples": None},
+                               refine=refine_table(n)))
         out.append(tuple(pair))
     return out
 
@@ -103,11 +117,18 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def allowed_cells(ds) -> np.ndarray:
+    """Which cells of a phase-space map start on the constraint (p_theta^2 > 0), from their
+    coordinates: a refined map's filled cells too, whatever the coarser cell they show."""
+    row = np.stack([ds.arrays[k] for k in ("E", "L", "Q", "k0", "k1", "k2", "k3")], axis=-1)
+    return p_theta_squared(ds.arrays["r0"], math.pi / 2, ds.arrays["pr0"], row) > 0.0
+
+
 def _counts(ds) -> dict:
     status = ds.status
     read = ds.reading()
-    allowed = (status != int(Status.FORBIDDEN)) & (status != int(Status.INVALID))
-    chaotic, regular = read == "chaotic", read == "regular"
+    allowed = allowed_cells(ds)
+    chaotic, regular = allowed & (read == "chaotic"), allowed & (read == "regular")
     return {"allowed": int(allowed.sum()), "forbidden": int((~allowed).sum()),
             "ended": int((allowed & (status != int(Status.OK))).sum()),
             "borderline": int((allowed & (read == "borderline")).sum()),

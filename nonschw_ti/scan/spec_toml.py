@@ -499,10 +499,11 @@ def _toml_value(value) -> str:
 def derive(spec: ScanSpec, name: str, description: str, **changes) -> ScanSpec:
     """A new spec made from ``spec`` with some tables changed (and no claims, statements or
     presets): ``params``, ``integrator`` and ``indicator`` update those tables key by key;
-    ``axes`` ([(name, values)]) and ``section_r0`` replace them. The result is parsed from the
+    ``axes`` ([(name, values)]) and ``section_r0`` replace them, and ``refine`` (a [refine] table
+    as a dict) makes it a refined map. The result is parsed from the
     TOML text it is written as, so it passes every check of a spec file and its journal can be
     reread like any other."""
-    unknown = set(changes) - {"params", "integrator", "indicator", "axes", "section_r0"}
+    unknown = set(changes) - {"params", "integrator", "indicator", "axes", "section_r0", "refine"}
     if unknown:
         raise ValueError(f"derive: unknown table(s) {sorted(unknown)}")
     params = {k: v for k, v in {**spec.params, **changes.get("params", {})}.items()
@@ -529,6 +530,9 @@ def derive(spec: ScanSpec, name: str, description: str, **changes) -> ScanSpec:
     if ind["kind"] == "section":
         lines += ["", "[section]", f"r0 = {_toml_value([list(r) for r in section_r0])}",
                   f"capacity = {int(spec.capacity)}"]
+    refine = changes.get("refine")  # (a derived spec is dense unless it says otherwise)
+    if refine:
+        lines += ["", "[refine]"] + [f"{k} = {_toml_value(v)}" for k, v in refine.items() if k in REFINE_KEYS]
     return parse_spec("\n".join(lines) + "\n", f"<{name}, derived from {spec.name}>")
 
 

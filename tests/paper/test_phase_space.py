@@ -51,3 +51,18 @@ def test_the_verdict_reads_steps_whose_intervals_do_not_overlap():
 def test_the_cells_span_the_box():
     v = phase_space.cell_centres(0.0, 1.0, 4)
     assert v == pytest.approx((0.125, 0.375, 0.625, 0.875))
+
+
+def test_large_maps_are_refined_maps_of_the_same_cells():
+    from nonschw_ti.paper.statements import READING
+    from nonschw_ti.scan import find_spec, load_spec
+
+    spec = load_spec(find_spec("fig03"))
+    assert phase_space.refine_table(32) is None and phase_space.refine_table(96) is None
+    (full, half), *_ = phase_space.panel_maps(spec, 128, READING)
+    (dense, _), *_ = phase_space.panel_maps(spec, 32, READING)
+    assert full.refine.start == (32, 32) and full.refine.levels == 2 and dense.refine is None
+    assert full.grid_shape == (128, 128) and half.step == full.step / 2 and full.params["L"] == spec.axes[0].values[0]
+    r = np.asarray(full.axes[0].values)
+    assert r[0] > phase_space.allowed_box(Params(**{k: full.params[k] for k in ("E", "L", "Q", "k0", "k1", "k2",
+                                                                                     "k3")}), 25.0)[0]
