@@ -32,26 +32,24 @@ def finite(text: str) -> float:
     return value
 
 
-def count(text: str) -> int:
-    """A whole number >= 1 (threads, samples, capacity, tile size, steps, workers)."""
+def _whole(text: str, minimum: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"invalid whole number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 1")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{value} must be >= {minimum}")
     return value
+
+
+def count(text: str) -> int:
+    """A whole number >= 1 (threads, samples, capacity, tile size, steps, workers)."""
+    return _whole(text, 1)
 
 
 def cells(text: str) -> int:
     """A whole number >= 0 (0: none)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"invalid whole number: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} must be >= 0")
-    return value
+    return _whole(text, 0)
 
 
 def polar_angle(text: str) -> float:
