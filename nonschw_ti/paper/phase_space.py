@@ -82,8 +82,8 @@ def refine_table(n: int) -> dict | None:
 
 def panel_maps(spec: ScanSpec, n: int, reading: dict) -> list[tuple[ScanSpec, ScanSpec]]:
     """Per panel of ``spec``: its phase-space map and the same map at sigma / 2, each an n x n FLI
-    scan over (r0, pr0) with ``reading`` (the paper's: ``statements.READING``), refined where
-    ``refine_table`` says so."""
+    scan over (r0, pr0) with the ``reading`` tables (``derive``'s integrator and indicator
+    changes: the paper's, ``statements.reading_changes()``), refined where ``refine_table`` says so."""
     axis = spec.axes[0]
     out = []
     for p, value in enumerate(axis.values):
@@ -93,15 +93,13 @@ def panel_maps(spec: ScanSpec, n: int, reading: dict) -> list[tuple[ScanSpec, Sc
         r_lo, r_hi, p_max = allowed_box(base, float(np.median(hints)))
         axes = [("r0", cell_centres(r_lo, r_hi, n)), ("pr0", cell_centres(-p_max, p_max, n))]
         pair = []
-        for half, step in ((False, reading["step"]), (True, reading["step"] / 2)):
+        step = reading["integrator"]["step"]
+        for half, sigma in ((False, step), (True, step / 2)):
             name = f"{spec.name}-panel{p}-map{n}" + ("-half" if half else "")
             what = f"{spec.name} panel {p} ({axis.name} = {value:g}): FLI over the allowed (r0, p_r0) of its section"
             pair.append(derive(spec, name, what + (", sigma/2" if half else ""),
                                params={axis.name: value, "r0": None, "pr0": None}, axes=axes,
-                               integrator={"scheme": reading["scheme"], "step": step, "until": reading["until"],
-                                           "alpha": 0.0, "fused": False},
-                               indicator={"kind": "fli", "method": "two-particle", "d0": reading["d0"],
-                                          "threshold": reading["threshold"], "samples": None},
+                               integrator={**reading["integrator"], "step": sigma}, indicator=reading["indicator"],
                                refine=refine_table(n)))
         out.append(tuple(pair))
     return out

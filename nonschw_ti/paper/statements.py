@@ -39,7 +39,8 @@ def statement_specs() -> list:
     return [p for p in sorted(shipped_specs_dir().glob("fig*.toml")) if load_spec(p).statements]
 
 
-def _reading_changes(spec: ScanSpec) -> dict:
+def reading_changes() -> dict:
+    """The paper's FLI reading (``READING``) as the tables ``derive`` changes."""
     return {"integrator": {"scheme": READING["scheme"], "step": READING["step"], "until": READING["until"],
                            "alpha": 0.0, "fused": False},
             "indicator": {"kind": "fli", "method": "two-particle", "d0": READING["d0"],
@@ -49,7 +50,7 @@ def _reading_changes(spec: ScanSpec) -> dict:
 def measuring_specs(spec: ScanSpec) -> list:
     """The FLI scans that measure ``spec``'s panels: one per panel (section figures: its r0 list
     at the panel's parameters), or one over the spec's own axis (1-D FLI figures)."""
-    changes = _reading_changes(spec)
+    changes = reading_changes()
     axis = spec.axes[0]
     if spec.kind == "fli":
         return [derive(spec, f"{spec.name}-reading", f"{spec.name} re-read at w = 2e6 (the paper's FLI reading)",
@@ -111,7 +112,7 @@ def run_statements(out_dir="runs", *, preset: str = "quick", grid: int | None = 
         if figures is not None and not {st.figure for st in spec.statements} & set(figures):
             continue
         datasets = [run(m) for m in measuring_specs(spec)]
-        maps = [(run(m), run(h)) for m, h in phase_space.panel_maps(spec, n, READING)] if n else []
+        maps = [(run(m), run(h)) for m, h in phase_space.panel_maps(spec, n, reading_changes())] if n else []
         fractions = [phase_space.panel_fraction(v, m, h) for v, (m, h) in zip(spec.axes[0].values, maps)]
         sections = run(load_spec(path, preset)) if maps and spec.kind == "section" else None
         measured[spec.name] = {"orbits": datasets, "maps": maps, "sections": sections}

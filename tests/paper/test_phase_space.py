@@ -54,13 +54,13 @@ def test_the_cells_span_the_box():
 
 
 def test_large_maps_are_refined_maps_of_the_same_cells():
-    from nonschw_ti.paper.statements import READING
+    from nonschw_ti.paper.statements import reading_changes
     from nonschw_ti.scan import find_spec, load_spec
 
     spec = load_spec(find_spec("fig03"))
     assert phase_space.refine_table(32) is None and phase_space.refine_table(96) is None
-    (full, half), *_ = phase_space.panel_maps(spec, 128, READING)
-    (dense, _), *_ = phase_space.panel_maps(spec, 32, READING)
+    (full, half), *_ = phase_space.panel_maps(spec, 128, reading_changes())
+    (dense, _), *_ = phase_space.panel_maps(spec, 32, reading_changes())
     assert full.refine.start == (32, 32) and full.refine.levels == 2 and dense.refine is None
     assert full.grid_shape == (128, 128) and half.step == full.step / 2 and full.params["L"] == spec.axes[0].values[0]
     r = np.asarray(full.axes[0].values)
