@@ -75,6 +75,7 @@ class Explorer:
             raise NonschwError(f"{ds.path}: explore reads maps and 1-D scans (kind fli), not a {ds.kind} run")
         self.ds, self.spec, self.threads = ds, spec_from_meta(ds.meta), threads
         self.cells: dict[int, CellOrbit] = {}
+        self._targets = None
 
     def cell_at(self, *values: float) -> int:
         """The cell nearest to the axis values given (one per axis)."""
@@ -102,8 +103,11 @@ class Explorer:
     def extra(self, fresh=(), status: str = ""):
         """The ``extra`` of ``recording.recording_image``/``log_recording`` for an interactive
         viewer: the cells' click targets and every explored cell (histories of ``fresh`` only)."""
+        if self._targets is None:  # (the same for every update: made once)
+            self._targets = cell_targets(self.ds)
+
         def log(rec):
-            log_cell_targets(rec, self.ds)
+            log_cell_targets(rec, self._targets)
             return log_cells(rec, self.ds, list(self.cells.values()), fresh=fresh, status=status)
 
         return log
@@ -206,25 +210,34 @@ def log_cells(rec, ds: Dataset, orbits: list[CellOrbit], *, fresh=None, status: 
         rrb.TextDocumentView(origin="explore/cells", name="explored cells"), row_shares=[3.0, 2.0, 1.5, 1.5])]
 
 
-def log_cell_targets(rec, ds: Dataset) -> None:
-    """``map/cells``: a small dot at the centre of each cell of a 2-D map, in the cell's own
-    colour (the map looks as it did), instance i at cell i. A click on a cell's centre selects
-    that instance: a new selection, which the viewer reports even where the image itself was
-    selected last (a second click on the image would select the same entity again, which it
-    does not report until an update of the recording has cleared the selection). Drawn above the
-    image, below the veil of filled cells and the threshold contour."""
-    from .recording import _rr, map_rgb
+def cell_targets(ds: Dataset) -> tuple | None:
+    """The click targets of a 2-D map (``log_cell_targets``): their centres, radius and colours;
+    None for a 1-D scan."""
+    from .recording import map_rgb
 
-    rr, _ = _rr()
     if len(ds.axes) != 2:
-        return
+        return None
     n0, n1 = ds.grid_shape
     sy = n0 / n1
     i, j = np.unravel_index(np.arange(ds.n_orbits), ds.grid_shape)
     row = n1 - 1 - j  # (the picture's rows run downwards)
-    rgb = map_rgb(ds)[0][row, i]
-    rec.log("map/cells", rr.Points2D(np.stack([i + 0.5, (row + 0.5) * sy], -1), radii=0.2 * min(1.0, sy),
-                                     colors=rgb, draw_order=0.0), static=True)
+    return np.stack([i + 0.5, (row + 0.5) * sy], -1), 0.2 * min(1.0, sy), map_rgb(ds)[0][row, i]
+
+
+def log_cell_targets(rec, targets: tuple | None) -> None:
+    """``map/cells``: a small dot at the centre of each cell of a 2-D map (``cell_targets``), in
+    the cell's own colour (the map looks as it did), instance i at cell i. A click on a cell's
+    centre selects that instance: a new selection, which the viewer reports even where the image
+    itself was selected last (a second click on the image would select the same entity again,
+    which it does not report until an update of the recording has cleared the selection). Drawn
+    above the image, below the veil of filled cells and the threshold contour."""
+    from .recording import _rr
+
+    if targets is None:
+        return
+    rr, _ = _rr()
+    centres, radius, colours = targets
+    rec.log("map/cells", rr.Points2D(centres, radii=radius, colors=colours, draw_order=0.0), static=True)
 
 
 def _mark_cells(rec, ds: Dataset, orbits: list[CellOrbit], colours: list) -> None:
