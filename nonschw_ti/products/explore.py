@@ -75,7 +75,7 @@ class Explorer:
             raise NonschwError(f"{ds.path}: explore reads maps and 1-D scans (kind fli), not a {ds.kind} run")
         self.ds, self.spec, self.threads = ds, spec_from_meta(ds.meta), threads
         self.cells: dict[int, CellOrbit] = {}
-        self._targets = None
+        self._views = None  # (the map's views, once its data is logged: Explorer.log)
 
     def cell_at(self, *values: float) -> int:
         """The cell nearest to the axis values given (one per axis)."""
@@ -100,17 +100,19 @@ class Explorer:
         show(() if known else (cell,), describe(self.ds, o) + f" ({o.wall_s:.2f} s)")
         return o
 
-    def extra(self, fresh=(), status: str = ""):
-        """The ``extra`` of ``recording.recording_image``/``log_recording`` for an interactive
-        viewer: the cells' click targets and every explored cell (histories of ``fresh`` only)."""
-        if self._targets is None:  # (the same for every update: made once)
-            self._targets = cell_targets(self.ds)
+    def log(self, rec, fresh=(), status: str = "") -> None:
+        """Log an interactive viewer's recording into ``rec``: the first time the map with its
+        click targets (``log_cell_targets``) and the explored cells; after that only the cells
+        (histories of ``fresh`` only: the new ones) and the layout, since the viewer holds the
+        rest. One Explorer feeds one viewer: every update goes to the recording the first went to."""
+        from .recording import log_recording
 
-        def log(rec):
-            log_cell_targets(rec, self._targets)
-            return log_cells(rec, self.ds, list(self.cells.values()), fresh=fresh, status=status)
+        def cells(r):
+            if self._views is None:
+                log_cell_targets(r, self.ds)
+            return log_cells(r, self.ds, list(self.cells.values()), fresh=fresh, status=status)
 
-        return log
+        self._views = log_recording(rec, self.ds, cells, views=self._views)
 
     def write(self, path) -> pathlib.Path:
         """The map's recording with the explored cells beside it (``log_cells``)."""
@@ -210,34 +212,24 @@ def log_cells(rec, ds: Dataset, orbits: list[CellOrbit], *, fresh=None, status: 
         rrb.TextDocumentView(origin="explore/cells", name="explored cells"), row_shares=[3.0, 2.0, 1.5, 1.5])]
 
 
-def cell_targets(ds: Dataset) -> tuple | None:
-    """The click targets of a 2-D map (``log_cell_targets``): their centres, radius and colours;
-    None for a 1-D scan."""
-    from .recording import map_rgb
+def log_cell_targets(rec, ds: Dataset) -> None:
+    """``map/cells``: a small dot at the centre of each cell of a 2-D map, in the cell's own
+    colour (the map looks as it did), instance i at cell i. A click on a cell's centre selects
+    that instance: a new selection, which the viewer reports even where the image itself was
+    selected last (a second click on the image would select the same entity again, which it
+    does not report until an update of the recording has cleared the selection). Drawn above
+    the image, below the veil of filled cells and the threshold contour. Nothing for a 1-D scan."""
+    from .recording import _rr, map_rgb
 
     if len(ds.axes) != 2:
-        return None
+        return
+    rr, _ = _rr()
     n0, n1 = ds.grid_shape
     sy = n0 / n1
     i, j = np.unravel_index(np.arange(ds.n_orbits), ds.grid_shape)
     row = n1 - 1 - j  # (the picture's rows run downwards)
-    return np.stack([i + 0.5, (row + 0.5) * sy], -1), 0.2 * min(1.0, sy), map_rgb(ds)[0][row, i]
-
-
-def log_cell_targets(rec, targets: tuple | None) -> None:
-    """``map/cells``: a small dot at the centre of each cell of a 2-D map (``cell_targets``), in
-    the cell's own colour (the map looks as it did), instance i at cell i. A click on a cell's
-    centre selects that instance: a new selection, which the viewer reports even where the image
-    itself was selected last (a second click on the image would select the same entity again,
-    which it does not report until an update of the recording has cleared the selection). Drawn
-    above the image, below the veil of filled cells and the threshold contour."""
-    from .recording import _rr
-
-    if targets is None:
-        return
-    rr, _ = _rr()
-    centres, radius, colours = targets
-    rec.log("map/cells", rr.Points2D(centres, radii=radius, colors=colours, draw_order=0.0), static=True)
+    rec.log("map/cells", rr.Points2D(np.stack([i + 0.5, (row + 0.5) * sy], -1), radii=0.2 * min(1.0, sy),
+                                     colors=map_rgb(ds)[0][row, i], draw_order=0.0), static=True)
 
 
 def _mark_cells(rec, ds: Dataset, orbits: list[CellOrbit], colours: list) -> None:
@@ -300,7 +292,7 @@ def explore_widget(ds: Dataset, *, width: int = 1400, height: int = 800, threads
     the ``rerun.notebook.Viewer`` (display it: the last expression of a cell) with the
     ``Explorer`` as its ``explorer`` attribute."""
     from ..errors import install_hint
-    from .recording import APP_ID, _rr, log_recording, recording_id
+    from .recording import APP_ID, _rr, recording_id
 
     try:
         from rerun.notebook import Viewer
@@ -312,7 +304,7 @@ def explore_widget(ds: Dataset, *, width: int = 1400, height: int = 800, threads
     viewer = Viewer(recording=rec, width=width, height=height)
 
     def show(fresh=(), status=""):
-        log_recording(rec, ds, explorer.extra(fresh, status))
+        explorer.log(rec, fresh, status)
         rec.flush()
 
     def on_event(event):

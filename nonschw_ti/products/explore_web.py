@@ -102,9 +102,9 @@ class ExploreServer:
             self.changed.notify_all()
 
     def _update(self, fresh=(), status: str = "") -> None:
-        from .recording import recording_image
+        from .recording import stream_image
 
-        self.push(recording_image(self.explorer.ds, extra=self.explorer.extra(fresh, status)))
+        self.push(stream_image(self.explorer.ds, lambda rec: self.explorer.log(rec, fresh, status)))
         if status:
             self.log(status)
 

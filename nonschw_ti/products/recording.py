@@ -456,40 +456,51 @@ def _write_recording(ds: Dataset, path: pathlib.Path, extra=None) -> None:
 def recording_image(ds: Dataset, extra=None) -> bytes:
     """The recording of ``ds`` as .rrd bytes; ``extra(rec)`` logs more and returns its views
     (the explorer's cells, ``explore.log_cells``), shown beside the others."""
+    return stream_image(ds, lambda rec: log_recording(rec, ds, extra))
+
+
+def stream_image(ds: Dataset, log) -> bytes:
+    """What ``log(rec)`` logs into a stream of ``ds``'s recording (its application and recording
+    id), as .rrd bytes: the whole recording, or an update of one that a viewer holds."""
     rr, _ = _rr()
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id(ds),
                              make_default=False, make_thread_default=False)
     # Made in memory, then written as plain bytes: rerun's file sink that meets a full disk
     # blocks its flush for ever (and a file-size limit only reaches its log).
     memory = rec.memory_recording()
-    log_recording(rec, ds, extra)
+    log(rec)
     rec.flush()
     image = memory.drain_as_bytes()
     rec.disconnect()
     return image
 
 
-def log_recording(rec, ds: Dataset, extra=None) -> None:
+def log_recording(rec, ds: Dataset, extra=None, *, views=None) -> list:
     """Log the recording of ``ds`` into the stream ``rec`` with its blueprint (``extra``: as
-    ``recording_image``)."""
+    ``recording_image``) and return the views of ``ds``'s own data. ``views``: those views, from
+    an earlier call whose data the viewer already holds (an interactive viewer's update): then
+    only ``extra`` and the blueprint are logged, not the data again."""
     rr, rrb = _rr()
-    rec.log("meta", rr.TextDocument(metadata_markdown(ds), media_type=rr.MediaType.MARKDOWN), static=True)
-    views = []
-    if ds.kind == "fli" and len(ds.axes) == 1:
-        views.append(_column(rrb, _log_scan(rec, ds)))
-    elif ds.kind == "fli" and len(ds.axes) == 2:
-        views.append(_log_map(rec, ds))
-    if ds.sections:
-        views += _log_sections(rec, ds)
-    if ds.samples:
-        views.append(_column(rrb, _log_curves(rec, ds)))
-    if extra is not None:
-        views.append(_column(rrb, extra(rec)))
-    views = [v for v in views if v is not None]
-    layout = rrb.Horizontal(*views, rrb.TextDocumentView(origin="meta", name="metadata"),
-                            column_shares=[2.0] * len(views) + [1.0])
+    if views is None:
+        rec.log("meta", rr.TextDocument(metadata_markdown(ds), media_type=rr.MediaType.MARKDOWN), static=True)
+        views = []
+        if ds.kind == "fli" and len(ds.axes) == 1:
+            views.append(_column(rrb, _log_scan(rec, ds)))
+        elif ds.kind == "fli" and len(ds.axes) == 2:
+            views.append(_log_map(rec, ds))
+        if ds.sections:
+            views += _log_sections(rec, ds)
+        if ds.samples:
+            views.append(_column(rrb, _log_curves(rec, ds)))
+        views = [v for v in views if v is not None]
+    shown = list(views)
+    if extra is not None and (more := _column(rrb, extra(rec))) is not None:
+        shown.append(more)
+    layout = rrb.Horizontal(*shown, rrb.TextDocumentView(origin="meta", name="metadata"),
+                            column_shares=[2.0] * len(shown) + [1.0])
     parts = [layout] if ds.sections or ds.samples or len(ds.axes) == 1 else [layout, rrb.TimePanel(state="hidden")]
     rec.send_blueprint(rrb.Blueprint(*parts, collapse_panels=True), make_active=True)
+    return views
 
 
 def _column(rrb, views: list):

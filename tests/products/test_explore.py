@@ -137,6 +137,37 @@ def test_the_notebook_widget_integrates_the_cell_its_viewer_selects(tiny_map):
     assert viewer.explorer.cells[chaotic].outputs["fli"] == tiny_map.fli[chaotic]
 
 
+def test_a_viewer_is_sent_the_map_once_then_only_the_cells(tiny_map, tmp_path):
+    """An interactive viewer's updates (the web page's, the notebook widget's: ``Explorer.log``):
+    the first holds the map and its click targets, each later one only the explored cells (the
+    histories of the cell it shows first) and the layout; together they hold all that the
+    written recording does."""
+    from nonschw_ti.products.recording import stream_image
+
+    explorer, images = Explorer(tiny_map), []
+
+    def show(fresh=(), status=""):
+        images.append(stream_image(tiny_map, lambda rec: explorer.log(rec, fresh, status)))
+
+    show(status="select a cell")
+    regular, chaotic = _cells(tiny_map)
+    for cell in (regular, chaotic, regular):
+        explorer.select(cell, show)
+    read = []
+    for k, image in enumerate(images):
+        (tmp_path / f"update{k}.rrd").write_bytes(image)
+        read.append(read_recording(tmp_path / f"update{k}.rrd"))
+    assert len(read) == 6 and {"/meta", "/map/image", "/map/fli", "/map/cells"} <= set(read[0])
+    for later in read[1:]:
+        assert "/explore/cells" in later
+        assert not [e for e in later if e == "/meta" or e.startswith("/map/") and e != "/map/explored"], later
+    curves = [{e for e in r if e.startswith("/explore/fli/cell")} for r in read]
+    assert curves == [set(), set(), {f"/explore/fli/cell{regular}", f"/explore/fli/cell{regular}_sup"}, set(),
+                      {f"/explore/fli/cell{chaotic}", f"/explore/fli/cell{chaotic}_sup"}, set()]
+    written = read_recording(explorer.write(tmp_path / "explored.rrd"))
+    assert set().union(*read) == set(written) | {"/map/cells"}
+
+
 def test_a_point_selected_on_a_1d_scan_is_that_orbit(tmp_path):
     """A 1-D scan's plot draws each class of points as one entity: instance k of the chaotic
     points is the k-th chaotic orbit along the axis."""
