@@ -44,6 +44,7 @@ nav:
       - Reproduction report: reproduction.md
   - Performance: performance.md
   - Tests: testing.md
+  - Dependencies: dependencies.md
   - Roadmap: roadmap.md
 
 hooks:

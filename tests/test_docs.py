@@ -27,7 +27,7 @@ def test_readme_is_a_front_page_with_the_two_commands_first():
     assert len(text.splitlines()) <= 300
     blocks = [b.split("```", 1)[0].strip() for b in text.split("```sh\n")[1:]]
     assert blocks[:2] == ['pip install . && nonschw-ti scan fig06a --preset quick',
-                          'pip install ".[test]" && python -m pytest']
+                          'pip install -c requirements/test.lock --only-binary :all: ".[test]" && python -m pytest']
 
 
 def test_the_spec_files_example_is_the_shipped_file():

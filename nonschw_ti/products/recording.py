@@ -433,11 +433,15 @@ def unreadable(path: pathlib.Path) -> str | None:
     rr, _ = _rr()
     try:
         size = path.stat().st_size
-        with warnings.catch_warnings():  # (rerun warns of a cut file, then raises: the error says it)
-            warnings.simplefilter("ignore")
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always")
             n = sum(1 for _ in rr.chunk.RrdReader(str(path)).stream().to_chunks())
-    except Exception as exc:  # noqa: BLE001 - rerun raises its own errors for a cut file
+    except Exception as exc:  # noqa: BLE001 - rerun raises its own errors for a damaged file
         return f"does not read to its end ({type(exc).__name__})"
+    # rerun >= 0.47 reads a cut file as far as it goes and only warns that the footer (the
+    # manifest written last, since rerun 0.41 at least) is missing: no footer, not whole
+    if any("no footer" in str(w.message) for w in said):
+        return "does not read to its end (no footer)"
     return "is empty" if n == 0 or size == 0 else None
 
 
