@@ -26,7 +26,21 @@ def quiet_stdout():
         yield
 
 
-with quiet_stdout():
+@contextlib.contextmanager
+def own_warnings_ignored(*packages: str):
+    """Ignore, inside the block, the warnings that ``packages``' own modules raise (Taichi 1.7's
+    import calls the deprecated locale.getdefaultlocale): a user's warning filters, even
+    PYTHONWARNINGS=error, then do not break a third party's import; warnings of this package
+    and of the user's code are untouched."""
+    import warnings
+
+    with warnings.catch_warnings():
+        for package in packages:
+            warnings.filterwarnings("ignore", module=rf"{package}(\.|$)")
+        yield
+
+
+with quiet_stdout(), own_warnings_ignored("taichi"):
     import taichi as ti  # noqa: E402
 
 
@@ -104,4 +118,4 @@ REMEMBERED_SOURCES = _remembered_sources()
 #: Taichi's version as "major.minor.patch".
 TAICHI_VERSION = ".".join(map(str, ti.__version__))
 
-__all__ = ["ti", "quiet_stdout", "TAICHI_VERSION"]
+__all__ = ["ti", "own_warnings_ignored", "quiet_stdout", "TAICHI_VERSION"]

@@ -142,6 +142,21 @@ class OrbitResult:
         return xarray_io.result_to_xarray(self)
 
 
+#: A span within this fraction of a whole number of steps is that number of steps (``whole_steps``).
+STEP_TOLERANCE = 1e-12
+
+
+def whole_steps(span: float, step: float) -> int:
+    """The steps that cover ``span`` (>= 0) at ``step``: span/|step| rounded up, at least one for a
+    span > 0. A ratio within a relative ``STEP_TOLERANCE`` of a whole number is that number: the
+    division's rounding (1.1/0.1 = 11.000000000000002) adds no step, while a span truly past a
+    whole number of steps (4.000000001 at step 4: 1 + 2.5e-10) gets the step that covers it."""
+    ratio = span / abs(step)
+    near = round(ratio)
+    n = near if near > 0 and abs(ratio - near) <= STEP_TOLERANCE * near else math.ceil(ratio)
+    return max(n, 1) if span > 0 else n
+
+
 def _check_alpha(alpha) -> float:
     """alpha as a float in ``sundman.ALPHA_RANGE`` (the range the alpha-flows are tested over)."""
     try:
@@ -154,26 +169,74 @@ def _check_alpha(alpha) -> float:
     return alpha
 
 
+def _numbers(name: str, values, ndmin: int = 0) -> np.ndarray:
+    """``values`` as a float64 array, or one line naming ``name`` (not numpy's ValueError)."""
+    try:
+        return np.array(values, dtype=np.float64, ndmin=ndmin)
+    except (TypeError, ValueError):
+        raise NonschwError(f"{name} must be numbers (an array of floats), not {type(values).__name__}") from None
+
+
+def _whole_numbers(name: str, values) -> np.ndarray:
+    """``values`` as an int64 array of whole numbers (10.5 steps or a status 0.5 is refused, not cut)."""
+    try:
+        exact = np.asarray(values)
+    except (TypeError, ValueError):
+        exact = None
+    if exact is not None and (exact.dtype.kind in "iu" or exact.dtype == bool) and exact.dtype != np.uint64:
+        return exact.astype(np.int64)  # (integers as they are: above 2^53 a float would round them)
+    a = _numbers(name, values)
+    if not np.all(np.isfinite(a) & (a == np.round(a))):
+        bad = float(a[~(np.isfinite(a) & (a == np.round(a)))].ravel()[0])
+        raise NonschwError(f"{name} = {bad!r} is not a whole number")
+    if np.any(np.abs(a) > 2.0**63 - 1024):
+        raise NonschwError(f"{name} = {a.ravel()[np.argmax(np.abs(a.ravel()))]:g} is too large")
+    return a.astype(np.int64)
+
+
+def _per_orbit(name: str, a: np.ndarray, shape: tuple) -> np.ndarray:
+    """``a`` broadcast to ``shape`` (one row per orbit), or one line naming both shapes."""
+    try:
+        return np.broadcast_to(a, shape)
+    except ValueError:
+        raise NonschwError(f"{name} has shape {a.shape}; expected {shape[1:] or '()'} or one per orbit, "
+                           f"{shape}") from None
+
+
+def _status_codes(status, n: int) -> np.ndarray:
+    """The initial status codes, (N,), each a ``Status`` (0 ok to run)."""
+    if status is None:
+        return np.zeros(n, np.int32)
+    codes = np.array(_per_orbit("status", _whole_numbers("status", status), (n,)), dtype=np.int64)
+    known = np.isin(codes, [int(c) for c in Status])
+    if not known.all():
+        raise NonschwError(f"status = {int(codes[~known][0])} is not a status code "
+                           f"({', '.join(f'{int(c)} {c.label}' for c in Status)})")
+    return codes.astype(np.int32)
+
+
 def _run_arrays(state, params, sigma, n_steps, until_tau, system: System) -> tuple:
     """Contiguous float64 copies: state (N, 5), params (N, 7), sigma (N,), target steps (N,), tau_end (N,)."""
-    y = np.ascontiguousarray(np.array(state, dtype=np.float64, ndmin=2))
+    y = np.ascontiguousarray(_numbers("state", state, ndmin=2))
     n = y.shape[0]
-    if y.shape != (n, 5):
+    if y.ndim != 2 or y.shape != (n, 5):
         raise NonschwError(f"state has shape {y.shape}; expected (N, 5)")
-    p = np.asarray(params, dtype=np.float64)
+    if n == 0:
+        raise NonschwError("state holds no orbit (shape (0, 5)); give at least one")
+    p = _numbers("params", params)
     if p.ndim and p.shape[-1] != MAX_PARAMS:
         p = system.params_array(p)
-    p = np.ascontiguousarray(np.broadcast_to(p, (n, MAX_PARAMS)))
-    s = np.ascontiguousarray(np.broadcast_to(np.asarray(sigma, dtype=np.float64), (n,)))
+    p = np.ascontiguousarray(_per_orbit("params", p, (n, MAX_PARAMS)))
+    s = np.ascontiguousarray(_per_orbit("sigma", _numbers("sigma", sigma), (n,)))
     if not np.all(np.isfinite(s) & (s != 0.0)):
         raise NonschwError(f"step = {s[~(np.isfinite(s) & (s != 0.0))][0]!r} must be finite and non-zero")
-    target = np.array(np.broadcast_to(np.asarray(n_steps, dtype=np.int64), (n,)), dtype=np.int64)  # written
+    target = np.array(_per_orbit("n_steps", _whole_numbers("n_steps", n_steps), (n,)), dtype=np.int64)  # written
     if np.any(target < 0) or np.any(target > MAX_STEPS):
         raise NonschwError(f"n_steps = {int(target.max())} out of range [0, 2^62]")
     if until_tau is None:
         tau_end = np.full(n, np.inf)
     else:
-        tau_end = np.array(np.broadcast_to(np.asarray(until_tau, dtype=np.float64), (n,)), dtype=np.float64)
+        tau_end = np.array(_per_orbit("until_tau", _numbers("until_tau", until_tau), (n,)), dtype=np.float64)
         if not np.all(np.isfinite(tau_end) & (tau_end > 0)):
             raise NonschwError(f"until_tau = {until_tau!r} must be finite and > 0")
     return y, p, s, target, tau_end
@@ -228,6 +291,28 @@ def check_lanes(lanes, arch: str, per_thread: float | None = None, most: int | N
     return int(lanes)
 
 
+#: The thresholds that read anything, by how an output reads: an FLI starts at 0 and a regular
+#: orbit's grows about one per decade of w (at or below 0 every orbit reads chaotic); SALI and
+#: GALI_2 are alignments of unit vectors, about 1 apart and falling by decades when chaotic
+#: (at or below 0 none reads chaotic, at 1 nearly all).
+THRESHOLD_RANGES = {"above": (0.0, math.inf), "below": (0.0, 1.0)}
+
+
+def threshold_problem(output, value) -> str | None:
+    """Why ``value`` is no threshold for ``output`` (an ``indicators.Output`` with a reading), or None."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return f"{value!r} is not a number"
+    lo, hi = THRESHOLD_RANGES[output.chaotic]
+    if not math.isfinite(value):
+        return f"{value!r} must be a finite value of {output.name}"
+    if not lo < value < hi:
+        where = f"> {lo:g}" if math.isinf(hi) else f"in ({lo:g}, {hi:g})"
+        return f"{value!r} must be {where} for {output.name} (it reads chaotic {output.chaotic} the threshold)"
+    return None
+
+
 def _check_stop(stop_at_fli, stop_at, carrier) -> float:
     """The threshold of the carrier's reading at which an orbit ends (inf: never): ``stop_at``
     for any carrier with a reading (``Indicator.reads``), ``stop_at_fli`` (0.2's spelling) for
@@ -243,13 +328,10 @@ def _check_stop(stop_at_fli, stop_at, carrier) -> float:
                    and (name == "stop_at" or r.reads.name == "fli")]
         raise NonschwError(f"{name} needs an indicator {'read by its FLI' if name == 'stop_at_fli' else 'with a reading'}"
                            f" (indicator = {' or '.join(map(repr, readers))})")
-    try:
-        value = float(given)
-    except (TypeError, ValueError):
-        value = math.nan
-    if not math.isfinite(value):
-        raise NonschwError(f"{name} = {given!r} must be a finite value of {reads.name}")
-    return value
+    problem = threshold_problem(reads, given)
+    if problem:
+        raise NonschwError(f"{name} = {problem}")
+    return float(given)
 
 
 def _check_options(indicator, d0, escape_radius, dj_stride, samples) -> None:
@@ -306,7 +388,11 @@ def _companions(plan, y, p, status, d0, aux, system: System) -> tuple[np.ndarray
             aux, ok = carrier.start(y, p, d0, **_system_argument(carrier, system))
             status[(status == Status.OK) & ~ok] = Status.FORBIDDEN
         else:
-            aux = np.asarray(aux, dtype=np.float64)[:, :carrier.aux_width]
+            aux = _numbers("aux", aux, ndmin=2)
+            if aux.ndim != 2 or aux.shape[0] != n or aux.shape[1] < carrier.aux_width:
+                raise NonschwError(f"aux has shape {aux.shape}; {carrier.name} takes ({n}, {carrier.aux_width}), "
+                                   "one row per orbit")
+            aux = aux[:, :carrier.aux_width]
     aux = np.array(aux, dtype=np.float64).reshape(n, carrier.aux_width)
     return np.ascontiguousarray(aux), accumulator_start(plan, n)
 
@@ -427,7 +513,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     check_buffers(y.shape[0], samples, target, section, until_tau, len(columns))
     alpha, n = _check_alpha(alpha), y.shape[0]
     at = _section_plane(section, system, alpha != 0.0 or alpha_path)
-    st = _start_status(y, p, np.zeros(n, np.int32) if status is None else np.array(status, dtype=np.int32), system)
+    st = _start_status(y, p, _status_codes(status, n), system)
     desc = runtime.ensure(arch, threads)
     lanes = check_lanes(lanes, desc["arch"], n / desc["threads"], plan.carrier.lanes)
     stop_value = _check_stop(stop_at_fli, stop_at, plan.carrier)
@@ -519,13 +605,16 @@ def _batch(params, r0, vary: Mapping[str, Sequence[float]] | None, theta0, pr0):
         if rows is not None and name in PARAM_NAMES:
             raise NonschwError(f"vary[{name!r}] needs a single Params base point")
         columns[name] = values
-    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in columns.items()}
+    arrays = {k: _numbers(k, v) for k, v in columns.items()}
     try:
         shaped = np.broadcast_arrays(*arrays.values())
     except ValueError:
         shapes = {k: a.shape for k, a in arrays.items() if a.ndim}
         raise NonschwError(f"per-orbit values do not broadcast together: {shapes}") from None
     flat = {k: a.ravel() for k, a in zip(arrays, shaped)}
+    if flat["r0"].size == 0:
+        empty = next(k for k, a in arrays.items() if a.size == 0)
+        raise NonschwError(f"{empty} is empty: no orbit to integrate")
     if rows is not None:
         if flat["_orbit"].size != len(rows):
             raise NonschwError(f"{len(rows)} Params but {flat['_orbit'].size} starts")
@@ -561,8 +650,8 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
         params: a base ``Params`` (with ``vary`` overriding any of E L Q k0..k3 r0 theta0 pr0
             per orbit, all broadcast together), or one ``Params`` per orbit.
         r0, theta0, pr0: start radius, polar angle and radial momentum (scalars or arrays).
-        step: sigma, the step in w.  until: integrate to w = ceil(until/step) * step (default
-            1e5), or until_tau: until each orbit's proper time reaches until_tau (exactly one).
+        step: sigma, the step in w.  until: integrate to w = n * step, n = ceil(until/step) but for
+            rounding (``whole_steps``) (default 1e5), or until_tau: until each orbit's proper time reaches until_tau (exactly one).
         alpha: d tau = (1 + h) r^alpha dw (0, the default, is the paper's transformation).
         See ``propagate`` for the other arguments.
     Orbits with an invalid deformation (status ``INVALID``) or a forbidden start
@@ -599,8 +688,7 @@ def integrate(params: Params | Sequence[Params] = Params(), r0=15.0, *, vary=Non
     if until is not None:
         if not until / abs(step) <= MAX_STEPS:
             raise NonschwError(f"until/step = {until / abs(step):g} steps is too many (at most 2^62)")
-        n_steps = math.ceil(until / abs(step) - 1e-9)  # (the tolerance keeps until = k*step at k steps)
-        n_steps = max(n_steps, 1) if until > 0 else n_steps  # a span under one step still takes one
+        n_steps = whole_steps(until, step)
     else:  # a cap: d tau/dw >= min over r in [2, escape_radius] of (1 + h) r^alpha
         g_min = min_time_factor(p, float(alpha), escape_radius)
         n_steps = np.ceil(until_tau / (abs(step) * np.maximum(g_min, 1e-300))).astype(np.float64) + 2
@@ -646,7 +734,7 @@ def _integrate_system(system: System, params, state, *, vary, step, until, until
         raise NonschwError(f"until = {span!r} must be finite and > 0")
     if not span / abs(step) <= MAX_STEPS:
         raise NonschwError(f"until/step = {span / abs(step):g} steps is too many (at most 2^62)")
-    n_steps = max(1, math.ceil(span / abs(step) - 1e-9)) + (2 if until_tau is not None else 0)
+    n_steps = whole_steps(span, step) + (2 if until_tau is not None else 0)
     return propagate(y, p, step, n_steps, system=system, until_tau=until_tau, **options)
 
 

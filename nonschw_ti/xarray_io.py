@@ -384,9 +384,17 @@ def write_netcdf(data, path) -> pathlib.Path:
     path = pathlib.Path(path)
     # Made in memory, then written as plain bytes: HDF5 that meets a full disk or a file-size
     # limit while it writes a file leaves that file open and can crash the process at its exit.
-    image = data.to_netcdf(None, engine="h5netcdf", format="NETCDF4")
+    try:
+        image = data.to_netcdf(None, engine="h5netcdf", format="NETCDF4")
+    except ValueError as exc:  # xarray < 2025.7 (the last for Python 3.10) makes bytes with scipy only:
+        if "bytes" not in str(exc):  # there HDF5 writes the file itself
+            raise
+        image = None
     with replaced_atomically(path) as tmp:
-        tmp.write_bytes(image)
+        if image is None:
+            data.to_netcdf(tmp, engine="h5netcdf", format="NETCDF4")
+        else:
+            tmp.write_bytes(image)
     return path
 
 
@@ -404,6 +412,7 @@ def write_zarr(data, path) -> pathlib.Path:
     entries: dict = {}
     store = zarr.storage.MemoryStore(store_dict=entries) if options else entries
     data.to_zarr(store, mode="w", consolidated=True, **options)
+    _restore_stale(path)
     try:
         for key, value in sorted(entries.items()):
             where = tmp.joinpath(*key.split("/"))
@@ -414,10 +423,42 @@ def write_zarr(data, path) -> pathlib.Path:
             os.replace(path, old)  # the old store kept, by another name, until the new one is in place
         os.replace(tmp, path)
         _remove(old)
-    except BaseException:
+    except BaseException as exc:
         if (old.exists() or old.is_symlink()) and not (path.exists() or path.is_symlink()):
-            os.replace(old, path)  # the new store never arrived: the old one back
+            try:
+                os.replace(old, path)  # the new store never arrived: the old one back
+            except OSError as back:
+                why = getattr(exc, "strerror", None) or type(exc).__name__
+                raise NonschwError(f"{path}: the new store could not be moved in ({why}), nor the old one back "
+                                   f"({back.strerror}); the old store is kept as {old} (the next export puts "
+                                   f"it back first, or: mv {old} {path})") from exc
         raise
     finally:
         _remove(tmp)
     return path
+
+
+def _restore_stale(path: pathlib.Path) -> None:
+    """Put back an old store that a write of ``path`` interrupted for good (killed, or neither
+    rename worked) left hidden as ``.NAME.old-PID`` of a process that has ended, where nothing is
+    at ``path`` now: the store that was there is then there again before it is replaced."""
+    if path.exists() or path.is_symlink():
+        return
+    for hidden in sorted(path.parent.glob(f".{path.name}.old-*")):
+        pid = hidden.name.rpartition("-")[2]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        os.replace(hidden, path)
+        return
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return False  # (this process: a write of before, whose rename back failed)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # (another user's process)
+        return True
+    return True

@@ -49,7 +49,7 @@ SPEC_CASES = {
     "until = 1e20": (BASE.replace("until = 2000.0", "until = 1e20"), "2.5e+19 steps"),
     "until = 1e300": (BASE.replace("until = 2000.0", "until = 1e300"), "(2^62)"),
     "step = 1e-300": (BASE.replace("step = 4.0", "step = 1e-300"), "step 1e-300"),
-    "num = 1e12": (BASE.replace("num = 4", "num = 1000000000000"), "at most 100000000 orbits"),
+    "num = 1e12": (BASE.replace("num = 4", "num = 1000000000000"), "an axis has at most 16777216 points"),
     "capacity = 1e12": (SECTION.format(capacity=1000000000000), "capacity = 1000000000000 must be <= 2147483647"),
     "presets = 3": (BASE.replace("[presets.quick]\nuntil = 2e4\n", "").replace('name = "h"', 'name = "h"\npresets = 3'),
                     "presets must be a table"),

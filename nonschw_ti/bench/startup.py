@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import install_hint
+from ..errors import NonschwError, install_hint
 
 #: (label, the command's arguments) of the cases; "{alpha_spec}" is the fig06a alpha = 3/2 spec file.
 CASES = (
@@ -56,8 +56,9 @@ def _run(argv: list[str], env: dict) -> tuple[float, dict]:
     t0 = time.perf_counter()
     out = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=TIMEOUT_S, stdin=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
-    if out.returncode != 0:
-        raise RuntimeError(f"{' '.join(argv[2:])} failed ({out.returncode}): {out.stderr.strip()[-400:]}")
+    if out.returncode != 0:  # (one line: the process's last line on stderr)
+        last = (out.stderr.strip().splitlines() or [""])[-1][-400:]
+        raise NonschwError(f"{' '.join(argv[2:])} failed ({out.returncode}): {last}")
     return wall, json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -142,11 +143,42 @@ def _readings_differ(ours, theirs, threshold: float) -> tuple[int, int]:
     return int(differ.sum()), int((differ & far).sum())
 
 
+def scratch_folder() -> str:
+    """The temporary folder the fresh processes' bytecode, kernel caches and journals go to,
+    checked first: TMPDIR, which the processes inherit (Python's tempfile would pass over a bad
+    one silently, and the processes then fail), must be a writable folder with room (1 MiB is
+    written there and removed)."""
+    given = os.environ.get("TMPDIR")
+    where = given or tempfile.gettempdir()
+    name = f"TMPDIR={given}" if given else f"the temporary folder {where} (TMPDIR is not set)"
+    if not os.path.isdir(where):
+        raise NonschwError(f"{name} is not a folder; bench --startup writes its caches there (set TMPDIR to a "
+                           "writable folder)")
+    try:
+        with tempfile.TemporaryFile(dir=where) as probe:
+            probe.write(b"\0" * (1 << 20))
+            probe.flush()
+            os.fsync(probe.fileno())
+    except OSError as exc:
+        raise NonschwError(f"{name} cannot be written ({exc.strerror or type(exc).__name__}); bench --startup "
+                           "writes its caches there (set TMPDIR to a writable folder with room)") from None
+    return where
+
+
 def run_startup(peer: bool = True) -> dict:
-    with tempfile.TemporaryDirectory(prefix="nonschw-startup-pycache-") as pycache:
-        env = installed_env(Path(pycache))
-        rows = startup_table(env=env)
-        hy = heyoka_fresh(env=env) if peer else None
+    where = scratch_folder()
+    try:
+        with tempfile.TemporaryDirectory(prefix="nonschw-startup-pycache-", dir=where) as pycache:
+            env = installed_env(Path(pycache))
+            rows = startup_table(env=env)
+            hy = heyoka_fresh(env=env) if peer else None
+    except OSError as exc:
+        if exc.errno is None:
+            raise
+        raise NonschwError(f"{exc.filename or where}: {exc.strerror} (TMPDIR={where}, where bench --startup "
+                           "writes its caches)") from None
+    except subprocess.CalledProcessError as exc:
+        raise NonschwError(f"{' '.join(map(str, exc.cmd[1:]))} failed ({exc.returncode}) with TMPDIR={where}") from None
     result = {"cases": rows, "targets": []}
     for row in rows:
         limit = WARM_FIXED_TARGET if row["cache"] == "warm" else COLD_FIXED_TARGET

@@ -52,10 +52,11 @@ def bench_parser(sub) -> None:
                         "(default 1000)")
     p.add_argument("--compile", action="store_true",
                    help="measure the compile times (cold and warm, fresh processes) even with --quick")
-    p.add_argument("--startup", action="store_true",
+    mode = p.add_mutually_exclusive_group()  # (each runs alone: one would silently win)
+    mode.add_argument("--startup", action="store_true",
                    help="only the cost of a fresh command: each quick spec, orbit and fli as new processes with an "
                         "empty and with a warm kernel cache, and heyoka's fresh processes when it is installed")
-    p.add_argument("--map", action="store_true",
+    mode.add_argument("--map", action="store_true",
                    help="only refinement: the dense and the refined 256 x 256 map_Q_k0 (presets full and refined) "
                         "as fresh scans into --out, complete journals reused; class agreement, every differing "
                         "cell, orbit-steps")
@@ -70,6 +71,14 @@ def cmd_bench(args) -> int:
 
     if args.atlas and not args.map:
         raise NonschwError("--atlas goes with --map")
+    if args.startup or args.map:  # (the kernel rates' options, which these modes would ignore)
+        rates = {"--quick": args.quick, "--baseline": args.baseline is not None, "--peer": args.peer is not None,
+                 "--peer-until": args.peer_until is not None, "--peer-chunk": args.peer_chunk is not None,
+                 "--compile": args.compile}
+        ignored = [flag for flag, on in rates.items() if on]
+        if ignored:
+            raise NonschwError(f"{ignored[0]} is an option of the kernel rates; "
+                               f"--{'startup' if args.startup else 'map'} runs alone")
     if args.map:
         if args.out is None:
             raise NonschwError("bench --map needs --out DIR (the maps' journals are kept there and reused)")

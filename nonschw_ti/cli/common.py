@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import logging
 import math
+import os
 import re
 import sys
 
@@ -14,6 +15,16 @@ from ..engine.runtime import BUILD_LOG
 from ..errors import NonschwError
 from ..integrators.schemes import SCHEMES
 from ..system import PARAM_NAMES, Params, Status, require_allowed
+
+def _figures_backend() -> None:
+    """A command draws its figures into files with Agg (``products.plots``): an MPLBACKEND from
+    the environment, which matplotlib checks at its import (a bogus one fails it, and the
+    recordings' colours import matplotlib too), is replaced by Agg in the command's process."""
+    if "matplotlib" not in sys.modules and os.environ.get("MPLBACKEND"):
+        os.environ["MPLBACKEND"] = "agg"
+
+
+_figures_backend()
 
 #: --lanes help: the default comes from the runtime (halved for batches with fewer orbits per thread).
 LANES_HELP = ("orbits per CPU thread, carried as SIMD lanes: 1, 2, 4 or 8; results do not depend on it, bit for bit; "

@@ -110,6 +110,7 @@ def cmd_fli(args) -> int:
     if args.plot:
         plots.check_figure_path(args.plot)
     reads = row.reads  # (the method's own reading, if any)
+    _check_threshold(args, reads)
     threshold = args.threshold if args.threshold is not None or reads is None else reads.threshold
     if args.stop_at_threshold and reads is None:
         raise NonschwError(f"--stop-at-threshold: method {args.method!r} has no reading to stop at")
@@ -163,11 +164,24 @@ def cmd_fli(args) -> int:
     return 0
 
 
+def _check_threshold(args, reads) -> None:
+    """Refuse a --threshold that reads nothing: one for a method without a reading (the spectrum),
+    or outside the range its output reads in (``api.threshold_problem``)."""
+    from ..api import threshold_problem
+
+    if args.threshold is None:
+        return
+    if reads is None:
+        raise NonschwError(f"--threshold: method {args.method!r} has no reading (no output is read against a "
+                           "threshold); leave --threshold out")
+    problem = threshold_problem(reads, args.threshold)
+    if problem:
+        raise NonschwError(f"--threshold {problem}")
+
+
 def _fli_of_system(args, row, threshold: float, stop: dict) -> int:
     """``fli --system NAME --state ...``: one orbit of another registered system."""
-    import math
-
-    from ..api import integrate
+    from ..api import integrate, whole_steps
     from ..products import plots
 
     system, state, params = system_start(args)
@@ -183,7 +197,7 @@ def _fli_of_system(args, row, threshold: float, stop: dict) -> int:
                         threads=args.threads, progress=update, **span, **stop)
     finally:
         bar.close()
-    n_steps = math.ceil(next(iter(span.values())) / abs(step) - 1e-9)
+    n_steps = whole_steps(next(iter(span.values())), step)
     if res.status[0] == Status.FORBIDDEN:
         raise NonschwError(f"--state: the two-particle neighbour of this start (d0 = {args.d0:g}) cannot start")
     clock = system.state_names[4]

@@ -1,6 +1,7 @@
 """The paper's commands: ``claims`` and ``reproduce``, each parser beside its command."""
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
@@ -9,6 +10,16 @@ from .common import (
     add_style,
     count,
 )
+
+
+def figure_list(text: str) -> list[str]:
+    """--figures: comma-separated labels, at least one (an empty selection would judge nothing
+    and pass); unknown labels are refused by ``report.check_figures`` with the known ones."""
+    figures = [f.strip() for f in text.split(",") if f.strip()]
+    if not figures:
+        raise argparse.ArgumentTypeError(f"{text!r} names no figure; give labels such as 6a,8b,3, or leave "
+                                         "--figures out for all")
+    return figures
 
 
 def claims_parser(sub) -> None:
@@ -21,7 +32,7 @@ def claims_parser(sub) -> None:
                    help="write DIR/reproduction.md and its figures there instead; '' writes no page; --docs docs "
                         "renews the site's report in a checkout (default: the --out folder)")
     p.add_argument("--threads", type=count, default=None, metavar="N", help="CPU threads (default: all cores)")
-    p.add_argument("--figures", default=None, metavar="LIST",
+    p.add_argument("--figures", type=figure_list, default=None, metavar="LIST",
                    help="only these figures' claims and statements, comma-separated, e.g. 6a,8b,3; an unknown "
                         "label is refused with the known ones (default: all)")
     p.add_argument("--phase-space", type=cells, default=None, metavar="N",
@@ -39,9 +50,8 @@ def cmd_claims(args) -> int:
     from ..paper import report
 
     log = (lambda msg: print(f"nonschw-ti claims: {msg}", file=sys.stderr))
-    figures = [f.strip() for f in args.figures.split(",") if f.strip()] if args.figures is not None else None
     rep = report.build(args.preset, args.out, investigate_failures=args.investigate, threads=args.threads,
-                       show_progress=not args.json, log=log, figures=figures, grid=args.phase_space)
+                       show_progress=not args.json, log=log, figures=args.figures, grid=args.phase_space)
     docs = args.out if args.docs is None else args.docs  # (never a tracked file unless asked for)
     page = (report.write_page(rep["claims"], rep["datasets"], docs, statement_rows=rep["statements"],
                               investigations=rep["investigations"], measured=rep["measured"]) if docs else None)

@@ -47,6 +47,25 @@ def scan_parser(sub) -> None:
     p.set_defaults(func=cmd_scan)
 
 
+def _check_options(args) -> None:
+    """Refuse, before the spec is read or anything starts, options that contradict each other or
+    exceed what this machine can run."""
+    from ..resources import cores
+    from ..scan.spec import MAX_ORBITS
+
+    if args.resume and args.overwrite:
+        raise NonschwError("give either --resume (continue the journal) or --overwrite (replace it), not both")
+    if args.workers is not None and args.workers < 1:
+        raise NonschwError(f"--workers {args.workers} must be >= 1")
+    if args.scheduler and args.workers:
+        raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
+    if args.workers is not None and args.workers > cores():
+        raise NonschwError(f"--workers {args.workers}: a local cluster here has at most {cores()} workers, one per "
+                           f"core ({cores()} cores); for more, start a cluster and give --scheduler")
+    if args.tile_size is not None and args.tile_size > MAX_ORBITS:
+        raise NonschwError(f"--tile-size {args.tile_size}: a tile has at most {MAX_ORBITS} orbits (a scan's most)")
+
+
 def cmd_scan(args) -> int:
     from ..products import workers as product_writers
 
@@ -59,16 +78,13 @@ def _scan(args, writers) -> int:
     from ..products.writing import check_product_paths
     from ..scan import find_spec, load_spec, run_scan
 
+    _check_options(args)
     spec = load_spec(find_spec(args.spec), args.preset)
     if args.alpha is not None:
         if alpha_problem(args.alpha):
             raise NonschwError(f"--alpha {alpha_problem(args.alpha)}")
         spec = dataclasses.replace(spec, alpha=float(args.alpha))
     log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
-    if args.workers is not None and args.workers < 1:
-        raise NonschwError(f"--workers {args.workers} must be >= 1")
-    if args.scheduler and args.workers:
-        raise NonschwError("give either --scheduler (an existing Dask cluster) or --workers (a local one), not both")
     plots_too = not args.no_plots
     if pathlib.Path(args.out).is_dir():  # products that could not be written are refused before the run
         check_product_paths(args.out, spec.name, plots=plots_too)

@@ -9,6 +9,8 @@ import sys
 
 from ..errors import NonschwError
 from ..files import check_output, is_our_recording, is_recording, stored_recording_id
+from .common import cells as cell_index
+from .common import count
 
 
 def export_parser(sub) -> None:
@@ -141,18 +143,41 @@ def cmd_view(args) -> int:
     return 0
 
 
+def _axis_values(text: str, axes) -> list[float]:
+    """``--at``'s values, one finite number per axis inside that axis (to half a cell beyond its
+    ends): the nearest cell of a value far off the map, or of nan, would be an edge cell or cell 0."""
+    import math
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise NonschwError(f"--at {text!r}: give the axis values as numbers, V or V,V") from None
+    if len(values) != len(axes):
+        raise NonschwError(f"--at {text!r}: give one value per axis ({', '.join(a['name'] for a in axes)})")
+    for value, axis in zip(values, axes):
+        points = [float(v) for v in axis["values"]]
+        lo, hi = min(points), max(points)
+        half = (hi - lo) / (2 * (len(points) - 1)) if len(points) > 1 else 1e-9 * max(1.0, abs(lo))
+        if not math.isfinite(value):
+            raise NonschwError(f"--at {text!r}: {axis['name']} = {value!r} is not a finite number")
+        if not lo - half <= value <= hi + half:
+            raise NonschwError(f"--at {text!r}: {axis['name']} = {value:g} is outside the map's {axis['name']} "
+                               f"axis, {lo:g} .. {hi:g}")
+    return values
+
+
 def explore_parser(sub) -> None:
     p = sub.add_parser("explore", help="integrate cells of a stored map again (bit for bit) and write their sections "
                                        "and indicator histories beside the map")
     p.add_argument("journal", metavar="RUN.mcap", help="a stored FLI, SALI or GALI map or 1-D scan")
-    p.add_argument("--cell", type=int, action="append", default=[], metavar="N",
+    p.add_argument("--cell", type=cell_index, action="append", default=[], metavar="N",
                    help="a cell by its flat index (C order over the axes); repeat for more")
     p.add_argument("--at", action="append", default=[], metavar="V[,V]",
                    help="the cell nearest to these axis values (one per axis); repeat for more")
     p.add_argument("--out", default=None, metavar="FILE.rrd",
                    help="the recording to write (default: NAME-explore.rrd beside the journal)")
     p.add_argument("--overwrite", action="store_true", help="replace a file that nonschw-ti did not write")
-    p.add_argument("--threads", type=int, default=None, metavar="N", help="CPU threads (default: all cores)")
+    p.add_argument("--threads", type=count, default=None, metavar="N", help="CPU threads (default: all cores)")
     p.add_argument("--web", action="store_true",
                    help="serve the map in rerun's web viewer and integrate each cell selected there; prints the "
                         "address to open; Ctrl-C stops it (exit code 130); needs the 'explore' extra")
@@ -172,11 +197,7 @@ def cmd_explore(args) -> int:
     explorer = Explorer(read_dataset(journal, tolerate_truncation=False), threads=args.threads)
     cells = list(args.cell)
     for text in args.at:
-        try:
-            values = [float(v) for v in text.split(",")]
-        except ValueError:
-            raise NonschwError(f"--at {text!r}: give the axis values as numbers, V or V,V") from None
-        cells.append(explorer.cell_at(*values))
+        cells.append(explorer.cell_at(*_axis_values(text, explorer.ds.axes)))
     if args.web:
         from ..products.explore_web import serve_explorer
         from ..products.viewer import resolve_bind

@@ -106,8 +106,10 @@ def _check_environment(arch: str) -> None:
         if problem:
             raise NonschwError(f"TI_OFFLINE_CACHE_FILE_PATH={cache!r}: Taichi cannot keep its kernel cache there "
                                f"({problem}); set it to a writable folder or unset it")
+        _refuse_untrusted(pathlib.Path(cache), "TI_OFFLINE_CACHE_FILE_PATH")
         return
-    home = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.environ.get("HOME", ""), ".cache")
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    home = xdg or os.path.join(os.environ.get("HOME", ""), ".cache")
     default = pathlib.Path(home, "taichi", "ticache")  # (where Taichi puts it then)
     problem = _unwritable(default)
     if problem:  # (a read-only HOME: Taichi would crash the process at its exit, writing there)
@@ -115,6 +117,49 @@ def _check_environment(arch: str) -> None:
         os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = str(private)
         LOG.warning("Taichi's kernel cache %s cannot be written (%s); using %s (set TI_OFFLINE_CACHE_FILE_PATH "
                     "to choose)", default, problem, private)
+        return
+    _refuse_untrusted(default, "XDG_CACHE_HOME" if xdg else "HOME")
+
+
+def untrusted(folder: pathlib.Path) -> str | None:
+    """Why compiled kernels in ``folder`` could have been put there by another user, None if
+    they could not: the folder must be a real folder of this user's that neither others nor a
+    group other than the user's own can write, and each folder above it (as given and as the
+    links resolve) must belong to this user or root and be writable by nobody else, unless it
+    is sticky (like /tmp: others cannot rename or replace what is ours in it). Like ssh's
+    StrictModes, for a cache whose files Taichi loads and runs as code."""
+    uid, gid = os.getuid(), os.getgid()
+
+    def loose(info) -> bool:
+        return bool(info.st_mode & stat.S_IWOTH or (info.st_mode & stat.S_IWGRP and info.st_gid != gid))
+
+    try:
+        real = folder.resolve(strict=True)
+        info = os.stat(real)
+        if not stat.S_ISDIR(info.st_mode):
+            return "is not a folder"
+        if info.st_uid != uid:
+            return f"belongs to user {info.st_uid}, not to you (user {uid})"
+        if loose(info):
+            return f"can be written by other users (mode {stat.S_IMODE(info.st_mode):o})"
+        above = {*pathlib.Path(os.path.abspath(folder)).parents, *real.parents}
+        for parent in sorted(above, key=lambda p: len(p.parts)):
+            info = os.stat(parent)
+            if info.st_uid not in (uid, 0):
+                return f"lies in {parent}, which belongs to user {info.st_uid}"
+            if loose(info) and not info.st_mode & stat.S_ISVTX:
+                return f"lies in {parent}, which other users can write (mode {stat.S_IMODE(info.st_mode):o})"
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
+
+
+def _refuse_untrusted(folder: pathlib.Path, source: str) -> None:
+    problem = untrusted(folder)
+    if problem:
+        raise NonschwError(f"Taichi's kernel cache {folder} (from {source}) {problem}: another user could put code "
+                           f"there that runs as you; make it private (chmod go-w) or set TI_OFFLINE_CACHE_FILE_PATH "
+                           f"to a folder of your own")
 
 
 def _private_cache() -> pathlib.Path:
@@ -137,7 +182,7 @@ def _private_cache() -> pathlib.Path:
 def _unwritable(folder: pathlib.Path) -> str | None:
     """Why ``folder`` cannot be made or written (the OS's words), None if it can."""
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)  # (a new cache: this user's alone)
         with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as exc:

@@ -8,56 +8,99 @@ the cell is integrated in the thread that runs Taichi (this one: ``serve``) whil
 "integrating ...", and its section and histories go to the viewer as more of the same recording
 (``explore.log_cells``). Everything lives in this process: Ctrl-C, or the end of the command,
 leaves nothing running.
+
+Another site open in the same browser must neither read the map nor send selections: a request
+is served only with a ``Host`` that names this server (``allowed_hosts``: no DNS rebinding), an
+``Origin``, where one is sent, of this server, and, for the data and the events, the run's
+secret token (printed once, in the address: ``?token=``; the page reads it from its own address
+and sends it as ``X-Token``). The page shell and the widget's files are served without the token:
+they hold nothing of the run but its name (escaped), and a module script's imports carry no
+header. The page runs only this server's scripts (Content-Security-Policy); a malformed request
+is answered 4xx, never a traceback.
 """
 from __future__ import annotations
 
+import hmac
+import html
 import http.server
 import queue
+import re
+import secrets
+import signal
+import socket
+import sys
 import threading
-
+import urllib.parse
 
 from ..errors import NonschwError, install_hint
 from .explore import Explorer, selected_cell
+from .viewer import _interrupt
 
 #: How long a page's request for more data waits before it asks again (seconds).
 POLL_S = 15.0
 
+#: The page shell: no script or style of its own inline (the Content-Security-Policy allows only
+#: this server's files), and the journal's name, the one stored text in it, escaped.
 PAGE = """<!doctype html>
 <html><head><meta charset="utf-8"><title>nonschw-ti explore: {name}</title>
-<link rel="stylesheet" href="/widget.css">
-<style>html, body {{ margin: 0; height: 100%; overflow: hidden; }} #viewer {{ width: 100%; height: 100%; }}</style>
+<link rel="stylesheet" href="/widget.css"><link rel="stylesheet" href="/page.css">
 </head><body><div id="viewer" class="rerun_notebook"></div>
-<script type="module">
-import widget from "/widget.js";
-const listeners = {{}};
-const state = {{_width: "auto", _height: "auto", _url: null, _panel_states: {{}}, _fallback_token: null, _theme: "light"}};
-const model = {{
-  get: (key) => state[key],
-  set: (key, value) => {{ state[key] = value; }},
-  save_changes: () => {{}},
-  on: (name, callback) => {{ (listeners[name] = listeners[name] || []).push(callback); }},
-  off: () => {{}},
-  send: (message) => {{
-    if (message === "ready") {{ ready(); return; }}
-    fetch("/event", {{method: "POST", body: typeof message === "string" ? message : JSON.stringify(message)}});
-  }},
-}};
-let next = 0;
-async function ready() {{
-  for (;;) {{
-    let response;
-    try {{ response = await fetch(`/data?after=${{next}}`); }} catch (e) {{ await new Promise(r => setTimeout(r, 1000)); continue; }}
-    if (response.status === 410) return;  // the command has ended
-    if (response.status !== 200) continue;
-    next = Number(response.headers.get("x-next"));
-    const bytes = await response.arrayBuffer();
-    for (const callback of listeners["msg:custom"] || []) callback({{type: "rrd"}}, [new DataView(bytes)]);
-  }}
-}}
-widget.render({{model, el: document.getElementById("viewer")}});
-</script></body></html>
+<script type="module" src="/page.js"></script></body></html>
 """
 
+PAGE_CSS = "html, body { margin: 0; height: 100%; overflow: hidden; } #viewer { width: 100%; height: 100%; }\n"
+
+#: The notebook model's stand-in (module doc). The run's token comes from the page's own address
+#: (``?token=``, as the command prints it) and goes with every request for data or with events.
+PAGE_JS = """import widget from "/widget.js";
+const token = new URLSearchParams(location.search).get("token") || "";
+const viewer = document.getElementById("viewer");
+function refuse(text) { viewer.textContent = text; }
+const listeners = {};
+const state = {_width: "auto", _height: "auto", _url: null, _panel_states: {}, _fallback_token: null, _theme: "light"};
+const model = {
+  get: (key) => state[key],
+  set: (key, value) => { state[key] = value; },
+  save_changes: () => {},
+  on: (name, callback) => { (listeners[name] = listeners[name] || []).push(callback); },
+  off: () => {},
+  send: (message) => {
+    if (message === "ready") { ready(); return; }
+    fetch("/event", {method: "POST", headers: {"X-Token": token},
+                     body: typeof message === "string" ? message : JSON.stringify(message)});
+  },
+};
+const pause = (ms) => new Promise(r => setTimeout(r, ms));
+let next = 0;
+async function ready() {
+  for (;;) {
+    let response;
+    try { response = await fetch(`/data?after=${next}`, {headers: {"X-Token": token}}); }
+    catch (e) { await pause(1000); continue; }
+    if (response.status === 410) return;  // the command has ended
+    if (response.status === 403) { refuse(FORBIDDEN); return; }
+    if (response.status === 204) continue;  // nothing new yet: ask again
+    if (response.status !== 200) { await pause(1000); continue; }
+    next = Number(response.headers.get("x-next"));
+    const bytes = await response.arrayBuffer();
+    for (const callback of listeners["msg:custom"] || []) callback({type: "rrd"}, [new DataView(bytes)]);
+  }
+}
+const FORBIDDEN = "open the address that nonschw-ti explore printed, with its ?token=";
+if (token) widget.render({model, el: viewer}); else refuse(FORBIDDEN);
+"""
+
+#: No markup or script but this server's own files; no framing; the browser keeps to the types sent.
+HEADERS = {
+    "Content-Security-Policy": "default-src 'none'; script-src 'self' 'wasm-unsafe-eval'; style-src 'self'; "
+                               "connect-src 'self'; img-src 'self' data: blob:; worker-src 'self' blob:; "
+                               "font-src 'self' data:; base-uri 'none'; form-action 'none'; frame-ancestors 'none'",
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "no-referrer",
+    "Cache-Control": "no-store",
+}
+#: The largest event the page posts (a viewer's selection is well under a kilobyte).
+MAX_EVENT = 1_000_000
 
 def _assets():
     try:
@@ -78,18 +121,20 @@ class ExploreServer:
         self.changed = threading.Condition()
         self.closed = False
         self.log = log or (lambda text: None)
-        handler = _handler(self)
+        self.token = secrets.token_urlsafe(24)  # (the run's secret: module doc)
         try:
-            self.httpd = http.server.ThreadingHTTPServer((bind, port), handler)
+            self.httpd = _Server((bind, port), _handler(self))
         except OSError as exc:
             raise NonschwError(f"--port {port} on {bind}: {exc.strerror or exc}") from None
-        self.httpd.daemon_threads = True
         self.port = self.httpd.server_address[1]
+        self.hosts = allowed_hosts(bind, self.port)
 
     @property
     def url(self) -> str:
-        host = "localhost" if self.bind in ("127.0.0.1", "0.0.0.0") else self.bind
-        return f"http://{host}:{self.port}/"
+        """The page's address with the run's token (what the command prints, once)."""
+        host = "localhost" if self.bind in ("127.0.0.1", "0.0.0.0", "::1", "::") else self.bind
+        host = f"[{host}]" if ":" in host else host
+        return f"http://{host}:{self.port}/?token={self.token}"
 
     def remote_hint(self) -> str:
         if self.bind in ("127.0.0.1", "localhost"):
@@ -147,44 +192,152 @@ class ExploreServer:
         self.httpd.server_close()
 
 
+def allowed_hosts(bind: str, port: int) -> set[str]:
+    """The ``Host`` headers served (lower case): this machine's loopback names and the bound
+    address, each with the port; on every interface (0.0.0.0, ::) also this machine's own
+    names. A name of somebody else's (DNS rebinding: evil.example pointed at 127.0.0.1) is not
+    among them; the address a request came in on is also allowed (``_Handler._host_ok``)."""
+    names = {"localhost", "127.0.0.1", "[::1]", f"[{bind}]" if ":" in bind else bind}
+    if bind in ("0.0.0.0", "::"):
+        names |= {n for n in (socket.gethostname(), socket.getfqdn()) if n}
+    hosts = {f"{n.lower()}:{port}" for n in names}
+    if port == 80:  # (a browser leaves the default port out)
+        hosts |= {n.lower() for n in names}
+    return hosts
+
+
+class _Server(http.server.ThreadingHTTPServer):
+    daemon_threads = True
+
+    def __init__(self, address, handler):
+        self.address_family = socket.AF_INET6 if ":" in address[0] else socket.AF_INET
+        super().__init__(address, handler)
+
+    def handle_error(self, request, client_address):
+        """One line, never a traceback (a request the handler did not foresee)."""
+        exc = sys.exc_info()[1]
+        if not isinstance(exc, OSError):  # (a connection gone: nothing to say)
+            sys.stderr.write(f"explore --web: a request from {client_address[0]} failed: "
+                             f"{type(exc).__name__}: {exc}\n")
+
+
 def _handler(server: ExploreServer):
     class Handler(http.server.BaseHTTPRequestHandler):
+        timeout = 60  # (a connection that stops sending mid-request is dropped)
+
         def log_message(self, *args):  # (quiet: the command prints what matters)
             pass
+
+        default_request_version = "HTTP/1.0"  # (an answer to a bad request line has a status line too)
+        error_content_type, error_message_format = "text/plain; charset=utf-8", "%(code)d %(message)s\n"
+
+        def parse_request(self):
+            """The standard parse, after a request line of other than three words (HTTP/0.9's
+            ``GET /``, a blank line: the standard answers those without a status line, or not at
+            all) is refused; and one ``Host`` only."""
+            self.command, self.request_version = None, self.default_request_version
+            self.requestline = str(self.raw_requestline, "iso-8859-1").rstrip("\r\n")
+            if len(self.requestline.split()) != 3:
+                self.send_error(400, "bad request line")
+                return False
+            if not super().parse_request():
+                return False
+            if len(self.headers.get_all("Host") or []) > 1:
+                self.send_error(400, "more than one Host")
+                return False
+            return True
+
+        def __getattr__(self, name):
+            if name.startswith("do_"):  # (any other method: 405, not the standard 501)
+                return lambda: self._send(405, b"method not allowed", headers={"Allow": "GET, POST"})
+            raise AttributeError(name)
 
         def _send(self, code: int, body: bytes = b"", kind: str = "text/plain", headers: dict | None = None):
             try:
                 self._reply(code, body, kind, headers)
-            except (BrokenPipeError, ConnectionResetError):  # (the page went away: nothing to tell it)
-                pass
+            except OSError:  # (the page went away: nothing to tell it)
+                self.close_connection = True
 
         def _reply(self, code, body, kind, headers):
             self.send_response(code)
             self.send_header("Content-Type", kind)
             self.send_header("Content-Length", str(len(body)))
-            self.send_header("Cache-Control", "no-store")
-            for k, v in (headers or {}).items():
+            for k, v in {**HEADERS, **(headers or {})}.items():
                 self.send_header(k, v)
             self.end_headers()
-            self.wfile.write(body)
+            if self.command != "HEAD":
+                self.wfile.write(body)
+
+        def _host_ok(self) -> bool:
+            """The ``Host`` header names this server (``allowed_hosts``), or is the address the
+            request came in on, with the port (an address typed in is no rebinding)."""
+            host = (self.headers.get("Host") or "").strip().lower()
+            if host in server.hosts:
+                return True
+            local = self.connection.getsockname()[0]
+            return host in (f"{local}:{server.port}", f"[{local}]:{server.port}")
+
+        def _origin_ok(self) -> bool:
+            """No ``Origin`` (not a browser's cross-site request), or this server's own."""
+            origin = self.headers.get("Origin")
+            return origin is None or origin.strip().lower() == f"http://{(self.headers.get('Host') or '').lower()}"
+
+        def _token_ok(self) -> bool:
+            given = (self.headers.get("X-Token") or "").encode("utf-8", "replace")
+            return hmac.compare_digest(given, server.token.encode())
+
+        def _route(self):
+            """(path, query) of the request, or None after a 4xx answer."""
+            try:
+                parts = urllib.parse.urlsplit(self.path)
+                query = urllib.parse.parse_qs(parts.query, errors="strict", max_num_fields=8)
+                path = urllib.parse.unquote(parts.path, errors="strict")
+            except (ValueError, UnicodeError):
+                return self._send(400, b"bad request")
+            if not self.path.startswith("/") or parts.netloc:
+                return self._send(400, b"bad request")
+            if not self._host_ok():
+                return self._send(403, b"unknown Host")
+            if not self._origin_ok():
+                return self._send(403, b"cross-origin request")
+            if path in ("/data", "/event") and not self._token_ok():
+                return self._send(403, b"no or wrong token: open the address the command printed")
+            return path, query
+
+        def do_HEAD(self):
+            self.do_GET()
 
         def do_GET(self):
-            path = self.path.split("?")[0]
+            route = self._route()
+            if route is None:
+                return
+            path, query = route
             if path == "/":
-                return self._send(200, PAGE.format(name=server.explorer.ds.name).encode(), "text/html; charset=utf-8")
+                return self._send(200, PAGE.format(name=html.escape(server.explorer.ds.name)).encode(),
+                                  "text/html; charset=utf-8")
+            if path == "/page.js":
+                return self._send(200, PAGE_JS.encode(), "text/javascript; charset=utf-8")
+            if path == "/page.css":
+                return self._send(200, PAGE_CSS.encode(), "text/css; charset=utf-8")
             if path in ("/widget.js", "/widget.css", "/re_viewer_bg.wasm"):
                 kind = {"js": "text/javascript", "css": "text/css", "wasm": "application/wasm"}[path.rsplit(".", 1)[1]]
                 return self._send(200, (server.static / path[1:]).read_bytes(), kind)
             if path == "/data":
-                return self._data()
+                return self._data(query)
+            if path == "/event":
+                return self._send(405, b"method not allowed", headers={"Allow": "POST"})
             return self._send(404, b"not found")
 
-        def _data(self):
-            try:
-                after = int(self.path.split("after=", 1)[1]) if "after=" in self.path else 0
-            except ValueError:
+        def _data(self, query):
+            """The image after the ``after`` the page holds (0 to the count sent: the page never
+            asks further ahead), long-polled."""
+            after = query.get("after", ["0"])
+            if len(after) != 1 or not re.fullmatch(r"[0-9]{1,9}", after[0]):
                 return self._send(400, b"bad after")
+            after = int(after[0])
             with server.changed:
+                if after > len(server.data):
+                    return self._send(400, b"bad after")
                 server.changed.wait_for(lambda: server.closed or len(server.data) > after, timeout=POLL_S)
                 if server.closed:
                     return self._send(410, b"ended")
@@ -194,26 +347,50 @@ def _handler(server: ExploreServer):
             return self._send(200, image, "application/octet-stream", {"x-next": str(after + 1)})
 
         def do_POST(self):
-            if self.path != "/event":
-                return self._send(404, b"not found")
-            size = int(self.headers.get("Content-Length") or 0)
-            if size > 1_000_000:
+            route = self._route()
+            if route is None:
+                return
+            if route[0] != "/event":
+                return self._send(404 if route[0] not in ("/", "/data") else 405, b"not found")
+            self.close_connection = True  # (a body left unread must not be taken for the next request)
+            if "Transfer-Encoding" in self.headers:
+                return self._send(411, b"give the Content-Length")
+            size = (self.headers.get("Content-Length") or "").strip()
+            if not size:
+                return self._send(411, b"give the Content-Length")
+            if not re.fullmatch(r"[0-9]{1,12}", size):
+                return self._send(400, b"bad Content-Length")
+            if int(size) > MAX_EVENT:
                 return self._send(413, b"too large")
-            server.events.put(self.rfile.read(size).decode("utf-8", "replace"))
+            try:
+                body = self.rfile.read(int(size))
+            except OSError:  # (a sender that stopped: nothing to answer)
+                return
+            if len(body) != int(size):
+                return self._send(400, b"body shorter than its Content-Length")
+            server.events.put(body.decode("utf-8", "replace"))
             return self._send(204)
 
     return Handler
 
 
 def serve_explorer(explorer: Explorer, *, port: int, bind: str, out=print) -> int:
-    """The command's ``--web``: print the address, serve until Ctrl-C (exit code 130)."""
+    """The command's ``--web``: print the address (with the run's token), serve until Ctrl-C or
+    SIGTERM (exit code 130). Both signals are handled here, even where the process was started
+    with SIGINT ignored (a background job of a script), as ``view --web`` does."""
     server = ExploreServer(explorer, port=port, bind=bind, log=lambda text: out(text, flush=True))
     out(f"exploring {explorer.ds.path} in rerun's web viewer (Ctrl-C stops it); open", flush=True)
     out(f"  {server.url}", flush=True)
     out(server.remote_hint(), flush=True)
+    main = threading.current_thread() is threading.main_thread()
+    if main:
+        previous = signal.signal(signal.SIGTERM, _interrupt), signal.signal(signal.SIGINT, _interrupt)
     try:
         server.serve()
     except KeyboardInterrupt:
         return 130
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous[0])
+            signal.signal(signal.SIGINT, previous[1])
     return 0
-

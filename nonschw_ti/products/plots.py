@@ -17,10 +17,28 @@ from ..system import Status
 from .colors import FILLED, fli_scale, status_grey
 
 
+def _matplotlib():
+    """matplotlib, imported without the environment's MPLBACKEND (which it checks at its import:
+    a bogus one fails the import), since the figures choose Agg themselves; the variable is
+    left as it was for anything else."""
+    import os
+    import sys
+
+    if "matplotlib" in sys.modules or "MPLBACKEND" not in os.environ:
+        import matplotlib
+
+        return matplotlib
+    saved = os.environ.pop("MPLBACKEND")
+    try:
+        import matplotlib
+    finally:
+        os.environ["MPLBACKEND"] = saved
+    return matplotlib
+
+
 def _pyplot():
     """pyplot with the non-interactive Agg backend, chosen before pyplot is first imported."""
-    import matplotlib
-
+    matplotlib = _matplotlib()
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -1,5 +1,10 @@
 """Serving recordings in rerun's web viewer (``nonschw-ti view --web``, the browser test): the
 rerun program as a child process that dies with its parent, on checked ports and addresses.
+
+The page and the recordings are rerun's own server: no stored text of ours becomes markup (the
+address is the only thing built here, percent-encoded), but rerun checks neither a token nor the
+``Host``, and its gRPC port takes writes (``WriteMessages``); hence 127.0.0.1 by default, and
+docs/replay.md#view-web says what that leaves open.
 """
 from __future__ import annotations
 

@@ -62,6 +62,11 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         return
     if not workers or workers < 1:
         raise NonschwError(f"--workers {workers!r} must be >= 1")
+    from ..resources import cores
+
+    if workers > cores():
+        raise NonschwError(f"--workers {workers}: a local cluster here has at most {cores()} workers, one per core "
+                           f"({cores()} cores); for more, start a cluster and give --scheduler")
     import dask
 
     security = local_security()

@@ -87,6 +87,7 @@ def _upsample(a: np.ndarray) -> np.ndarray:
 def _dilate(mask: np.ndarray, width: int) -> np.ndarray:
     """``mask`` grown by ``width`` cells in every direction, diagonals included (a square ring)."""
     out = mask.copy()
+    width = min(width, max(mask.shape, default=0))  # (a wider ring covers the grid all the same)
     for axis in range(mask.ndim):
         for _ in range(width):
             grown = out.copy()

@@ -35,7 +35,7 @@ from .dataset import read_dataset
 from .distributed import dask_client, run_tiles
 from .lock import OutputLock
 from .refine import Refiner
-from .spec import ScanSpec, differing_keys
+from .spec import MAX_ORBITS, ScanSpec, differing_keys
 from .spec_toml import spec_from_meta
 from .tile import compute_tile, default_tile_size, preflight, prepare_kernels, scan_lanes, tile_messages, tile_orbits
 
@@ -94,12 +94,13 @@ def _foreign_spec_message(path, meta: dict, spec: ScanSpec) -> str:
             f"{spec.name!r} (preset {spec.preset or 'none'})")
 
 
-def recover(path: pathlib.Path, spec: ScanSpec) -> tuple[list, dict]:
-    """Messages of the complete tiles in an existing journal, checked against ``spec``.
+def recover(path: pathlib.Path, spec: ScanSpec, contents: journal.JournalContents | None = None) -> tuple[list, dict]:
+    """Messages of the complete tiles in an existing journal (``contents``: it as already read),
+    checked against ``spec``.
 
     Returns (messages grouped per tile in tile order: [(tile, [(topic, msg, log_time), ...])],
     the journal's first meta as a dict)."""
-    contents = journal.read_journal(path, tolerate_truncation=True)
+    contents = journal.read_journal(path, tolerate_truncation=True) if contents is None else contents
     metas = [m for t, m, _ in contents.messages if t == "/scan/meta"]
     if not metas and contents.truncated and not contents.messages:
         return [], None  # cut before its first commit: nothing to keep, start again
@@ -118,11 +119,20 @@ def recover(path: pathlib.Path, spec: ScanSpec) -> tuple[list, dict]:
 
 def complete_journal_of(path: pathlib.Path, spec: ScanSpec) -> bool:
     """True if ``path`` is a finished, complete journal of exactly this spec (so a rerun reuses it
-    as it is). Raises ``JournalError`` for a file that is damaged or not a journal."""
+    as it is). Its final meta's word is not taken for it: the tiles are replayed as a resume
+    replays them (``_stages``: a refined map's levels chosen again from them), so a journal that
+    lacks orbits is not complete and one whose tiles are not those the spec gives them is refused
+    (``ScanError``). Raises ``JournalError`` for a file that is damaged or not a journal."""
     contents = journal.read_journal(path, tolerate_truncation=True)
     metas = [journal.message_arrays(m) for t, m, _ in contents.messages if t == "/scan/meta"]
-    return (not contents.truncated and bool(metas) and metas[-1]["spec_digest"] == spec.digest()
-            and bool(metas[-1]["complete"]))
+    if (contents.truncated or not metas or metas[-1]["spec_digest"] != spec.digest()
+            or not metas[-1]["complete"]):
+        return False
+    recovered, first = recover(path, spec, contents)
+    stages = _stages(spec, int(first["tile_size"]), recovered, path)
+    for _todo in stages:  # (replayed only: nothing runs)
+        pass
+    return stages.complete and int(metas[-1]["n_tiles"] or 0) == stages.n_tiles
 
 
 def _reusable(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool) -> bool:
@@ -245,13 +255,26 @@ def _tile_source(stack, clients: dict, spec, todo, *, arch, threads, lanes, guar
     return local()
 
 
-class _DenseStages:
-    """The tiles of a dense scan: one stage, every tile not yet in the journal."""
+def _stages(spec: ScanSpec, tile_size: int, recovered: list, path):
+    """The stages of a run of ``spec`` that starts from the ``recovered`` tiles (checked)."""
+    return (_DenseStages(spec, tile_size, recovered, path) if spec.refine is None
+            else _RefinedStages(spec, tile_size, recovered, path))
 
-    def __init__(self, spec: ScanSpec, tile_size: int, done_tiles: set):
+
+class _DenseStages:
+    """The tiles of a dense scan: one stage, every tile not yet in the journal. Recovered tiles
+    are checked to hold exactly the orbits of their number."""
+
+    def __init__(self, spec: ScanSpec, tile_size: int, recovered: list, path):
         self.n_tiles = -(-spec.n_orbits // tile_size)
+        for t, msgs in recovered:
+            orbits = next(np.asarray(m.orbit) for tp, m, _ in msgs if tp == "/scan/tile")
+            if not (t < self.n_tiles and np.array_equal(orbits, tile_orbits(t, tile_size, spec.n_orbits))):
+                raise ScanError(f"{path}: tile {t} holds other orbits than this scan gives it (tile size "
+                                f"{tile_size}); not a journal of this run (use --overwrite to start again)")
+        done = {t for t, _ in recovered}
         self._todo = [(t, tile_orbits(t, tile_size, spec.n_orbits), None)
-                      for t in range(self.n_tiles) if t not in done_tiles]
+                      for t in range(self.n_tiles) if t not in done]
         self._left = len(self._todo)
 
     @property
@@ -269,7 +292,12 @@ class _RefinedStages:
     """The tiles of a refined map (``scan.refine``), one stage per level: a level's orbits are
     chosen from the data of the levels before (recovered from the journal or just computed) and
     cut into tiles numbered on from the last level's. Recovered tiles are checked to hold
-    exactly the orbits the spec gives them."""
+    exactly the orbits and the level the spec gives them.
+
+    A level's selection is known only once every orbit of the level before is recorded, so the
+    stages end at a level left unfinished (a stop, a failed tile), and ``complete`` counts: every
+    level chosen, each of its orbits recorded (recovered, or ``add``ed), no tile left over. How
+    the run ended (Ctrl-C, an error, a stop of the Dask tasks) does not enter it."""
 
     def __init__(self, spec: ScanSpec, tile_size: int, recovered: list, path):
         self.refiner = Refiner(spec.refine, spec.reads.score_threshold(spec.threshold),
@@ -278,15 +306,25 @@ class _RefinedStages:
         self._levels, self._tile_size, self._path = spec.refine.levels, tile_size, path
         self._recovered = {t: next(journal.message_arrays(m) for tp, m, _ in msgs if tp == "/scan/tile")
                            for t, msgs in recovered}
-        self.n_tiles, self.complete = 0, False
+        self.n_tiles, self._chosen = 0, 0  # (tiles so far; levels whose selection is known)
+        self._pending = np.zeros(int(np.prod(spec.refine.fine_shape)), dtype=bool)  # chosen, not yet recorded
+        self._left, self._level = 0, -1
+
+    @property
+    def complete(self) -> bool:
+        return self._chosen == self._levels + 1 and self._left == 0 and not self._recovered
 
     def _take_recovered(self, t: int, orbits: np.ndarray, level: int) -> bool:
         d = self._recovered.pop(t, None)
         if d is None:
             return False
-        if not np.array_equal(d["orbit"], orbits) or int(d["level"] or 0) != level:
+        if not np.array_equal(d["orbit"], orbits):
             raise ScanError(f"{self._path}: tile {t} holds other orbits than level {level} of this refined map "
                             f"gives it; not a journal of this run (use --overwrite to start again)")
+        if int(d["level"] or 0) != level:
+            raise ScanError(f"{self._path}: tile {t} says level {int(d['level'] or 0)}, but its orbits are those "
+                            f"level {level} of this refined map gives it; not a journal of this run (use "
+                            f"--overwrite to start again)")
         self._add(orbits, level, d)
         return True
 
@@ -297,19 +335,33 @@ class _RefinedStages:
 
     def __iter__(self):
         for level in range(self._levels + 1):
+            if self._left:
+                return  # the level before is unfinished: this one's selection is not known
             orbits, todo = self.refiner.orbits_for(level), []
+            self._chosen, self._level = level + 1, level
             for k in range(0, orbits.size, self._tile_size):
                 chunk, t = orbits[k:k + self._tile_size], self.n_tiles
                 self.n_tiles += 1
                 if not self._take_recovered(t, chunk, level):
                     todo.append((t, chunk, level))
+                    self._pending[chunk] = True
+                    self._left += chunk.size
             yield todo
+        if self._left:
+            return
         if self._recovered:
-            raise ScanError(f"{self._path}: holds tiles {sorted(self._recovered)[:5]} beyond those of this refined map")
-        self.complete = True
+            raise ScanError(f"{self._path}: holds tiles {sorted(self._recovered)[:5]} beyond those of this refined "
+                            f"map; not a journal of this run (use --overwrite to start again)")
 
     def add(self, result: dict) -> None:
-        self._add(result["orbit"], result["level"], result)
+        """Record a computed tile of the current level; each orbit of its selection counts once."""
+        orbits = np.asarray(result["orbit"], dtype=np.int64)
+        if result["level"] != self._level or not self._pending[orbits].all() or np.unique(orbits).size != orbits.size:
+            raise ScanError(f"{self._path}: a computed tile holds orbits that level {self._level} did not choose "
+                            f"or already has")
+        self._pending[orbits] = False
+        self._left -= orbits.size
+        self._add(orbits, self._level, result)
 
 
 def _write_tile(out: journal.Journal, t: int, result: dict, spec: ScanSpec, wall_s: float) -> None:
@@ -383,6 +435,10 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
     With ``scheduler`` (a Dask scheduler address) or ``workers`` (start a local Dask cluster
     of that many single-threaded workers), tiles run as Dask tasks; ``threads`` is then the
     Taichi thread count inside each task (default 1). The journal is written here only."""
+    if resume and overwrite:
+        raise ScanError("give either resume (continue the journal) or overwrite (replace it), not both")
+    if tile_size is not None and not 1 <= int(tile_size) <= MAX_ORBITS:
+        raise ScanError(f"tile size = {tile_size} must be in 1 .. {MAX_ORBITS} (a scan's most orbits)")
     distributed = bool(scheduler or workers)
     threads = (1 if distributed else runtime.default_threads()) if threads is None else int(threads)
     path = _output_path(spec, out_dir, int(tile_size or default_tile_size(spec, threads)))
@@ -404,8 +460,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
             raise ScanError(f"tile size = {tile_size} must be >= 1")
         preflight(spec, tile_size)
         done_tiles = {t for t, _ in recovered}
-        stages = (_DenseStages(spec, tile_size, done_tiles) if spec.refine is None
-                  else _RefinedStages(spec, tile_size, recovered, path))
+        stages = _stages(spec, tile_size, recovered, path)
         lanes, build_s = scan_lanes(spec, tile_size, arch, threads), 0.0  # one lane count for every tile
         if not distributed:
             runtime.ensure(arch, threads)
@@ -452,7 +507,8 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                     else "the journal there is as it was" if path.exists() else "no journal was made")
             raise ScanError(f"{path}: {exc.strerror} (errno {exc.errno}) while writing the journal; {kept}") from None
     return _outcome(path, spec, t_start, tiles_run=tiles_run, tiles_recovered=len(done_tiles),
-                    interrupted=guard.flag, complete=complete, kernel_s=kernel_s, build_s=build_s + tiles_build_s)
+                    interrupted=guard.flag and not complete,  # (a Ctrl-C in the last tile stopped nothing)
+                    complete=complete, kernel_s=kernel_s, build_s=build_s + tiles_build_s)
 
 
 def _planned_tiles(spec: ScanSpec, stages) -> int | None:

@@ -22,8 +22,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import pathlib
 import stat
+import sys
 
 import numpy as np
 
@@ -154,8 +156,8 @@ def _axis(path, i: int, table: dict, names: tuple, num_override=None) -> Axis:
         num = _integer(path, f"{where}.num", table["num"], 0)
         if num_override is not None:
             num = _integer(path, f"preset num for axis {name!r}", num_override, 0)
-        if num > MAX_ORBITS:
-            _fail(path, f"{where} ({name}): num = {num}; a scan has at most {MAX_ORBITS} orbits")
+        if num > MAX_AXIS_POINTS:
+            _fail(path, f"{where} ({name}): num = {num}; an axis has at most {MAX_AXIS_POINTS} points (2^24)")
         if num < 1:
             _fail(path, f"{where} ({name}): num = {num} leaves the axis empty")
         values = tuple(float(v) for v in np.linspace(start, stop, num))
@@ -336,8 +338,10 @@ def _variants(path, integ: dict, kind: str, scheme: str, step: float) -> tuple:
     return tuple(out)
 
 
-def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None, names: tuple) -> tuple[Axis, ...]:
-    """[[axes]]: at most two scanned names, each start/stop/num or values (preset num resizes)."""
+def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None, names: tuple,
+                budget: bool = True) -> tuple[Axis, ...]:
+    """[[axes]]: at most two scanned names, each start/stop/num or values (preset num resizes);
+    their size checked first (``_check_map_size``; the memory of a run of them with ``budget``)."""
     axes_raw = raw.get("axes", [])
     if not isinstance(axes_raw, list):
         _fail(path, "axes must be an array of tables ([[axes]])")
@@ -348,6 +352,8 @@ def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None, name
     nums = over.get("num")
     if nums is not None and (not isinstance(nums, list) or len(nums) != len(axes_raw)):
         _fail(path, f"presets.{preset}.num must list one count per axis ({len(axes_raw)})")
+    _check_map_size(path, [_axis_count(a, None if nums is None else nums[i]) for i, a in enumerate(axes_raw)],
+                    refined="refine" in raw or "refine" in over, run=budget)  # (before any axis is expanded)
     axes = tuple(_axis(path, i, a, names, None if nums is None else nums[i]) for i, a in enumerate(axes_raw))
     names = [a.name for a in axes]
     if len(set(names)) != len(names):
@@ -356,6 +362,56 @@ def _axes_table(path, raw: dict, over: dict, kind: str, preset: str | None, name
     if total > MAX_ORBITS:
         _fail(path, f"the axes make {total} grid points; a scan has at most {MAX_ORBITS} orbits")
     return axes
+
+
+#: The memory a map's run takes beyond its orbits (Python, NumPy, Taichi, rerun), and per orbit at
+#: its peak (the dataset's arrays, the journal's tiles read back, the recording and the figures;
+#: a refined map also holds its levels' flags): measured, the peak resident memory of a 512^2 and
+#: a 1024^2 map_Q_k0 map was 0.31 and 0.73 GB, about 550 bytes an orbit over 0.18 GB for a tiny one.
+MAP_BASE_BYTES = 256 << 20
+ORBIT_BYTES = {False: 640, True: 768}
+#: An axis' values, held as Python floats in a tuple (so an axis is never made longer than
+#: MAX_AXIS_POINTS: 0.5 GB; a 2-D map reaches MAX_ORBITS with two axes of 10^4).
+AXIS_VALUE_BYTES = 32
+MAX_AXIS_POINTS = 1 << 24
+
+
+def _axis_count(table, num_override) -> int:
+    """The points an [[axes]] table asks for, read without making them (a wrong type is left to
+    ``_axis`` to report)."""
+    if not isinstance(table, dict):
+        return 1
+    if "values" in table:
+        return len(table["values"]) if isinstance(table["values"], list) else 1
+    num = table.get("num") if num_override is None else num_override
+    return num if isinstance(num, int) and not isinstance(num, bool) and num > 0 else 1
+
+
+def map_bytes(counts, refined: bool) -> int:
+    """About the most memory a run of a map with axes of ``counts`` points takes (bytes)."""
+    total = math.prod(counts)
+    return MAP_BASE_BYTES + total * ORBIT_BYTES[bool(refined)] + AXIS_VALUE_BYTES * sum(counts)
+
+
+def _check_map_size(path, counts, refined: bool, run: bool = True) -> None:
+    """Refuse an axis of more than MAX_AXIS_POINTS points, a map of more than MAX_ORBITS orbits
+    (a refined map: its finest level) or, with ``run``, one whose run would need more memory than
+    this process may take (one line with both numbers)."""
+    from ..resources import gib, memory_room
+
+    for i, n in enumerate(counts):
+        if n > MAX_AXIS_POINTS:
+            _fail(path, f"axes[{i}]: num = {n}; an axis has at most {MAX_AXIS_POINTS} points (2^24)")
+    total = math.prod(counts)
+    if total > MAX_ORBITS:
+        _fail(path, f"the axes make {total} grid points; a scan has at most {MAX_ORBITS} orbits")
+    if not run:
+        return
+    need, (room, why) = map_bytes(counts, refined), memory_room()
+    if need > room:
+        size = " x ".join(map(str, counts))
+        _fail(path, f"a {size} map ({total} orbits{', its finest level' if refined else ''}) needs about "
+                    f"{gib(need)} of memory; {why} leaves {gib(room)} here (a coarser grid, or a bigger machine)")
 
 
 def _refine_table(path, raw: dict, over: dict, kind: str, axes: tuple, preset: str | None) -> Refine | None:
@@ -386,6 +442,10 @@ def _refine_table(path, raw: dict, over: dict, kind: str, axes: tuple, preset: s
                     f"({', '.join(str(a.num) for a in axes)})")
     near = _number(path, "refine.near", table.get("near", 0.5), positive=True)
     guard = _integer(path, "refine.guard", table.get("guard", 1), 0)
+    widest = max(a.num for a in axes)
+    if guard > widest:
+        _fail(path, f"refine.guard = {guard} is wider than the map ({widest} cells along its longest axis); "
+                    f"at most {widest}")
     return Refine(start=start, levels=levels.pop(), near=near, guard=guard)
 
 
@@ -479,9 +539,12 @@ def _statements_table(path, raw: dict, kind: str, axes: tuple) -> tuple:
     return tuple(out)
 
 
-def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_presets: bool = True) -> ScanSpec:
+def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_presets: bool = True,
+               budget: bool = True) -> ScanSpec:
     """Parse and validate the TOML ``text`` of a scan spec, applying ``preset`` if given; every
-    other preset is validated too (``check_presets``), so a typo in an unused preset is caught."""
+    other preset is validated too (``check_presets``), so a typo in an unused preset is caught.
+    With ``budget`` a map whose run needs more memory than this process may take is refused
+    (not for the other presets, nor for the spec of a stored journal: ``spec_from_meta``)."""
     raw = _read_toml(path, text)
     name, description = _header(path, raw)
     system = _system(path, raw)
@@ -492,7 +555,7 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
     variants = _variants(path, raw["integrator"], ind["kind"], integ["scheme"], integ["step"])
     for j, v in enumerate(variants):
         _check_steps(path, integ["until"] or integ["until_tau"], v.step, f"integrator.variants[{j}]")
-    axes = _axes_table(path, raw, over, ind["kind"], preset, system.axis_names)
+    axes = _axes_table(path, raw, over, ind["kind"], preset, system.axis_names, budget and check_presets)
     section_r0, capacity = _section_table(path, raw, over, ind["kind"], axes, params, system)
     refine = _refine_table(path, raw, over, ind["kind"], axes, preset)
     if refine is not None and ind["threshold"] is None:
@@ -574,7 +637,7 @@ def derive(spec: ScanSpec, name: str, description: str, **changes) -> ScanSpec:
 
 def spec_from_meta(meta: dict) -> ScanSpec:
     """The ScanSpec a journal was made with (from its stored TOML and preset)."""
-    return parse_spec(meta["spec_toml"], f"<{meta['name']} journal>", meta["preset"] or None)
+    return parse_spec(meta["spec_toml"], f"<{meta['name']} journal>", meta["preset"] or None, budget=False)
 
 
 def load_spec(path, preset: str | None = None) -> ScanSpec:
@@ -617,6 +680,10 @@ def find_spec(name_or_path: str) -> pathlib.Path:
     shipped = shipped_specs_dir() / f"{name_or_path}.toml"
     bare = p.name == name_or_path and p.suffix != ".toml" and NAME_PATTERN.fullmatch(name_or_path)
     if bare and shipped.is_file():
+        if os.path.lexists(p):  # (say which one is read: what lies here under that name is passed over)
+            why = (f"./{name_or_path} is a folder, not a spec file" if p.is_dir()
+                   else f"./{name_or_path} is passed over (give ./{name_or_path} to read that file)")
+            print(f"nonschw-ti: {why}; using the shipped spec {name_or_path}", file=sys.stderr)
         return shipped
     if p.exists() or p.suffix == ".toml":
         return p

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ..api import MAX_STEPS, check_buffers, propagate
+from ..api import MAX_STEPS, check_buffers, propagate, whole_steps
 from ..engine import runtime
 from ..errors import NonschwError
 from ..indicators import Section, carrier, declared_outputs, legacy_outputs, outputs_of
@@ -43,7 +43,7 @@ def steps_for(spec: ScanSpec, step: float, params=None) -> int | np.ndarray:
     """Steps per orbit: until/step, or with until_tau the cap until_tau / (step min g_alpha)
     (an upper bound, ``System.time_factor``; each orbit stops when its proper time reaches until_tau)."""
     if spec.until is not None:
-        return max(1, math.ceil(spec.until / abs(step) - 1e-9))  # (until > 0: at least one step)
+        return whole_steps(spec.until, step)  # (as orbit and fli count them; until > 0: at least one step)
     if params is None:
         return math.ceil(spec.until_tau / abs(step))  # a size estimate for tiling
     g_min = spec.model.time_factor(params, spec.alpha)

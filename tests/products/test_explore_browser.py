@@ -125,7 +125,7 @@ def test_two_cells_selected_on_the_map_show_their_orbits(tiny_map, tmp_path):
 
     try:
         head = [next_line() for _ in range(3)]
-        assert head[1].strip() == f"http://localhost:{port}/", head
+        assert head[1].strip().startswith(f"http://localhost:{port}/?token="), head
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), args=ARGS)
             page = browser.new_page(viewport={"width": WIDTH, "height": HEIGHT})
