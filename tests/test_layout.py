@@ -17,7 +17,7 @@ PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "nonschw_ti"
 
 #: Lowest first. Each entry names the top-level modules / subpackages of ``nonschw_ti`` in a layer.
 LAYERS = (
-    ("errors", "_version", "_taichi", "_children", "_lazy", "files"),
+    ("errors", "_version", "_taichi", "_children", "_lazy", "files", "resources"),
     ("system",),
     ("integrators",),
     ("indicators",),

@@ -34,7 +34,7 @@ import urllib.parse
 
 from ..errors import NonschwError, install_hint
 from .explore import Explorer, selected_cell
-from .viewer import _interrupt
+from .web import allowed_hosts, interrupt
 
 #: How long a page's request for more data waits before it asks again (seconds).
 POLL_S = 15.0
@@ -192,20 +192,6 @@ class ExploreServer:
         self.httpd.server_close()
 
 
-def allowed_hosts(bind: str, port: int) -> set[str]:
-    """The ``Host`` headers served (lower case): this machine's loopback names and the bound
-    address, each with the port; on every interface (0.0.0.0, ::) also this machine's own
-    names. A name of somebody else's (DNS rebinding: evil.example pointed at 127.0.0.1) is not
-    among them; the address a request came in on is also allowed (``_Handler._host_ok``)."""
-    names = {"localhost", "127.0.0.1", "[::1]", f"[{bind}]" if ":" in bind else bind}
-    if bind in ("0.0.0.0", "::"):
-        names |= {n for n in (socket.gethostname(), socket.getfqdn()) if n}
-    hosts = {f"{n.lower()}:{port}" for n in names}
-    if port == 80:  # (a browser leaves the default port out)
-        hosts |= {n.lower() for n in names}
-    return hosts
-
-
 class _Server(http.server.ThreadingHTTPServer):
     daemon_threads = True
 
@@ -221,157 +207,160 @@ class _Server(http.server.ThreadingHTTPServer):
                              f"{type(exc).__name__}: {exc}\n")
 
 
-def _handler(server: ExploreServer):
-    class Handler(http.server.BaseHTTPRequestHandler):
-        timeout = 60  # (a connection that stops sending mid-request is dropped)
+class _Handler(http.server.BaseHTTPRequestHandler):
+    """The requests of one ``ExploreServer`` (``app``, set by ``_handler``): checked, then served."""
 
-        def log_message(self, *args):  # (quiet: the command prints what matters)
-            pass
+    timeout = 60  # (a connection that stops sending mid-request is dropped)
 
-        default_request_version = "HTTP/1.0"  # (an answer to a bad request line has a status line too)
-        error_content_type, error_message_format = "text/plain; charset=utf-8", "%(code)d %(message)s\n"
+    def log_message(self, *args):  # (quiet: the command prints what matters)
+        pass
 
-        def parse_request(self):
-            """The standard parse, after a request line of other than three words (HTTP/0.9's
-            ``GET /``, a blank line: the standard answers those without a status line, or not at
-            all) is refused; and one ``Host`` only."""
-            self.command, self.request_version = None, self.default_request_version
-            self.requestline = str(self.raw_requestline, "iso-8859-1").rstrip("\r\n")
-            if len(self.requestline.split()) != 3:
-                self.send_error(400, "bad request line")
-                return False
-            if not super().parse_request():
-                return False
-            if len(self.headers.get_all("Host") or []) > 1:
-                self.send_error(400, "more than one Host")
-                return False
+    default_request_version = "HTTP/1.0"  # (an answer to a bad request line has a status line too)
+    error_content_type, error_message_format = "text/plain; charset=utf-8", "%(code)d %(message)s\n"
+
+    def parse_request(self):
+        """The standard parse, after a request line of other than three words (HTTP/0.9's
+        ``GET /``, a blank line: the standard answers those without a status line, or not at
+        all) is refused; and one ``Host`` only."""
+        self.command, self.request_version = None, self.default_request_version
+        self.requestline = str(self.raw_requestline, "iso-8859-1").rstrip("\r\n")
+        if len(self.requestline.split()) != 3:
+            self.send_error(400, "bad request line")
+            return False
+        if not super().parse_request():
+            return False
+        if len(self.headers.get_all("Host") or []) > 1:
+            self.send_error(400, "more than one Host")
+            return False
+        return True
+
+    def __getattr__(self, name):
+        if name.startswith("do_"):  # (any other method: 405, not the standard 501)
+            return lambda: self._send(405, b"method not allowed", headers={"Allow": "GET, POST"})
+        raise AttributeError(name)
+
+    def _send(self, code: int, body: bytes = b"", kind: str = "text/plain", headers: dict | None = None):
+        try:
+            self._reply(code, body, kind, headers)
+        except OSError:  # (the page went away: nothing to tell it)
+            self.close_connection = True
+
+    def _reply(self, code, body, kind, headers):
+        self.send_response(code)
+        self.send_header("Content-Type", kind)
+        self.send_header("Content-Length", str(len(body)))
+        for k, v in {**HEADERS, **(headers or {})}.items():
+            self.send_header(k, v)
+        self.end_headers()
+        if self.command != "HEAD":
+            self.wfile.write(body)
+
+    def _host_ok(self) -> bool:
+        """The ``Host`` header names this server (``allowed_hosts``), or is the address the
+        request came in on, with the port (an address typed in is no rebinding)."""
+        host = (self.headers.get("Host") or "").strip().lower()
+        if host in self.app.hosts:
             return True
+        local = self.connection.getsockname()[0]
+        return host in (f"{local}:{self.app.port}", f"[{local}]:{self.app.port}")
 
-        def __getattr__(self, name):
-            if name.startswith("do_"):  # (any other method: 405, not the standard 501)
-                return lambda: self._send(405, b"method not allowed", headers={"Allow": "GET, POST"})
-            raise AttributeError(name)
+    def _origin_ok(self) -> bool:
+        """No ``Origin`` (not a browser's cross-site request), or this server's own."""
+        origin = self.headers.get("Origin")
+        return origin is None or origin.strip().lower() == f"http://{(self.headers.get('Host') or '').lower()}"
 
-        def _send(self, code: int, body: bytes = b"", kind: str = "text/plain", headers: dict | None = None):
-            try:
-                self._reply(code, body, kind, headers)
-            except OSError:  # (the page went away: nothing to tell it)
-                self.close_connection = True
+    def _token_ok(self) -> bool:
+        given = (self.headers.get("X-Token") or "").encode("utf-8", "replace")
+        return hmac.compare_digest(given, self.app.token.encode())
 
-        def _reply(self, code, body, kind, headers):
-            self.send_response(code)
-            self.send_header("Content-Type", kind)
-            self.send_header("Content-Length", str(len(body)))
-            for k, v in {**HEADERS, **(headers or {})}.items():
-                self.send_header(k, v)
-            self.end_headers()
-            if self.command != "HEAD":
-                self.wfile.write(body)
+    def _route(self):
+        """(path, query) of the request, or None after a 4xx answer."""
+        try:
+            parts = urllib.parse.urlsplit(self.path)
+            query = urllib.parse.parse_qs(parts.query, errors="strict", max_num_fields=8)
+            path = urllib.parse.unquote(parts.path, errors="strict")
+        except (ValueError, UnicodeError):
+            return self._send(400, b"bad request")
+        if not self.path.startswith("/") or parts.netloc:
+            return self._send(400, b"bad request")
+        if not self._host_ok():
+            return self._send(403, b"unknown Host")
+        if not self._origin_ok():
+            return self._send(403, b"cross-origin request")
+        if path in ("/data", "/event") and not self._token_ok():
+            return self._send(403, b"no or wrong token: open the address the command printed")
+        return path, query
 
-        def _host_ok(self) -> bool:
-            """The ``Host`` header names this server (``allowed_hosts``), or is the address the
-            request came in on, with the port (an address typed in is no rebinding)."""
-            host = (self.headers.get("Host") or "").strip().lower()
-            if host in server.hosts:
-                return True
-            local = self.connection.getsockname()[0]
-            return host in (f"{local}:{server.port}", f"[{local}]:{server.port}")
+    def do_HEAD(self):
+        self.do_GET()
 
-        def _origin_ok(self) -> bool:
-            """No ``Origin`` (not a browser's cross-site request), or this server's own."""
-            origin = self.headers.get("Origin")
-            return origin is None or origin.strip().lower() == f"http://{(self.headers.get('Host') or '').lower()}"
+    def do_GET(self):
+        route = self._route()
+        if route is None:
+            return
+        path, query = route
+        if path == "/":
+            return self._send(200, PAGE.format(name=html.escape(self.app.explorer.ds.name)).encode(),
+                              "text/html; charset=utf-8")
+        if path == "/page.js":
+            return self._send(200, PAGE_JS.encode(), "text/javascript; charset=utf-8")
+        if path == "/page.css":
+            return self._send(200, PAGE_CSS.encode(), "text/css; charset=utf-8")
+        if path in ("/widget.js", "/widget.css", "/re_viewer_bg.wasm"):
+            kind = {"js": "text/javascript", "css": "text/css", "wasm": "application/wasm"}[path.rsplit(".", 1)[1]]
+            return self._send(200, (self.app.static / path[1:]).read_bytes(), kind)
+        if path == "/data":
+            return self._data(query)
+        if path == "/event":
+            return self._send(405, b"method not allowed", headers={"Allow": "POST"})
+        return self._send(404, b"not found")
 
-        def _token_ok(self) -> bool:
-            given = (self.headers.get("X-Token") or "").encode("utf-8", "replace")
-            return hmac.compare_digest(given, server.token.encode())
-
-        def _route(self):
-            """(path, query) of the request, or None after a 4xx answer."""
-            try:
-                parts = urllib.parse.urlsplit(self.path)
-                query = urllib.parse.parse_qs(parts.query, errors="strict", max_num_fields=8)
-                path = urllib.parse.unquote(parts.path, errors="strict")
-            except (ValueError, UnicodeError):
-                return self._send(400, b"bad request")
-            if not self.path.startswith("/") or parts.netloc:
-                return self._send(400, b"bad request")
-            if not self._host_ok():
-                return self._send(403, b"unknown Host")
-            if not self._origin_ok():
-                return self._send(403, b"cross-origin request")
-            if path in ("/data", "/event") and not self._token_ok():
-                return self._send(403, b"no or wrong token: open the address the command printed")
-            return path, query
-
-        def do_HEAD(self):
-            self.do_GET()
-
-        def do_GET(self):
-            route = self._route()
-            if route is None:
-                return
-            path, query = route
-            if path == "/":
-                return self._send(200, PAGE.format(name=html.escape(server.explorer.ds.name)).encode(),
-                                  "text/html; charset=utf-8")
-            if path == "/page.js":
-                return self._send(200, PAGE_JS.encode(), "text/javascript; charset=utf-8")
-            if path == "/page.css":
-                return self._send(200, PAGE_CSS.encode(), "text/css; charset=utf-8")
-            if path in ("/widget.js", "/widget.css", "/re_viewer_bg.wasm"):
-                kind = {"js": "text/javascript", "css": "text/css", "wasm": "application/wasm"}[path.rsplit(".", 1)[1]]
-                return self._send(200, (server.static / path[1:]).read_bytes(), kind)
-            if path == "/data":
-                return self._data(query)
-            if path == "/event":
-                return self._send(405, b"method not allowed", headers={"Allow": "POST"})
-            return self._send(404, b"not found")
-
-        def _data(self, query):
-            """The image after the ``after`` the page holds (0 to the count sent: the page never
-            asks further ahead), long-polled."""
-            after = query.get("after", ["0"])
-            if len(after) != 1 or not re.fullmatch(r"[0-9]{1,9}", after[0]):
+    def _data(self, query):
+        """The image after the ``after`` the page holds (0 to the count sent: the page never
+        asks further ahead), long-polled."""
+        after = query.get("after", ["0"])
+        if len(after) != 1 or not re.fullmatch(r"[0-9]{1,9}", after[0]):
+            return self._send(400, b"bad after")
+        after = int(after[0])
+        with self.app.changed:
+            if after > len(self.app.data):
                 return self._send(400, b"bad after")
-            after = int(after[0])
-            with server.changed:
-                if after > len(server.data):
-                    return self._send(400, b"bad after")
-                server.changed.wait_for(lambda: server.closed or len(server.data) > after, timeout=POLL_S)
-                if server.closed:
-                    return self._send(410, b"ended")
-                if len(server.data) <= after:
-                    return self._send(204)
-                image = server.data[after]
-            return self._send(200, image, "application/octet-stream", {"x-next": str(after + 1)})
+            self.app.changed.wait_for(lambda: self.app.closed or len(self.app.data) > after, timeout=POLL_S)
+            if self.app.closed:
+                return self._send(410, b"ended")
+            if len(self.app.data) <= after:
+                return self._send(204)
+            image = self.app.data[after]
+        return self._send(200, image, "application/octet-stream", {"x-next": str(after + 1)})
 
-        def do_POST(self):
-            route = self._route()
-            if route is None:
-                return
-            if route[0] != "/event":
-                return self._send(404 if route[0] not in ("/", "/data") else 405, b"not found")
-            self.close_connection = True  # (a body left unread must not be taken for the next request)
-            if "Transfer-Encoding" in self.headers:
-                return self._send(411, b"give the Content-Length")
-            size = (self.headers.get("Content-Length") or "").strip()
-            if not size:
-                return self._send(411, b"give the Content-Length")
-            if not re.fullmatch(r"[0-9]{1,12}", size):
-                return self._send(400, b"bad Content-Length")
-            if int(size) > MAX_EVENT:
-                return self._send(413, b"too large")
-            try:
-                body = self.rfile.read(int(size))
-            except OSError:  # (a sender that stopped: nothing to answer)
-                return
-            if len(body) != int(size):
-                return self._send(400, b"body shorter than its Content-Length")
-            server.events.put(body.decode("utf-8", "replace"))
-            return self._send(204)
+    def do_POST(self):
+        route = self._route()
+        if route is None:
+            return
+        if route[0] != "/event":
+            return self._send(404 if route[0] not in ("/", "/data") else 405, b"not found")
+        self.close_connection = True  # (a body left unread must not be taken for the next request)
+        if "Transfer-Encoding" in self.headers:
+            return self._send(411, b"give the Content-Length")
+        size = (self.headers.get("Content-Length") or "").strip()
+        if not size:
+            return self._send(411, b"give the Content-Length")
+        if not re.fullmatch(r"[0-9]{1,12}", size):
+            return self._send(400, b"bad Content-Length")
+        if int(size) > MAX_EVENT:
+            return self._send(413, b"too large")
+        try:
+            body = self.rfile.read(int(size))
+        except OSError:  # (a sender that stopped: nothing to answer)
+            return
+        if len(body) != int(size):
+            return self._send(400, b"body shorter than its Content-Length")
+        self.app.events.put(body.decode("utf-8", "replace"))
+        return self._send(204)
 
-    return Handler
+
+def _handler(server: ExploreServer):
+    return type("Handler", (_Handler,), {"app": server})
 
 
 def serve_explorer(explorer: Explorer, *, port: int, bind: str, out=print) -> int:
@@ -384,7 +373,7 @@ def serve_explorer(explorer: Explorer, *, port: int, bind: str, out=print) -> in
     out(server.remote_hint(), flush=True)
     main = threading.current_thread() is threading.main_thread()
     if main:
-        previous = signal.signal(signal.SIGTERM, _interrupt), signal.signal(signal.SIGINT, _interrupt)
+        previous = signal.signal(signal.SIGTERM, interrupt), signal.signal(signal.SIGINT, interrupt)
     try:
         server.serve()
     except KeyboardInterrupt:

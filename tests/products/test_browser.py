@@ -12,6 +12,7 @@ import contextlib
 import io
 import os
 import pathlib
+import re
 import signal
 import socket
 import subprocess
@@ -260,7 +261,7 @@ def test_view_web_serves_prints_the_url_and_stops_on_ctrl_c(tmp_path):
     try:
         lines = [proc.stdout.readline() for _ in range(2)]
         url = lines[1].strip()
-        assert str(rrd) in lines[0] and url.startswith(f"http://localhost:{port}/?url="), lines
+        assert str(rrd) in lines[0] and re.fullmatch(rf"http://localhost:{port}/[\w-]{{32}}/\?url=\S+", url), lines
         assert f"{port + 1}" in url  # the recordings' port, in the page's address
         page = urllib.request.urlopen(url.replace("localhost", "127.0.0.1"), timeout=10).read().decode()
         assert "Rerun" in page
@@ -339,8 +340,8 @@ def test_view_web_on_a_loopback_name_or_ipv6_starts_serves_and_stops(tmp_path, b
         lines = [proc.stdout.readline() for _ in range(2)]
         assert str(rrd) in lines[0] and f":{port}/" in lines[1], (lines, proc.stderr.read() if proc.poll() else "")
         if host == "127.0.0.2":  # an address that localhost does not reach: the printed one is it
-            assert lines[1].strip().startswith(f"http://127.0.0.2:{port}/?url="), lines
-        url = f"http://[{host}]:{port}/" if family == socket.AF_INET6 else f"http://{host}:{port}/"
+            assert lines[1].strip().startswith(f"http://127.0.0.2:{port}/"), lines
+        url = lines[1].strip().replace("localhost", f"[{host}]" if family == socket.AF_INET6 else host)
         assert "Rerun" in urllib.request.urlopen(url, timeout=10).read().decode()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=120)  # a hang guard, not a speed limit

@@ -206,8 +206,8 @@ def _cli(tmp_path, *args, sig=0, k=-1):
                           timeout=300)
 
 
-@pytest.mark.parametrize("sig, where", [(signal.SIGINT, "level2"), (signal.SIGINT, "last"), (signal.SIGTERM, "level1"),
-                                        (signal.SIGTERM, "last"), (signal.SIGHUP, "level0"), (signal.SIGHUP, "level2")],
+@pytest.mark.parametrize("sig, where", [(s, w) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+                                        for w in ("level0", "level1", "level2", "last")],
                          ids=lambda v: v.name if isinstance(v, signal.Signals) else v)
 def test_signals_to_the_command_line_scan_then_resume(tmp_path, reference, sig, where):
     k = _tile_index(reference, where)
