@@ -107,7 +107,7 @@ def view_parser(sub) -> None:
                    help="serve rerun's web viewer (no screen needed) and print the address to open; Ctrl-C stops "
                         "it (exit code 130)")
     p.add_argument("--port", type=int, default=9090, metavar="N",
-                   help="with --web: the web page's port; the recordings are served on the next port (default 9090)")
+                   help="with --web: the port of the page and its recordings (default 9090)")
     p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                    help="with --web: the address both ports listen on, 0.0.0.0 for every interface "
                         "(default 127.0.0.1)")
@@ -116,12 +116,13 @@ def view_parser(sub) -> None:
 
 def cmd_view(args) -> int:
     from ..products.viewer import WebViewer
+    from ..products.web import stopped_by_signals
 
     targets = _view_targets(pathlib.Path(args.run))
     if args.web:
         viewer = WebViewer(targets, port=args.port, bind=args.bind)
         try:
-            with viewer:
+            with stopped_by_signals(), viewer:
                 print(f"serving {', '.join(map(str, targets))} in rerun's web viewer (Ctrl-C stops it); open",
                       flush=True)
                 print(f"  {viewer.url}", flush=True)

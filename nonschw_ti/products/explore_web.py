@@ -26,7 +26,6 @@ import http.server
 import queue
 import re
 import secrets
-import signal
 import socket
 import sys
 import threading
@@ -34,7 +33,7 @@ import urllib.parse
 
 from ..errors import NonschwError, install_hint
 from .explore import Explorer, selected_cell
-from .web import allowed_hosts, interrupt
+from .web import CheckedHandler, allowed_hosts, stopped_by_signals
 
 #: How long a page's request for more data waits before it asks again (seconds).
 POLL_S = 15.0
@@ -207,32 +206,8 @@ class _Server(http.server.ThreadingHTTPServer):
                              f"{type(exc).__name__}: {exc}\n")
 
 
-class _Handler(http.server.BaseHTTPRequestHandler):
+class _Handler(CheckedHandler):
     """The requests of one ``ExploreServer`` (``app``, set by ``_handler``): checked, then served."""
-
-    timeout = 60  # (a connection that stops sending mid-request is dropped)
-
-    def log_message(self, *args):  # (quiet: the command prints what matters)
-        pass
-
-    default_request_version = "HTTP/1.0"  # (an answer to a bad request line has a status line too)
-    error_content_type, error_message_format = "text/plain; charset=utf-8", "%(code)d %(message)s\n"
-
-    def parse_request(self):
-        """The standard parse, after a request line of other than three words (HTTP/0.9's
-        ``GET /``, a blank line: the standard answers those without a status line, or not at
-        all) is refused; and one ``Host`` only."""
-        self.command, self.request_version = None, self.default_request_version
-        self.requestline = str(self.raw_requestline, "iso-8859-1").rstrip("\r\n")
-        if len(self.requestline.split()) != 3:
-            self.send_error(400, "bad request line")
-            return False
-        if not super().parse_request():
-            return False
-        if len(self.headers.get_all("Host") or []) > 1:
-            self.send_error(400, "more than one Host")
-            return False
-        return True
 
     def __getattr__(self, name):
         if name.startswith("do_"):  # (any other method: 405, not the standard 501)
@@ -368,18 +343,13 @@ def serve_explorer(explorer: Explorer, *, port: int, bind: str, out=print) -> in
     SIGTERM (exit code 130). Both signals are handled here, even where the process was started
     with SIGINT ignored (a background job of a script), as ``view --web`` does."""
     server = ExploreServer(explorer, port=port, bind=bind, log=lambda text: out(text, flush=True))
-    out(f"exploring {explorer.ds.path} in rerun's web viewer (Ctrl-C stops it); open", flush=True)
-    out(f"  {server.url}", flush=True)
-    out(server.remote_hint(), flush=True)
-    main = threading.current_thread() is threading.main_thread()
-    if main:
-        previous = signal.signal(signal.SIGTERM, interrupt), signal.signal(signal.SIGINT, interrupt)
     try:
-        server.serve()
+        with stopped_by_signals():
+            out(f"exploring {explorer.ds.path} in rerun's web viewer (Ctrl-C stops it); open", flush=True)
+            out(f"  {server.url}", flush=True)
+            out(server.remote_hint(), flush=True)
+            server.serve()
     except KeyboardInterrupt:
+        server.httpd.server_close()  # (closed already where serve() ran; else its socket only)
         return 130
-    finally:
-        if main:
-            signal.signal(signal.SIGTERM, previous[0])
-            signal.signal(signal.SIGINT, previous[1])
     return 0

@@ -1,20 +1,23 @@
 """Serving recordings in rerun's web viewer (``nonschw-ti view --web``, the browser test): the
-rerun program as a child process that dies with its parent, behind a small proxy of ours.
+rerun program as a child process that dies with its parent, behind a small server of ours.
 
-rerun's own servers (the page and its files, and the recordings: rerun's gRPC-web proxy, which
-also takes writes, ``WriteMessages``) check neither a token nor the ``Host``; so rerun listens on
-two private ports of 127.0.0.1 only, and what the user reaches is ``ViewerProxy`` on ``--bind``:
-``port`` (the page) and ``port + 1`` (the recordings). It serves a request only with a ``Host``
-that names this machine (``web.allowed_hosts``), an ``Origin``, where one is sent, of the
-page (``http://HOST:port``, on both ports), and the run's secret token as the first segment of
-the path (``/TOKEN/...``, printed once in the address); it strips the token, passes a request on
-with its (small) body read whole, and streams rerun's answer back unbuffered (``ReadMessages`` is
-an answer that lasts as long as the page is open). The viewer's page takes the token along by itself for its own files
-(relative addresses); its gRPC-web requests go to fixed paths (``/rerun.sdk_comms.v1alpha1...``,
-the address must end in ``/proxy``) and carry no header or cookie of ours, so the page gets one
-script of ours (``PAGE_JS``, no stored text in it) that puts the token in front of those paths.
-A malformed request is answered 4xx, never a traceback. rerun's own ports stay open to the users
-of this machine (nothing keeps them out of a loopback port); docs/replay.md#view-web has the rest.
+rerun's own servers (the page and its files; its gRPC-web relay, which serves whatever it holds to
+anyone and also takes writes, ``WriteMessages``) check neither a token nor the ``Host``; so rerun
+gets no recording at all: it is started without files (``rerun --serve-web`` with no paths, on two
+private ports of 127.0.0.1), serves only the viewer's page and files (public anyway), and its relay
+holds nothing of ours. What the user reaches is ``ViewerProxy`` on ``--bind``:``port``. It serves a
+request only with a ``Host`` that names this machine (``web.allowed_hosts``), an ``Origin``, where
+one is sent, of the page (``http://HOST:port``), and the run's secret token as the first segment of
+the path (``/TOKEN/...``, printed once in the address); then it serves each recording's bytes
+itself, at ``/TOKEN/recordings/NAME.rrd`` (the page's own origin), rerun's page with one script
+of ours (``PAGE_JS``), and passes every other request (read only: GET and HEAD, without a body) on
+to rerun's page server without the token. The printed address names the recordings (``?url=...``,
+one per recording); the script fetches them and hands their bytes to the viewer as a stream, which
+it follows to the latest data (a ``url=`` it opened itself would be a file, played from the start).
+The page takes the token along by itself for its own files (relative addresses). A malformed
+request is answered 4xx, never a traceback. rerun's own ports stay open to
+the users of this machine (nothing keeps them out of a loopback port), but there they find an
+empty viewer, never the recordings; docs/replay.md#view-web has the rest.
 """
 from __future__ import annotations
 
@@ -39,7 +42,7 @@ import urllib.parse
 
 from .._children import child_env, die_with_parent
 from ..errors import NonschwError
-from .web import allowed_hosts, interrupt
+from .web import CheckedHandler, allowed_hosts, interrupt
 
 
 
@@ -99,43 +102,59 @@ def _listening(port: int, host: str = "127.0.0.1") -> bool:
         return s.connect_ex((target, port)) == 0
 
 
-#: The one script of ours in rerun's page: the viewer's gRPC-web requests (fixed paths on the
-#: recordings' port) get the page's first path segment, the run's token, in front (module doc).
-PAGE_JS = """// nonschw-ti view --web: the recordings' requests carry the run's token, as the page's own do.
-(() => {
-  const token = "/" + location.pathname.split("/")[1];
-  const fetch0 = window.fetch.bind(window);
-  window.fetch = async (input, init) => {
-    const request = input instanceof Request;
-    const url = new URL(request ? input.url : String(input), location.href);
-    if (url.pathname.startsWith("/rerun.")) {
-      url.pathname = token + url.pathname;
-      if (!request) {
-        input = url.href;
-      } else {  // (the body read first: a Request made from a Request streams it, which HTTP/1.1 cannot)
-        const body = ["GET", "HEAD"].includes(input.method) ? undefined : await input.arrayBuffer();
-        input = new Request(url.href, {method: input.method, headers: input.headers, body, mode: input.mode,
-                                       credentials: input.credentials, cache: input.cache,
-                                       redirect: input.redirect, signal: input.signal});
-      }
-    }
-    return fetch0(input, init);
-  };
-})();
-"""
-#: Where ``PAGE_JS`` goes in rerun's page: before the viewer's own script.
-PAGE_HOOK = b'<script src="re_viewer.js"></script>'
 #: Sent with every answer: the browser keeps to the types sent, no other site frames the viewer.
 HEADERS = {"X-Content-Type-Options": "nosniff", "Content-Security-Policy": "frame-ancestors 'none'"}
 #: Request headers that concern one connection only (not forwarded, either way).
 HOP = {"connection", "keep-alive", "proxy-connection", "te", "trailer", "transfer-encoding", "upgrade",
        "proxy-authorization", "proxy-authenticate", "expect"}
-#: The methods served on each port (the page's files are read; gRPC-web is POST, with CORS preflights).
-METHODS = {"page": {"GET", "HEAD"}, "recordings": {"POST", "OPTIONS"}}
-#: The largest request body forwarded (the viewer's ``ReadMessages`` sends 5 bytes; rerun's SDK
-#: writes with native gRPC, HTTP/2, which does not come this way).
-MAX_BODY = 1 << 20
+#: The methods served (the page, its files and the recordings are only read).
+METHODS = {"GET", "HEAD"}
+#: Where the recordings are, under the token: ``/TOKEN/recordings/NAME.rrd``.
+RECORDINGS = "/recordings/"
+#: What a recording is sent as (the viewer reads the bytes, whatever the type).
+RRD_TYPE = "application/octet-stream"
 CHUNK = 1 << 16
+#: The one script of ours in rerun's page, after the viewer's own: the page's ``url=``s that are
+#: recordings of this server are fetched (same origin, the token in their path) and handed to the
+#: viewer as a live stream (a channel of rerun's ``WebHandle``), not opened as files, so the
+#: viewer follows the latest data as it did when rerun served them (a file it would play from the
+#: start); any other ``url=`` is left to the viewer. No stored text in it.
+PAGE_JS = """// nonschw-ti view --web: this server's recordings reach the viewer as a stream it follows.
+(() => {
+  const ours = "/" + location.pathname.split("/")[1] + "%s";
+  const mine = (u) => {
+    try {
+      const url = new URL(u, location.href);
+      return url.origin === location.origin && url.pathname.startsWith(ours);
+    } catch (_) {
+      return false;
+    }
+  };
+  const Base = wasm_bindgen.WebHandle;
+  wasm_bindgen.WebHandle = class extends Base {
+    constructor(options) {
+      const urls = [].concat(options.url || []);
+      super({...options, url: urls.filter((u) => !mine(u))});
+      this.recordings = urls.filter(mine);
+    }
+    async start(canvas) {
+      await super.start(canvas);
+      for (const [i, u] of this.recordings.entries()) {
+        const answer = await fetch(u, {credentials: "same-origin", cache: "no-store"});
+        if (!answer.ok) {
+          console.error(`nonschw-ti: ${answer.status} for a recording: open the address the command printed`);
+          continue;
+        }
+        const id = `nonschw-ti-${i}`;
+        this.open_channel(id, decodeURIComponent(new URL(u, location.href).pathname.split("/").pop()));
+        this.send_rrd_to_channel(id, new Uint8Array(await answer.arrayBuffer()));
+      }
+    }
+  };
+})();
+""" % RECORDINGS
+#: Where ``PAGE_JS`` goes in rerun's page: after the viewer's own script.
+PAGE_HOOK = b'<script src="re_viewer.js"></script>'
 
 
 def _free_port() -> int:
@@ -159,8 +178,9 @@ class _Server(http.server.ThreadingHTTPServer):
 
 
 class ViewerProxy:
-    """One of the two ports the user reaches (module doc): checks each request, then forwards it,
-    without the token, to rerun's ``upstream`` port on 127.0.0.1 and streams the answer back."""
+    """The port the user reaches (module doc): checks each request, then serves a recording
+    itself or forwards the request, without the token, to rerun's ``upstream`` page port on
+    127.0.0.1 and streams the answer back."""
 
     def __init__(self, viewer: "WebViewer", port: int, upstream: int):
         self.viewer, self.port, self.upstream = viewer, port, upstream
@@ -180,34 +200,13 @@ class ViewerProxy:
         self.httpd.server_close()
 
 
-class _ProxyHandler(http.server.BaseHTTPRequestHandler):
-    """The requests to one port of a ``ViewerProxy`` (``proxy``, its ``viewer`` and ``page_port``:
-    whether this is the page's port; set by ``_handler``): checked, then forwarded."""
+class _ProxyHandler(CheckedHandler):
+    """The requests to a ``ViewerProxy`` (``proxy`` and its ``viewer``, set by ``_handler``):
+    checked, then served (a recording) or forwarded (the viewer's page and files)."""
 
-    timeout = 60  # (a connection that stops sending mid-request is dropped)
-    protocol_version = "HTTP/1.1"  # (the answers are streamed, chunked)
-    default_request_version = "HTTP/1.0"  # (an answer to a bad request line has a status line too)
-    error_content_type, error_message_format = "text/plain; charset=utf-8", "%(code)d %(message)s\n"
+    protocol_version = "HTTP/1.1"  # (the answers are streamed)
 
-    def log_message(self, *args):  # (quiet: the command prints what matters)
-        pass
-
-    def parse_request(self):
-        """The standard parse, after a request line of other than three words (HTTP/0.9's
-        ``GET /``, a blank line) is refused; and one ``Host`` only."""
-        self.command, self.request_version = None, self.default_request_version
-        self.requestline = str(self.raw_requestline, "iso-8859-1").rstrip("\r\n")
-        if len(self.requestline.split()) != 3:
-            self.send_error(400, "bad request line")
-            return False
-        if not super().parse_request():
-            return False
-        if len(self.headers.get_all("Host") or []) > 1:
-            self.send_error(400, "more than one Host")
-            return False
-        return True
-
-    def handle_expect_100(self):  # (no "100 Continue" before the checks: the body is read after them)
+    def handle_expect_100(self):  # (no "100 Continue": no request body is taken here)
         return True
 
     def __getattr__(self, name):
@@ -234,19 +233,16 @@ class _ProxyHandler(http.server.BaseHTTPRequestHandler):
     def _host_ok(self, host: str) -> bool:
         """``Host`` names this machine (``allowed_hosts``), or is the address the request came
         in on (an address typed in is no rebinding), with this port."""
-        if host in self.viewer.hosts[self.proxy.port]:
+        if host in self.viewer.hosts:
             return True
         local = self.connection.getsockname()[0]
         return host in (f"{local}:{self.proxy.port}", f"[{local}]:{self.proxy.port}")
 
     def _origin_ok(self, host: str) -> bool:
         """No ``Origin`` (not a browser's cross-site request), or the page's: the host of this
-        request on the page's port (the recordings' port is another origin to the browser)."""
+        request, with this port."""
         origin = self.headers.get("Origin")
-        if origin is None:
-            return True
-        name = host.rsplit(":", 1)[0] if host.endswith(f":{self.proxy.port}") else host
-        return origin.strip().lower() == f"http://{name}:{self.viewer.port}"
+        return origin is None or origin.strip().lower() == f"http://{host}"
 
     def _path(self):
         """The path without the token, or None after a 4xx answer."""
@@ -262,72 +258,40 @@ class _ProxyHandler(http.server.BaseHTTPRequestHandler):
             return self._send(403, "no or wrong token: open the address the command printed")
         return "/" + rest
 
-    def _body(self):
-        """The whole request body (b"" for none), or None after a 4xx answer. Read before
-        anything goes to rerun, so that rerun sees only whole bodies with their length (its
-        page server aborts, taking the viewer with it, on a body cut short); the page's port
-        takes none at all (a page and its files are only read)."""
-        chunked = (self.headers.get("Transfer-Encoding") or "").strip().lower()
+    def _no_body(self) -> bool:
+        """Whether the request has no body (else a 4xx answer): the page, its files and the
+        recordings are only read, so nothing here takes one, and nothing reaches rerun with one."""
         size = (self.headers.get("Content-Length") or "0").strip()
-        if chunked and (chunked != "chunked" or "Content-Length" in self.headers):
-            return self._send(400, "bad Transfer-Encoding")
-        if not chunked and not re.fullmatch(r"[0-9]{1,12}", size):
-            return self._send(400, "bad Content-Length")
-        if self.page_port and (chunked or int(size)):
-            return self._send(400, "no request body here")
-        if not chunked and int(size) > MAX_BODY:
-            return self._send(413, "too large")
-        try:
-            return self._chunks() if chunked else self._exactly(int(size))
-        except ValueError as exc:
-            return self._send(413 if "large" in str(exc) else 400, f"bad request body: {exc}")
-
-    def _exactly(self, size: int) -> bytes:
-        body = self.rfile.read(size)
-        if len(body) != size:
-            raise ValueError("shorter than its Content-Length")
-        return body
-
-    def _chunks(self) -> bytes:
-        pieces, total = [], 0
-        while True:
-            line = self.rfile.readline(100).split(b";")[0].strip()
-            if not re.fullmatch(rb"[0-9a-fA-F]{1,8}", line):
-                raise ValueError("bad chunk size")
-            size = int(line, 16)
-            total += size
-            if total > MAX_BODY:
-                raise ValueError("too large")
-            if size == 0:
-                for _ in range(100):  # (trailers: read, not forwarded)
-                    if not self.rfile.readline(8192).strip():
-                        return b"".join(pieces)
-                raise ValueError("too many trailers")
-            pieces.append(self._exactly(size))
-            if self.rfile.read(2) != b"\r\n":
-                raise ValueError("bad chunk")
+        if "Transfer-Encoding" in self.headers:
+            self._send(400, "no request body here")
+        elif not re.fullmatch(r"[0-9]{1,12}", size):
+            self._send(400, "bad Content-Length")
+        elif int(size):
+            self._send(400, "no request body here")
+        else:
+            return True
+        return False
 
     def _forward(self):
         path = self._path()
         if path is None:
             return
-        if self.command not in METHODS["page" if self.page_port else "recordings"]:
+        if self.command not in METHODS:
             return self._send(405, "method not allowed")
-        if not self.page_port and path.rsplit("/", 1)[-1].startswith("Write"):
-            return self._send(403, "the recordings are only read here")  # (the viewer never writes)
-        body = self._body()
-        if body is None:
+        if not self._no_body():
             return
-        if self.page_port and path.split("?", 1)[0] in ("/", "/index.html"):
-            return self._reply(200, self.viewer.page, "text/html")
-        if self.page_port and path == "/nonschw-ti.js":
+        if path.split("?", 1)[0] in ("/", "/index.html"):
+            return self._reply(200, self.viewer.page, "text/html; charset=utf-8")
+        if path == "/nonschw-ti.js":
             return self._reply(200, PAGE_JS.encode(), "text/javascript")
+        if path.startswith(RECORDINGS):
+            return self._recording(urllib.parse.unquote(path[len(RECORDINGS):].split("?", 1)[0]))
         headers = {k: v for k, v in self.headers.items() if k.lower() not in HOP | {"host", "content-length"}}
         headers["Host"] = f"127.0.0.1:{self.proxy.upstream}"
         upstream = http.client.HTTPConnection("127.0.0.1", self.proxy.upstream, timeout=None)
         try:
             try:
-                upstream.request(self.command, path, body=body or None, headers=headers)
+                upstream.request(self.command, path, headers=headers)
                 answer = upstream.getresponse()
             except ValueError as exc:  # (a header http.client will not send: ours to refuse)
                 return self._send(400, f"bad request: {exc}")
@@ -349,6 +313,36 @@ class _ProxyHandler(http.server.BaseHTTPRequestHandler):
                 self.wfile.write(body)
         except OSError:
             self.close_connection = True
+
+    def _recording(self, name: str) -> None:
+        """One recording's bytes, as they are in its file, with their length."""
+        path = self.viewer.recordings.get(name)
+        if path is None:
+            return self._send(404, "no such recording")
+        try:
+            f = open(path, "rb")
+        except OSError as exc:
+            return self._send(404, f"the recording cannot be read: {exc.strerror or exc}")
+        with f:
+            size = os.fstat(f.fileno()).st_size
+            try:
+                self.send_response(200)
+                self.send_header("Content-Type", RRD_TYPE)
+                self.send_header("Content-Length", str(size))
+                self.send_header("Cache-Control", "no-store")
+                for k, v in HEADERS.items():
+                    self.send_header(k, v)
+                self.end_headers()
+                if self.command == "HEAD":
+                    return
+                left = size
+                while left > 0 and (piece := f.read(min(CHUNK, left))):
+                    self.wfile.write(piece)
+                    left -= len(piece)
+                if left:  # (the file got shorter meanwhile: the answer cannot be whole)
+                    self.close_connection = True
+            except OSError:  # (the browser went away)
+                self.close_connection = True
 
     def _stream(self, answer) -> None:
         """rerun's answer, passed on as it comes: with its length where it gave one, else
@@ -384,31 +378,45 @@ class _ProxyHandler(http.server.BaseHTTPRequestHandler):
 
 
 def _handler(proxy: ViewerProxy):
-    viewer = proxy.viewer
-    page_port = proxy.port == viewer.port
-    return type("Handler", (_ProxyHandler,), {"proxy": proxy, "viewer": viewer, "page_port": page_port})
+    return type("Handler", (_ProxyHandler,), {"proxy": proxy, "viewer": proxy.viewer})
+
+
+def _names(paths) -> dict:
+    """{NAME.rrd: path} for the recordings' addresses: each file's name, made unique (``-2``,
+    ``-3``, ...) where two have the same, in characters a URL carries as they are."""
+    names = {}
+    for path in paths:
+        stem = re.sub(r"[^A-Za-z0-9._-]", "_", path.stem) or "recording"
+        name, n = f"{stem}.rrd", 1
+        while name in names:
+            n += 1
+            name = f"{stem}-{n}.rrd"
+        names[name] = path
+    return names
 
 
 class WebViewer:
-    """rerun's web viewer serving recordings, a context manager around
-    ``rerun --serve-web FILE.rrd ... --web-viewer-port P --port Q --bind 127.0.0.1`` (two private
-    free ports) and the two ``ViewerProxy``s in front of it: the web page on ``port``, the
-    recordings on ``port + 1``, both on ``bind`` and both asking for the run's ``token``; no
-    browser is opened. Entering waits until rerun listens; leaving stops the proxies and rerun."""
+    """rerun's web viewer showing recordings, a context manager around
+    ``rerun --serve-web --web-viewer-port P --port Q --bind 127.0.0.1`` (no files; two private
+    free ports) and the ``ViewerProxy`` in front of it on ``bind``:``port``, which asks for the
+    run's ``token`` and serves the recordings itself; no browser is opened. Entering waits until
+    rerun listens; leaving stops the proxy and rerun."""
 
     def __init__(self, paths, port: int = 9090, bind: str = "127.0.0.1", *, start_timeout: float = 30.0):
-        if not 1 <= port <= 65534:
-            raise NonschwError(f"--port {port}: choose a port from 1 to 65534 (the recordings use the next one)")
+        if not 1 <= port <= 65535:
+            raise NonschwError(f"--port {port}: choose a port from 1 to 65535")
         self.paths = [pathlib.Path(p) for p in paths]
-        self.port, self.grpc_port, self.bind = port, port + 1, resolve_bind(bind)
+        self.recordings = _names(self.paths)
+        self.port, self.bind = port, resolve_bind(bind)
         self.start_timeout = start_timeout
         self.token = secrets.token_urlsafe(24)  # (the run's secret: module doc)
         self.private = (0, 0)  # (rerun's own ports on 127.0.0.1, chosen on entering)
-        self.proc, self.proxies, self.page = None, [], b""
+        self.proc, self.proxies, self.hosts, self.page = None, [], set(), b""
 
     @property
     def command(self) -> list[str]:
-        return [rerun_program(), "--serve-web", *map(str, self.paths), "--web-viewer-port", str(self.private[0]),
+        """rerun with no recording (module doc): a viewer's page and an empty relay."""
+        return [rerun_program(), "--serve-web", "--web-viewer-port", str(self.private[0]),
                 "--port", str(self.private[1]), "--bind", "127.0.0.1"]
 
     @property
@@ -419,33 +427,35 @@ class WebViewer:
             return "localhost"
         return f"[{self.bind}]" if ":" in self.bind else self.bind
 
+    def recording_url(self, name: str) -> str:
+        """Where the page reads the recording ``name`` (a key of ``recordings``), token included."""
+        return f"http://{self.host}:{self.port}/{self.token}{RECORDINGS}{name}"
+
     @property
     def url(self) -> str:
-        """The page to open, with the run's token (on this machine, or wherever both ports are
-        forwarded to); the recordings' address in it must end in /proxy (the viewer's rule)."""
-        proxy = urllib.parse.quote(f"rerun+http://{self.host}:{self.grpc_port}/proxy", safe="")
-        return f"http://{self.host}:{self.port}/{self.token}/?url={proxy}"
+        """The page to open, with the run's token and one ``url=`` per recording (on this
+        machine, or wherever the port is forwarded to: the recordings' addresses name the same
+        host and port as the page)."""
+        query = "&".join("url=" + urllib.parse.quote(self.recording_url(n), safe="") for n in self.recordings)
+        return f"http://{self.host}:{self.port}/{self.token}/?{query}"
 
     def remote_hint(self) -> str:
         """How to open the page from another machine."""
         if self.bind in ("0.0.0.0", "::"):
-            return "from another machine, put this machine's name in place of localhost (twice)"
+            return "from another machine, put this machine's name in place of localhost (everywhere in the address)"
         if not ipaddress.ip_address(self.bind).is_loopback:
             return f"from another machine, open the same address (the viewer listens on {self.bind} only)"
         target = "localhost" if self.bind == "127.0.0.1" else self.host
-        return ("from another machine, forward both ports first: ssh "
-                + " ".join(f"-L {p}:{target}:{p}" for p in (self.port, self.grpc_port)) + " THIS_HOST")
+        return f"from another machine, forward the port first: ssh -L {self.port}:{target}:{self.port} THIS_HOST"
 
     def __enter__(self) -> "WebViewer":
-
-        for port in (self.port, self.grpc_port):
-            if not _port_free(self.bind, port):
-                raise NonschwError(f"port {port} on {self.bind} is in use; choose other ports with --port")
-        self.hosts = {p: allowed_hosts(self.bind, p) for p in (self.port, self.grpc_port)}
+        if not _port_free(self.bind, self.port):
+            raise NonschwError(f"port {self.port} on {self.bind} is in use; choose another port with --port")
+        self.hosts = allowed_hosts(self.bind, self.port)
         self._log = tempfile.TemporaryFile()
         try:
             self.private = _free_port(), _free_port()
-            self.proxies = [ViewerProxy(self, p, up) for p, up in zip((self.port, self.grpc_port), self.private)]
+            self.proxies = [ViewerProxy(self, self.port, self.private[0])]
             self.proc = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log,
                                          start_new_session=True,  # Ctrl-C reaches us, and we stop rerun
                                          preexec_fn=die_with_parent, env=child_env())  # (even when we are killed)
@@ -470,8 +480,8 @@ class WebViewer:
         return last[-1][-200:] if last else "no output"
 
     def _fetch_page(self) -> bytes:
-        """rerun's page with ``PAGE_JS`` before the viewer's script (a page without that script
-        is a rerun this proxy does not know: one line, not a page that loads no data)."""
+        """rerun's page with ``PAGE_JS`` after the viewer's script (a page without that script
+        is a rerun this server does not know: one line, not a page that loads no data)."""
         conn = http.client.HTTPConnection("127.0.0.1", self.private[0], timeout=self.start_timeout)
         try:
             conn.request("GET", "/")
@@ -483,7 +493,7 @@ class WebViewer:
             conn.close()
         if answer.status != 200 or page.count(PAGE_HOOK) != 1:
             raise NonschwError(f"rerun's web page is not the one view --web knows (no {PAGE_HOOK.decode()} in it)")
-        return page.replace(PAGE_HOOK, b'<script src="nonschw-ti.js"></script>' + PAGE_HOOK)
+        return page.replace(PAGE_HOOK, PAGE_HOOK + b'<script src="nonschw-ti.js"></script>')
 
     def wait(self) -> int:
         """Until the rerun process ends; Ctrl-C (and, in the main thread, SIGTERM) raise

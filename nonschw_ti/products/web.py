@@ -3,11 +3,31 @@ headers they answer (no DNS rebinding) and the signal handler that makes Ctrl-C 
 stop them, even in a process started with SIGINT ignored (a background job of a script)."""
 from __future__ import annotations
 
+import contextlib
+import http.server
+import signal
 import socket
+import threading
 
 
 def interrupt(signum, frame):
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def stopped_by_signals():
+    """Within the block (from before the address is printed: a signal sent as soon as it is read
+    must not be lost), Ctrl-C and SIGTERM raise KeyboardInterrupt in the main thread, even where
+    the process was started with SIGINT ignored; the handlers are restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, interrupt), signal.signal(signal.SIGINT, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous[0])
+        signal.signal(signal.SIGINT, previous[1])
 
 
 def allowed_hosts(bind: str, port: int) -> set[str]:
@@ -22,3 +42,31 @@ def allowed_hosts(bind: str, port: int) -> set[str]:
     if port == 80:  # (a browser leaves the default port out)
         hosts |= {n.lower() for n in names}
     return hosts
+
+
+class CheckedHandler(http.server.BaseHTTPRequestHandler):
+    """A request handler that answers every request with a status line: a request line of other
+    than three words (HTTP/0.9's ``GET /``, a blank line: the standard library answers those
+    without a status line, or not at all) and a second ``Host`` are 400; a connection that stops
+    sending mid-request is dropped after ``timeout`` s; nothing is logged (the command prints
+    what matters)."""
+
+    timeout = 60
+    default_request_version = "HTTP/1.0"  # (an answer to a bad request line has a status line too)
+    error_content_type, error_message_format = "text/plain; charset=utf-8", "%(code)d %(message)s\n"
+
+    def log_message(self, *args):
+        pass
+
+    def parse_request(self):
+        self.command, self.request_version = None, self.default_request_version
+        self.requestline = str(self.raw_requestline, "iso-8859-1").rstrip("\r\n")
+        if len(self.requestline.split()) != 3:
+            self.send_error(400, "bad request line")
+            return False
+        if not super().parse_request():
+            return False
+        if len(self.headers.get_all("Host") or []) > 1:
+            self.send_error(400, "more than one Host")
+            return False
+        return True

@@ -262,7 +262,8 @@ def test_view_web_serves_prints_the_url_and_stops_on_ctrl_c(tmp_path):
         lines = [proc.stdout.readline() for _ in range(2)]
         url = lines[1].strip()
         assert str(rrd) in lines[0] and re.fullmatch(rf"http://localhost:{port}/[\w-]{{32}}/\?url=\S+", url), lines
-        assert f"{port + 1}" in url  # the recordings' port, in the page's address
+        recording = f"http%3A%2F%2Flocalhost%3A{port}%2F[\\w-]{{32}}%2Frecordings%2Ffig06a.rrd"
+        assert re.search(rf"\?url={recording}$", url), url  # the recording, on the page's own port
         page = urllib.request.urlopen(url.replace("localhost", "127.0.0.1"), timeout=10).read().decode()
         assert "Rerun" in page
         proc.send_signal(signal.SIGINT)
@@ -272,9 +273,8 @@ def test_view_web_serves_prints_the_url_and_stops_on_ctrl_c(tmp_path):
             proc.kill()
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["nonschw-ti view: interrupted; the web viewer is stopped"]
-    for p in (port, port + 1):  # rerun is gone: nothing listens any more
-        with socket.socket() as s:
-            assert s.connect_ex(("127.0.0.1", p)) != 0, f"port {p} still open"
+    with socket.socket() as s:  # rerun is gone: nothing listens any more
+        assert s.connect_ex(("127.0.0.1", port)) != 0, f"port {port} still open"
 
 
 def _listens(port: int) -> bool:
@@ -290,7 +290,7 @@ def test_view_web_killed_with_sigkill_takes_its_viewer_with_it(tmp_path):
         proc.kill()
         proc.wait(timeout=30)
         deadline = time.monotonic() + 120  # a hang guard, not a speed limit (a busy machine)
-        while any(_listens(p) for p in (port, port + 1)):
+        while _listens(port):
             assert time.monotonic() < deadline, "rerun still serves after its parent was killed"
             time.sleep(0.2)
     finally:
