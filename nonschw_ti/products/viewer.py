@@ -248,6 +248,8 @@ class _ProxyHandler(CheckedHandler):
         """The path without the token, or None after a 4xx answer."""
         if not re.fullmatch(r"/[\x21-\x7e]*", self.path):  # (a path, in printable ASCII: no absolute URL)
             return self._send(400, "bad request")
+        if not all(re.fullmatch(r"[\x20-\x7e\t]*", f"{k}{v}") for k, v in self.headers.items()):
+            return self._send(400, "a header that is not printable ASCII")  # (nothing rerun would be sent)
         host = (self.headers.get("Host") or "").strip().lower()
         if not self._host_ok(host):
             return self._send(403, "unknown Host")
