@@ -109,7 +109,7 @@ def view_parser(sub) -> None:
     p.add_argument("--port", type=int, default=9090, metavar="N",
                    help="with --web: the port of the page and its recordings (default 9090)")
     p.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
-                   help="with --web: the address both ports listen on, 0.0.0.0 for every interface "
+                   help="with --web: the address the page and its recordings are served on, 0.0.0.0 for every interface "
                         "(default 127.0.0.1)")
     p.set_defaults(func=cmd_view)
 
