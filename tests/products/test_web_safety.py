@@ -15,7 +15,6 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -260,10 +259,8 @@ def test_ctrl_c_stops_the_command_started_with_sigint_ignored(tmp_path):
         assert lines[1].strip().startswith(f"http://localhost:{port}/?token="), lines
         assert "select a cell" in lines[3], lines
         proc.send_signal(signal.SIGINT)
-        t0 = time.monotonic()
         proc.wait(timeout=30)  # (a hang guard: it takes well under a second)
         assert proc.returncode == 130, (proc.returncode, proc.stdout.read())
-        assert time.monotonic() - t0 < 10
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)

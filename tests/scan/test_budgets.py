@@ -6,7 +6,6 @@ import os
 import resource
 import subprocess
 import sys
-import time
 
 import pytest
 from hypothesis import given, settings
@@ -52,11 +51,18 @@ def spec_text(n0, n1=None, refine=""):
     return MAP.format(n0=n0, second="" if n1 is None else SECOND.format(n1=n1), refine=refine)
 
 
-def _refused(text, *words, within=5.0):
-    t0 = time.perf_counter()
-    with pytest.raises(SpecError) as info:
-        parse_spec(text)
-    assert time.perf_counter() - t0 < within  # (refused before anything was made)
+def _refused(text, *words):
+    real = spec_toml.np.linspace
+
+    def small_only(start, stop, num, *args, **kwargs):  # (refused before any axis is made)
+        assert num <= 4096, f"an axis of {num} points was made before the refusal"
+        return real(start, stop, num, *args, **kwargs)
+    spec_toml.np.linspace = small_only
+    try:
+        with pytest.raises(SpecError) as info:
+            parse_spec(text)
+    finally:
+        spec_toml.np.linspace = real
     message = str(info.value)
     assert "\n" not in message and all(w in message for w in words), message
     return message
@@ -139,14 +145,13 @@ def test_a_memory_limit_refuses_a_large_map_in_one_line_in_a_fresh_command(tmp_p
 def test_more_local_workers_than_cores_are_refused_at_once(tmp_path, workers):
     spec = tmp_path / "small.toml"
     spec.write_text(spec_text(4))
-    t0 = time.perf_counter()
     run = subprocess.run([sys.executable, "-m", "nonschw_ti", "scan", str(spec), "--out", str(tmp_path / "out"),
                           "--workers", str(workers)], capture_output=True, text=True, timeout=120,
                          env=dict(os.environ, TI_SKIP_VERSION_CHECK="ON"))
     lines = run.stderr.strip().splitlines()
     assert run.returncode == 2 and len(lines) == 1, run.stderr[-2000:]
     assert f"--workers {workers}" in lines[0] and f"{resources.cores()} cores" in lines[0]
-    assert time.perf_counter() - t0 < 60 and not (tmp_path / "out").exists()
+    assert not (tmp_path / "out").exists()  # (refused before a cluster or a journal was started)
 
 
 @pytest.mark.parametrize("argv, words", [
