@@ -28,6 +28,7 @@ nav:
       - Command line: cli.md
       - Spec files: specs.md
       - Scans: scans.md
+      - "Can I trust this map?": trust.md
       - Stored data: data.md
       - Replay and figures: replay.md
       - Distributed scans: distributed.md

@@ -19,7 +19,7 @@ from ._lazy import lazy_names
 from ._version import __version__
 
 if TYPE_CHECKING:  # the same names for static tools (type checkers, the API reference)
-    from .api import OrbitResult, fast_lyapunov_indicator, integrate, poincare_section, propagate
+    from .api import Carry, OrbitResult, fast_lyapunov_indicator, integrate, poincare_section, propagate
     from .errors import DeformationError, ForbiddenOrbitError, NonschwError
     from .indicators import FLI_THRESHOLD, Section, SectionPoints, classify
     from .integrators.schemes import SCHEMES, Scheme, get_scheme

@@ -20,6 +20,7 @@ import numpy as np
 
 from . import indicators, xarray_io
 from .engine import batch, history, runtime
+from .engine.batch import STEP_TOLERANCE, whole_steps  # noqa: F401 (part of the API)
 from .engine.kernel import ARRAYS as KERNEL_ARRAYS
 from .engine.kernel import KernelConfig, accumulator_start, launch_options, orbit_kernel
 from .engine.kernel import describe as describe_kernel
@@ -86,6 +87,13 @@ class OrbitResult:
     outputs: dict = dataclasses.field(default_factory=dict)
     section: SectionPoints | None = None
     system: "str | System" = SYSTEM_DEFAULT  # the system the orbits belong to (``system.contract.get_system``)
+    aux: np.ndarray | None = None  # (N, aux_width) the indicator's companion at the end (neighbour, vectors)
+    acc: np.ndarray | None = None  # (N, width) the indicators' accumulators at the end (``Carry``)
+
+    def carry(self) -> "Carry":
+        """What ``propagate(..., carry=)`` needs, with ``state`` and ``aux``, to go on from where this
+        run stopped, bit for bit as one longer run."""
+        return Carry(acc=self.acc, steps=self.steps, max_dj=self.max_dJ, final_dj=self.final_dJ)
 
     @property
     def fli(self) -> np.ndarray | None:
@@ -142,19 +150,17 @@ class OrbitResult:
         return xarray_io.result_to_xarray(self)
 
 
-#: A span within this fraction of a whole number of steps is that number of steps (``whole_steps``).
-STEP_TOLERANCE = 1e-12
+@dataclasses.dataclass(frozen=True)
+class Carry:
+    """The counters and accumulators of a run that stopped, for ``propagate(carry=)`` to go on
+    from (with the run's end ``state``, ``aux`` and ``status``; ``OrbitResult.carry``): the
+    indicators' accumulators (N, width), the steps taken (N,), the largest and the last
+    |H + 1/2| (N,). ``n_steps`` then counts from the first start: the run goes on to it."""
 
-
-def whole_steps(span: float, step: float) -> int:
-    """The steps that cover ``span`` (>= 0) at ``step``: span/|step| rounded up, at least one for a
-    span > 0. A ratio within a relative ``STEP_TOLERANCE`` of a whole number is that number: the
-    division's rounding (1.1/0.1 = 11.000000000000002) adds no step, while a span truly past a
-    whole number of steps (4.000000001 at step 4: 1 + 2.5e-10) gets the step that covers it."""
-    ratio = span / abs(step)
-    near = round(ratio)
-    n = near if near > 0 and abs(ratio - near) <= STEP_TOLERANCE * near else math.ceil(ratio)
-    return max(n, 1) if span > 0 else n
+    acc: np.ndarray | None
+    steps: np.ndarray
+    max_dj: np.ndarray
+    final_dj: np.ndarray
 
 
 def _check_alpha(alpha) -> float:
@@ -397,15 +403,35 @@ def _companions(plan, y, p, status, d0, aux, system: System) -> tuple[np.ndarray
     return np.ascontiguousarray(aux), accumulator_start(plan, n)
 
 
-def _start_arrays(plan, y, p, st, d0, aux, system: System) -> tuple:
+def _start_arrays(plan, y, p, st, d0, aux, system: System, carry: Carry | None = None) -> tuple:
     """|H + 1/2| (the system's ``energy_error``) at the start, the companions and accumulators
     (``_companions``), and the step counts, largest and final error that the kernel carries (NaN
-    for orbits not ok)."""
+    for orbits not ok); with ``carry`` the accumulators and counters of a run that stopped."""
     with np.errstate(all="ignore"):
         dj0 = system.energy_error(y, p)
     aux_arr, acc = _companions(plan, y, p, st, d0, aux, system)
+    if carry is not None:
+        return (dj0, aux_arr, *_carried(carry, acc, y.shape[0], plan.carrier.start is None))
     max_dj = np.where(st == Status.OK, dj0, np.nan)
     return dj0, aux_arr, acc, np.zeros(y.shape[0], np.int64), max_dj, max_dj.copy()
+
+
+def _carried(carry: Carry, acc: np.ndarray, n: int, dummy: bool) -> tuple:
+    """(accumulators, steps, max |H + 1/2|, final |H + 1/2|) of ``carry``, checked against the run's
+    own shapes (``acc``: the accumulators the run's plan starts from; ``dummy``: the plan keeps none)."""
+    if carry.acc is None and not dummy:
+        raise NonschwError("carry holds no accumulators, but the indicator keeps some: carry the run's own")
+    out = [acc if dummy else np.ascontiguousarray(_numbers("carry.acc", carry.acc, ndmin=2))]
+    if out[0].shape != acc.shape:
+        raise NonschwError(f"carry.acc has shape {out[0].shape}; this indicator keeps {acc.shape}")
+    steps = np.array(_per_orbit("carry.steps", _whole_numbers("carry.steps", carry.steps), (n,)), dtype=np.int64)
+    if np.any(steps < 0) or np.any(steps > MAX_STEPS):
+        raise NonschwError(f"carry.steps = {int(steps.max())} out of range [0, 2^62]")
+    out.append(steps)
+    for name in ("max_dj", "final_dj"):
+        out.append(np.array(_per_orbit(f"carry.{name}", _numbers(f"carry.{name}", getattr(carry, name)), (n,)),
+                            dtype=np.float64))
+    return tuple(out)
 
 
 def _indicator_outputs(plan, acc, steps, sigma, ok) -> dict:
@@ -464,6 +490,13 @@ def _start_status(y: np.ndarray, p: np.ndarray, status: np.ndarray, system: Syst
     return status
 
 
+def _driven(call: dict) -> OrbitResult:
+    """``propagate``'s call (its arguments, as ``locals()`` holds them on entry) handed to the
+    driver of its indicator (``Indicator.driver``: the REM), which makes its own plain runs."""
+    driver = indicators.carrier(call.pop("indicator")).driver
+    return driver(propagate, call.pop("state"), call.pop("params"), call.pop("sigma"), call.pop("n_steps"), **call)
+
+
 def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fused: bool = False,
               indicator: str | None = None, d0: float = 1e-8, aux=None, section: Section | None = None,
               samples: int | None = None, escape_radius: float = 1e5, dj_stride: int = 1,
@@ -471,21 +504,17 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
               progress: Callable[[int, int], None] | None = None, alpha: float = 0.0,
               until_tau=None, alpha_path: bool = False, lanes: int | None = None,
               stop_at_fli: float | None = None, stop_at: float | None = None,
-              system: str | System | None = None) -> OrbitResult:
+              system: str | System | None = None, carry: Carry | None = None) -> OrbitResult:
     """Advance explicit states with the Taichi kernels.
 
     Args:
         state: (N, 5) r, theta, p_r, p_theta, tau (a system's ``state_names``).   params: (N, 7) or (7,).
-        sigma: step in w, scalar or (N,) (negative steps integrate backwards).
-        n_steps: steps per orbit, scalar or (N,).
-        scheme: a registered composition (``nonschw_ti.SCHEMES``); fused: D..G as one
-            flow with merged half-steps (same map to rounding, faster).
-        indicator: None, "two-particle" (FLI from a neighbour at distance d0, the paper's
-            method) or "tangent" (FLI, lambda and MEGNO from the exact tangent map); either also
-            gives the sup-FLI (``indicators.REGISTRY``).
+        sigma: step in w, scalar or (N,) (negative steps integrate backwards).   n_steps: per orbit, scalar or (N,).
+        scheme: a registered composition (``nonschw_ti.SCHEMES``); fused: D..G as one flow (faster).
+        indicator: None or a carrier of ``indicators.REGISTRY`` ("two-particle": the paper's FLI;
+            "tangent", "sali", "gali", "spectrum", "rem"), with the observers it feeds (the sup-FLI).
         d0: the two-particle initial separation and pull-back distance (default 1e-8).
-        aux: the neighbour states (N, 5) or deviation vectors (N, 4) to start from; default: the
-            indicator's ``start`` (r + d0 with p_theta re-solved, or the unit tangent vector).
+        aux: the companions to start from (neighbours (N, 5), deviation vectors); default: ``start``.
         section: collect refined crossings of a Poincare ``Section``.
         samples: keep a strided history of about this many rows per orbit (plus the start).
         escape_radius: r beyond which an orbit is stopped as escaped.
@@ -493,17 +522,20 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         status: (N,) initial status codes; orbits not OK are not advanced.
         progress: called as progress(done, total) after every launch.
         alpha: the Sundman-type transformation d tau = (1 + h) r^alpha dw (0: the paper's).
-        until_tau: stop each orbit once its proper time reaches this (scalar or (N,)); n_steps
-            is then a cap. The two-particle FLI stops both orbits on the reference orbit's clock.
+        until_tau: stop each orbit once its proper time reaches this (scalar or (N,)); n_steps is
+            then a cap (the two-particle FLI: both orbits on the reference orbit's clock).
         alpha_path: use the alpha-flows even at alpha = 0 (for testing them against the paper's).
-        lanes: orbits per CPU thread, carried as SIMD lanes (1, 2, 4 or 8; default
-            ``runtime.default_lanes()``; CUDA: 1). The results do not depend on it, bit for bit.
+        lanes: orbits per CPU thread as SIMD lanes (1, 2, 4, 8; CUDA: 1); never changes a bit.
         stop_at: end an orbit once the output its indicator is read by reaches this value on
             its chaotic side (FLI >= it; SALI, GALI_2 <= it; ``Indicator.reads``): its steps
             say when, a time-to-chaos reading; None runs every orbit to its end.
         stop_at_fli: the same for an indicator read by its FLI (0.2's spelling).
         system: a registered system's name or a ``System`` (default: the paper's metric).
+        carry: go on from a stop (``OrbitResult.carry``, with its end ``state``, ``aux``, ``status``):
+            n_steps counts from the first start; bit for bit one run (tests/engine/test_carry.py).
     """
+    if indicators.carrier(indicator).driver is not None:  # (read from whole runs: the REM)
+        return _driven(dict(locals()))
     system = get_system(system)
     scheme = _scheme(scheme)
     y, p, s, target, tau_end = _run_arrays(state, params, sigma, n_steps, until_tau, system)
@@ -517,7 +549,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     desc = runtime.ensure(arch, threads)
     lanes = check_lanes(lanes, desc["arch"], n / desc["threads"], plan.carrier.lanes)
     stop_value = _check_stop(stop_at_fli, stop_at, plan.carrier)
-    dj0, aux_arr, acc, steps, max_dj, final_dj = _start_arrays(plan, y, p, st, d0, aux, system)
+    dj0, aux_arr, acc, steps, max_dj, final_dj = _start_arrays(plan, y, p, st, d0, aux, system, carry)
     hist = history.allocate(None if samples is None else int(samples), y, dj0, st, target, tau_end,
                             until_tau is not None, plan.carrier.has_fli, len(columns))
     sec = section_event.allocate(section, n, at)
@@ -563,7 +595,8 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         arch=desc["arch"], threads=desc["threads"], wall_s=wall, build_s=build_s, indicator=indicator,
         d0=float(d0) if indicator == "two-particle" else None, outputs=outputs,
         section=(SectionPoints(sec["sec"], sec["sec_count"].astype(np.int64), system.section_names)
-                 if section is not None else None), system=system)
+                 if section is not None else None), system=system,
+        **({} if plan.carrier.start is None else {"aux": aux_arr, "acc": acc}))
 
 
 def _scheme(scheme) -> Scheme:

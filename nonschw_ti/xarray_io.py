@@ -217,6 +217,16 @@ def dataset_to_xarray(ds):
     attrs.update(alpha=float(integ.get("alpha") or 0.0), sigma=float(integ["step"]),
                  w_end=math.nan if integ.get("until") is None else float(integ["until"]),
                  tau_end=math.nan if integ.get("until_tau") is None else float(integ["until_tau"]))
+    if ds.readings is not None:
+        unsettled = ds.unsettled_fraction()
+        attrs.update({f"unsettled_fraction{suffix}": math.nan if unsettled[key] is None else unsettled[key]
+                      for key, suffix in (("fraction", ""), ("low", "_low"), ("high", "_high"))},
+                     unsettled_between=np.asarray(unsettled["between"]))
+    if ds.twin is not None:
+        agreement = ds.step_agreement()
+        attrs.update({f"step_agreement{suffix}": math.nan if agreement[key] is None else agreement[key]
+                      for key, suffix in (("fraction", ""), ("low", "_low"), ("high", "_high"))},
+                     half_step=float(ds.twin_step))
     out = xr.Dataset(variables, coords=coords, attrs=attrs)
     if ds.kind == "fli" and len(ds.axes) == 2:  # (the second axis first: plot() draws the first on x, as our figures)
         out = out.transpose(ds.axes[1]["name"], ds.axes[0]["name"], ...)
@@ -241,7 +251,27 @@ def _fli_variables(xr, ds) -> tuple[dict, dict]:
     if ds.samples:
         rows = [ds.samples.get(o) for o in range(ds.n_orbits)]
         variables.update(_ragged_variables(xr, rows, sample_columns(rows, ds.system), "sample", dims, shape, own=own))
+    if ds.readings is not None:  # [convergence]: the reading at each checkpoint
+        _checkpoint_variables(xr, ds, dims, shape, coords, variables, own)
+    if ds.twin is not None:  # [convergence] half_step: the sigma/2 twin's reading
+        variables[f"{ds.reads.name}_half_step"] = xr.Variable(dims, ds.twin.reshape(shape), attrs=_attrs(
+            ds.reads.name, f"at sigma/2 = {ds.twin_step:g} (NaN off the twin's cells): ", own=own))
     return variables, coords
+
+
+def _checkpoint_variables(xr, ds, dims, shape, coords, variables, own) -> None:
+    """``<reading>_at`` over (axes..., checkpoint), the checkpoint times as its coordinate (in the
+    run's clock), ``settled_since`` over the axes."""
+    clock = "w" if ds.spec["integrator"].get("until") is not None else "tau"
+    words = "the evolution parameter w" if clock == "w" else "proper time tau"
+    coords["checkpoint"] = xr.Variable(("checkpoint",), np.asarray(ds.checkpoint_times, dtype=np.float64),
+                                       attrs={"long_name": f"checkpoint time, {words} [M, G = c = 1]", "units": "1",
+                                              "geometric_units": "M"})
+    name = ds.reads.name
+    variables[f"{name}_at"] = xr.Variable((*dims, "checkpoint"), ds.readings.reshape(*shape, -1),
+                                          attrs=_attrs(name, "at each checkpoint: ", own=own))
+    variables["settled_since"] = xr.Variable(dims, ds.settled_since.reshape(shape), attrs={
+        "long_name": f"the earliest checkpoint time from which the class no longer changes ({clock})"})
 
 
 def _orbit_variables(xr, ds) -> tuple[dict, dict]:

@@ -192,3 +192,24 @@ def test_compile_table_reports_cold_and_warm_from_one_cache():
     assert row["recompiled_warm"] is False
     assert all(row[k] >= 0 for k in ("cold_s", "warm_s", "init_s", "launch_s"))
     assert bench_compile.format_compile([row])[2].startswith("literal")
+
+
+def test_the_trust_bench_measures_checkpoints_and_extend_and_checks_the_bits(tmp_path):
+    """``bench --trust`` on a small map (4 orbits to w = 2e4): every run made, the extra
+    orbit-steps those from T to 2T, the extended journal bit-identical to the direct run; the
+    ratios are reported against their targets (never asserted: timings)."""
+    from conftest import fig6a_spec
+    from nonschw_ti.bench import trust
+
+    spec_path = tmp_path / "small.toml"
+    spec_path.write_text(fig6a_spec("2e4", num=4, name="small").split("[presets.quick]")[0])
+    result = trust.run_trust_bench(str(spec_path), None, rounds=2)
+    assert result["until"] == 2e4 and result["later"] == 4e4 and result["orbits"] == 4
+    assert result["orbit_steps_extra"] == result["orbit_steps_direct"] // 2 == 4 * 5000
+    assert result["identical"] and result["targets"][3]["met"] and result["tau_checked"]["orbits"] == 4
+    assert result["checked"]["orbits"] == 4 and result["extended"]["complete"]
+    assert len(result["plain"]["rounds_kernel_s"]) == 2 and result["plain"]["kernel_s"] == min(result["plain"]["rounds_kernel_s"])
+    limits = (trust.CHECKPOINTS_TARGET, trust.CHECKPOINTS_TARGET, trust.EXTEND_TARGET)
+    assert all(t["met"] == (t["value"] <= limit) for t, limit in zip(result["targets"][:3], limits))
+    text = trust.format_trust_bench(result)
+    assert "extend 20000 -> 40000" in text and "bit-identical to it" in text

@@ -104,7 +104,7 @@ def test_fli_cli_classifies_fig1_orbits_with_both_methods():
             assert out.returncode == 0, out.stderr
             data = json.loads(out.stdout)
             spectrum = {f"lyapunov_{i}" for i in range(1, 5)}
-            others = {"sali", "gali_2", "gali_3", "gali_4", *spectrum}
+            others = {"sali", "gali_2", "gali_3", "gali_4", "rem", *spectrum}
             assert set(data) == {"fli", "lyapunov", "megno", "sup_fli", "status", "steps", "wall_s", "build_s", *others}
             assert all(data[k] is None for k in others)  # (null where the method has none)
             assert data["status"] == "ok" and data["steps"] == 500_000

@@ -10,6 +10,7 @@
 - ``heyoka``: the heyoka peer itself (Taichi-free; ``python -m nonschw_ti.bench.heyoka``);
 - ``startup``: ``bench --startup``, the cost of fresh commands with a cold and a warm cache;
 - ``maps``: ``bench --map``, the refined against the dense ``map_Q_k0``, and the atlas;
+- ``trust``: ``bench --trust``, what checkpoints and ``extend`` cost on the quick Fig. 6a map;
 - ``report``: the machine, the targets and the text table of a result;
 - ``suite``: ``run_bench``, the parts above run into one result.
 
@@ -27,6 +28,7 @@ if TYPE_CHECKING:  # the same names for static tools
     from .report import format_table
     from .startup import format_startup, run_startup
     from .suite import run_bench
+    from .trust import format_trust_bench, run_trust_bench
 
 __getattr__, __dir__, _names = lazy_names(__name__, __file__)
 __all__ = [*_names]  # noqa: PLE0604 (the names of the TYPE_CHECKING block, as strings)

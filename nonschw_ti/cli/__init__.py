@@ -22,9 +22,10 @@ from . import bench, orbits, paper, scans, stored
 from .common import Parser, build_lines
 
 #: Each command's parser function, in the order ``--help`` lists the commands.
-COMMANDS = (orbits.orbit_parser, orbits.fli_parser, orbits.section_parser, scans.scan_parser, stored.export_parser,
+COMMANDS = (orbits.orbit_parser, orbits.fli_parser, orbits.section_parser, scans.scan_parser, scans.extend_parser,
+            stored.export_parser,
             stored.export_rrd_parser, stored.view_parser, stored.explore_parser, paper.reproduce_parser, paper.claims_parser,
-            scans.compare_parser, bench.bench_parser)
+            scans.compare_parser, scans.agree_parser, bench.bench_parser)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -60,6 +60,9 @@ def bench_parser(sub) -> None:
                    help="only refinement: the dense and the refined 256 x 256 map_Q_k0 (presets full and refined) "
                         "as fresh scans into --out, complete journals reused; class agreement, every differing "
                         "cell, orbit-steps")
+    mode.add_argument("--trust", action="store_true",
+                      help="only the checks of a map's convergence: the quick fig06a map with and without "
+                           "checkpoints, and extended from w = 2e6 to 4e6 against the direct run (fresh processes)")
     p.add_argument("--atlas", action="store_true", help="with --map: also the 1024 x 1024 map_Q_k0 --preset atlas")
     p.add_argument("--out", default=None, metavar="DIR", help="with --map: the folder of the maps' journals (required)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the tables")
@@ -71,14 +74,14 @@ def cmd_bench(args) -> int:
 
     if args.atlas and not args.map:
         raise NonschwError("--atlas goes with --map")
-    if args.startup or args.map:  # (the kernel rates' options, which these modes would ignore)
+    if args.startup or args.map or args.trust:  # (the kernel rates' options, which these modes would ignore)
         rates = {"--quick": args.quick, "--baseline": args.baseline is not None, "--peer": args.peer is not None,
                  "--peer-until": args.peer_until is not None, "--peer-chunk": args.peer_chunk is not None,
                  "--compile": args.compile}
         ignored = [flag for flag, on in rates.items() if on]
         if ignored:
             raise NonschwError(f"{ignored[0]} is an option of the kernel rates; "
-                               f"--{'startup' if args.startup else 'map'} runs alone")
+                               f"--{'startup' if args.startup else 'map' if args.map else 'trust'} runs alone")
     if args.map:
         if args.out is None:
             raise NonschwError("bench --map needs --out DIR (the maps' journals are kept there and reused)")
@@ -88,6 +91,10 @@ def cmd_bench(args) -> int:
         return 0
     if args.out is not None:
         raise NonschwError("--out goes with --map")
+    if args.trust:
+        result = bench.run_trust_bench()
+        print(json.dumps(result) if args.json else bench.format_trust_bench(result))
+        return 0
     if args.startup:
         result = bench.run_startup()
         print(json.dumps(result) if args.json else bench.format_startup(result))

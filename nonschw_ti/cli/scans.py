@@ -1,4 +1,5 @@
-"""The commands that run and compare scans: ``scan`` and ``compare``, each parser beside its command."""
+"""The commands that run, extend and compare scans: ``scan``, ``extend``, ``compare`` and ``agree``,
+each parser beside its command."""
 from __future__ import annotations
 
 import dataclasses
@@ -28,12 +29,20 @@ def scan_parser(sub) -> None:
     p.add_argument("--alpha", type=finite, default=None, metavar="A",
                    help="replace the spec's integrator.alpha (A in [-4, 4]); part of the resolved spec "
                         "(default: the spec's)")
+    _run_arguments(p, lanes=True)
+    p.set_defaults(func=cmd_scan)
+
+
+def _run_arguments(p, *, lanes: bool) -> None:
+    """The options of a run of tiles (``scan``, ``extend``): where and how its tiles run, and its
+    products."""
     p.add_argument("--arch", default="cpu", metavar="ARCH", help="Taichi backend: cpu or cuda (default cpu)")
     p.add_argument("--threads", type=count, default=None, metavar="N",
                    help="CPU threads; with Dask, the Taichi threads inside each task (default: all cores; "
                         "with Dask 1)")
-    p.add_argument("--lanes", type=int, default=None, choices=(1, 2, 4, 8), metavar="W",
-                   help=LANES_HELP)
+    if lanes:
+        p.add_argument("--lanes", type=int, default=None, choices=(1, 2, 4, 8), metavar="W",
+                       help=LANES_HELP)
     p.add_argument("--tile-size", type=count, default=None, metavar="N",
                    help="orbits per tile; ignored by --resume, which keeps the journal's "
                         "(default: about 2e7 orbit-steps per thread)")
@@ -44,7 +53,6 @@ def scan_parser(sub) -> None:
     p.add_argument("--no-plots", action="store_true", help="do not write DIR/NAME.png and DIR/NAME.pdf")
     add_style(p)
     p.add_argument("--json", action="store_true", help="print one JSON object (and no progress bar)")
-    p.set_defaults(func=cmd_scan)
 
 
 def _check_options(args) -> None:
@@ -91,6 +99,12 @@ def _scan(args, writers) -> int:
     outcome = run_scan(spec, args.out, resume=args.resume, overwrite=args.overwrite, arch=args.arch,
                        threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
                        scheduler=args.scheduler, workers=args.workers)
+    return _report(args, spec, outcome, writers, plots_too, "scan")
+
+
+def _report(args, spec, outcome, writers, plots_too: bool, command: str) -> int:
+    """The products of a finished (or interrupted) run and what it prints: one JSON object, or
+    the journal, recording, plots, status counts and transitions; 130 when interrupted."""
     result = outcome.as_json()
     if outcome.complete or outcome.interrupted:
         result.update(writers.write(outcome.mcap, plots=plots_too, style=args.style))
@@ -107,13 +121,108 @@ def _scan(args, writers) -> int:
         print(f"  status   {', '.join(f'{k} {v}' for k, v in outcome.status_counts.items())}")
         for tr in outcome.transitions:
             print(f"  {tr['axis']} in [{tr['between'][0]:.6g}, {tr['between'][1]:.6g}]: -> {tr['to']}")
+        if outcome.unsettled is not None:
+            u = outcome.unsettled
+            print(f"  settled  {u['changed']} of {u['of']} orbits changed class from {u['between'][0]:g} to "
+                  f"{u['between'][1]:g}{_share(u)}")
+        if outcome.step_agreement is not None:
+            a = outcome.step_agreement
+            print(f"  sigma/2  {a['agree']} of {a['of']} twin orbits read the same class at step {a['step']:g}"
+                  f"{_share(a)}")
         if outcome.tiles_recovered:
             print(f"  resumed: {outcome.tiles_recovered} tiles recovered from the journal, {outcome.tiles_run} run")
         print(f"  wall     {outcome.wall_s:.2f} s")
     if outcome.interrupted:
-        print(f"nonschw-ti scan: interrupted; {outcome.mcap} holds the finished tiles; "
+        print(f"nonschw-ti {command}: interrupted; {outcome.mcap} holds the finished tiles; "
               f"continue with --resume", file=sys.stderr)
         return 130
+    return 0
+
+
+def _share(d: dict) -> str:
+    """': F % (95 % interval L-H %)' of a fraction with its Wilson interval; '' of none."""
+    if not d["of"]:
+        return ""
+    return f": {100 * d['fraction']:.1f} % (95 % interval {100 * d['low']:.1f}-{100 * d['high']:.1f} %)"
+
+
+def extend_parser(sub) -> None:
+    p = sub.add_parser("extend", help="carry a finished map to a later time from its stored end states "
+                                      "(bit-identical to a direct run)")
+    p.add_argument("journal", metavar="RUN.mcap", help="a complete journal of a map (indicator.kind = \"fli\")")
+    when = p.add_mutually_exclusive_group(required=True)
+    when.add_argument("--until", type=finite, default=None, metavar="W",
+                      help="the later end in w (for a map that ran to integrator.until)")
+    when.add_argument("--until-tau", type=finite, default=None, metavar="TAU",
+                      help="the later end in proper time (for a map that ran to integrator.until_tau)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder: DIR/NAME.mcap, .rrd, .png and .pdf (default: beside the journal, "
+                        "NAME-to-wW or NAME-to-tauTAU)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted extend into the same DIR")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing DIR/NAME.mcap")
+    _run_arguments(p, lanes=False)
+    p.set_defaults(func=cmd_extend)
+
+
+def cmd_extend(args) -> int:
+    from ..products import workers as product_writers
+
+    with product_writers.Writers() as writers:
+        return _extend(args, writers)
+
+
+def _extend(args, writers) -> int:
+    from ..products.writing import check_product_paths
+    from ..scan import journal
+    from ..scan.extend import extend_scan, extended_spec
+    from ..scan.spec_toml import spec_from_meta
+
+    _check_options(args)
+    source = pathlib.Path(args.journal)
+    contents = journal.read_journal(source, tolerate_truncation=True)
+    metas = [journal.message_arrays(m) for t, m, _ in contents.messages if t == "/scan/meta"]
+    if not metas:
+        raise NonschwError(f"{source}: holds no /scan/meta; not a scan journal")
+    spec = extended_spec(spec_from_meta(metas[0]), args.until, args.until_tau)
+    out = args.out
+    if out is None:
+        clock, value = ("w", args.until) if args.until is not None else ("tau", args.until_tau)
+        out = str(source.parent / f"{source.stem}-to-{clock}{value:g}".replace("e+0", "e").replace("e+", "e"))
+    log = (lambda msg: print(f"nonschw-ti extend: {msg}", file=sys.stderr))
+    plots_too = not args.no_plots
+    if pathlib.Path(out).is_dir():
+        check_product_paths(out, spec.name, plots=plots_too)
+    outcome = extend_scan(source, out, until=args.until, until_tau=args.until_tau, resume=args.resume,
+                          overwrite=args.overwrite, arch=args.arch, threads=args.threads, tile_size=args.tile_size,
+                          show_progress=not args.json, log=log, scheduler=args.scheduler, workers=args.workers)
+    return _report(args, spec, outcome, writers, plots_too, "extend")
+
+
+def agree_parser(sub) -> None:
+    p = sub.add_parser("agree", help="where two maps of one grid read the same class (any two indicators)")
+    p.add_argument("a", metavar="A.mcap", help="a stored map")
+    p.add_argument("b", metavar="B.mcap", help="a map of the same grid, of any indicator with a reading")
+    p.add_argument("--plot", default=None, metavar="FILE", help="draw the agreement map into FILE (.png or .pdf)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_agree)
+
+
+def cmd_agree(args) -> int:
+    from ..products import agreement, plots
+    from ..scan import read_dataset
+
+    if args.plot:
+        plots.check_figure_path(args.plot)
+    a, b = read_dataset(args.a, tolerate_truncation=False), read_dataset(args.b, tolerate_truncation=False)
+    result = agreement.agreement(a, b)
+    if args.plot:
+        result["plot"] = str(plots.save_figure(agreement.agreement_figure(a, b, result), args.plot))
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(agreement.format_agreement(a, b, result))
+        if args.plot:
+            print(f"plot: {result['plot']}")
     return 0
 
 

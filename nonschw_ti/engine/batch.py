@@ -11,6 +11,7 @@ quantity, the layout the kernels read) and written back (``unpack``).
 """
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -84,3 +85,18 @@ def run_launches(launch: Callable[[int, np.ndarray], None], status: np.ndarray, 
         launch(launch_steps(int(order.size), threads, work_per_step), order)
         if report is not None:
             report()
+
+
+#: A span within this fraction of a whole number of steps is that number of steps (``whole_steps``).
+STEP_TOLERANCE = 1e-12
+
+
+def whole_steps(span: float, step: float) -> int:
+    """The steps that cover ``span`` (>= 0) at ``step``: span/|step| rounded up, at least one for a
+    span > 0. A ratio within a relative ``STEP_TOLERANCE`` of a whole number is that number: the
+    division's rounding (1.1/0.1 = 11.000000000000002) adds no step, while a span truly past a
+    whole number of steps (4.000000001 at step 4: 1 + 2.5e-10) gets the step that covers it."""
+    ratio = span / abs(step)
+    near = round(ratio)
+    n = near if near > 0 and abs(ratio - near) <= STEP_TOLERANCE * near else math.ceil(ratio)
+    return max(n, 1) if span > 0 else n

@@ -2,7 +2,8 @@
 
 Carriers (choose one with ``indicator=``): ``two_particle`` (the paper's FLI), ``tangent_map``
 (FLI, lambda and MEGNO from the exact tangent map), ``sali`` (SALI), ``gali`` (GALI_2..4) and
-``spectrum`` (the four Lyapunov exponents), the last three on K deviation vectors. Observers
+``spectrum`` (the four Lyapunov exponents), the last three on K deviation vectors, and ``rem``
+(the reversibility error: a run and its return, no companion). Observers
 (run with any carrier that gives what they read): ``sup_fli``. Also the Poincare ``section`` (an event in the kernel) and
 ``reading`` (threshold classification, transitions along a scan).
 
@@ -19,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from .._lazy import lazy_names
 from ..errors import NonschwError, did_you_mean
-from . import gali, sali, spectrum, sup_fli, tangent_map, two_particle
+from . import gali, rem, sali, spectrum, sup_fli, tangent_map, two_particle
 from .contract import LEGACY_FIELDS, PLAIN, HookContext, Hooks, Indicator, Output
 from .reading import FLI_THRESHOLD, classify, reading, transitions
 
@@ -31,7 +32,7 @@ __getattr__, __dir__, _ = lazy_names(__name__, __file__)
 #: Every indicator by name, carriers and observers.
 REGISTRY: dict[str, Indicator] = {ind.name: ind for ind in (two_particle.INDICATOR, tangent_map.INDICATOR,
                                                               sali.INDICATOR, gali.INDICATOR, spectrum.INDICATOR,
-                                                              sup_fli.INDICATOR)}
+                                                              rem.INDICATOR, sup_fli.INDICATOR)}
 #: The FLI methods (carriers) a run can choose.
 METHODS: tuple[str, ...] = tuple(name for name, ind in REGISTRY.items() if ind.role == "carrier")
 

@@ -204,6 +204,9 @@ class Indicator:
             at 8 (GALI 2.50 against 2.24e6 orbit-steps/s; SALI 4.57 against 4.26e6, one thread,
             interleaved runs), the others at 8 (``runtime.DEFAULT_LANES``).
         aliases: other names it answers to (``indicators.carrier``: a spec's ``kind``, ``--method``).
+        driver: carriers read from whole runs rather than step by step (the REM: a run and its
+            return): ``driver(propagate, state, params, sigma, n_steps, **options) -> OrbitResult``,
+            which ``api.propagate`` hands the whole call; its kernels are plain ones.
         summary: one line for docs and ``--help``; citation: where the definition comes from.
     """
 
@@ -222,6 +225,7 @@ class Indicator:
     aliases: tuple[str, ...] = ()
     summary: str = ""
     citation: str = ""
+    driver: Callable | None = None
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:

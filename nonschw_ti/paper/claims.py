@@ -60,6 +60,12 @@ def judge(claim, ds: Dataset, *, span: float | None = None, borderline=None) -> 
     n_state = int(np.sum(classified & (read == claim.state)))
     share = n_state / max(1, int(classified.sum()))
     ok = bool(supporting) and int(classified.sum()) >= 2 and share >= 2.0 / 3.0
+    unsettled = {}
+    if getattr(ds, "readings", None) is not None:  # [convergence]: the points of the window still changing class
+        changed = ds.unsettled()[keep]
+        window = np.abs(values - claim.value) <= half
+        unsettled = {"unsettled": {"in_window": int(np.sum(window & changed)), "window_points": int(window.sum()),
+                                   "claimed_side": int(np.sum(side & changed)), "map": ds.unsettled_fraction()}}
     return {
         "figure": claim.figure, "text": claim.text, "axis": claim.axis, "paper_value": claim.value,
         "side": claim.side, "to": claim.state, "found": [v for t in near for v in t["between"]],
@@ -69,7 +75,8 @@ def judge(claim, ds: Dataset, *, span: float | None = None, borderline=None) -> 
                      "all_transitions": [{"between": t["between"], "to": t["to"]} for t in found],
                      "claimed_side": {"points": int(side.sum()), "classified": int(classified.sum()),
                                       claim.state: n_state, "borderline": int(np.sum(side & (read == "borderline")))},
-                     "spec": ds.name, "preset": ds.meta["preset"] or None, "n_points": int(values.size)},
+                     "spec": ds.name, "preset": ds.meta["preset"] or None, "n_points": int(values.size),
+                     **unsettled},
     }
 
 

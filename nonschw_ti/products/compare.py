@@ -34,6 +34,9 @@ class Comparison:
     filled: dict = dataclasses.field(default_factory=dict)  # {"a", "b": filled cells, "class_changed": [rows]}
     readings: tuple = ()  # (A's, B's) FLI reading, "final" or "first passage"
     same_bits: bool = False  # every compared value equal bit for bit (identical: the whole data too)
+    # with [convergence] in either: {"a", "b": Dataset.unsettled_fraction or None, "class_changed_unsettled":
+    # how many of the orbits whose class differs changed class in the last doubling of A or B}
+    unsettled: dict = dataclasses.field(default_factory=dict)
 
 
 def _rel(a, b):
@@ -62,9 +65,9 @@ def _class_rows(a: Dataset, b: Dataset, where: np.ndarray) -> list:
     return rows
 
 
-def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_differ: bool = False) -> Comparison:
-    """Differences between two datasets over the same grid (raises ``NonschwError`` otherwise),
-    on the cells both computed; FLI scans with different readings need ``readings_differ``."""
+def check_same_grid(a: Dataset, b: Dataset) -> None:
+    """Refuse (``NonschwError``, one line) two datasets that do not cover the same grid: kind, shape,
+    orbits, system and axis values."""
     if a.n_orbits != b.n_orbits or a.kind != b.kind or a.grid_shape != b.grid_shape:
         raise NonschwError(f"{a.path} and {b.path} cover different grids ({a.kind} {a.grid_shape} x "
                            f"{a.n_orbits} orbits vs {b.kind} {b.grid_shape} x {b.n_orbits})")
@@ -73,6 +76,12 @@ def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_diff
     for ax_a, ax_b in zip(a.axes, b.axes):
         if ax_a["name"] != ax_b["name"] or not np.allclose(ax_a["values"], ax_b["values"], rtol=1e-12, atol=0):
             raise NonschwError(f"{a.path} and {b.path} scan different axis values ({ax_a['name']} vs {ax_b['name']})")
+
+
+def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_differ: bool = False) -> Comparison:
+    """Differences between two datasets over the same grid (raises ``NonschwError`` otherwise),
+    on the cells both computed; FLI scans with different readings need ``readings_differ``."""
+    check_same_grid(a, b)
     readings = (a.reading_name, b.reading_name) if a.kind == "fli" else ()
     if readings and readings[0] != readings[1] and not readings_differ:
         raise NonschwError(f"{a.path} reads the {readings[0]} FLI, {b.path} the {readings[1]} FLI "
@@ -115,7 +124,30 @@ def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_diff
     return Comparison(rows=rows, status_changed=status_changed, class_changed=class_changed,
                       points_differ=points_differ, identical=within and exact and a.digest == b.digest,
                       within_tolerance=within, filled=filled, readings=readings,
-                      same_bits=within and exact)
+                      same_bits=within and exact, unsettled=_unsettled(a, b, class_changed))
+
+
+def _unsettled(a: Dataset, b: Dataset, class_changed: list) -> dict:
+    """Each map's unsettled fraction ([convergence]) and how many of the orbits whose class differs
+    between A and B changed class in the last doubling of either; {} when neither keeps readings."""
+    if a.readings is None and b.readings is None:
+        return {}
+    changed = np.zeros(a.n_orbits, dtype=bool)
+    for d in (a, b):
+        if d.readings is not None:
+            changed |= d.unsettled()
+    return {"a": None if a.readings is None else a.unsettled_fraction(),
+            "b": None if b.readings is None else b.unsettled_fraction(),
+            "class_changed_unsettled": int(sum(changed[r["orbit"]] for r in class_changed))}
+
+
+def _unsettled_words(u: dict | None) -> str:
+    if u is None:
+        return "no readings at checkpoints"
+    if not u["of"]:
+        return "no orbit read at the last two checkpoints"
+    return (f"{u['changed']} of {u['of']} orbits changed class from {u['between'][0]:g} to {u['between'][1]:g} "
+            f"({100 * u['fraction']:.1f} %, 95 % interval {100 * u['low']:.1f}-{100 * u['high']:.1f} %)")
 
 
 def format_comparison(a: Dataset, b: Dataset, c: Comparison, rtol: float) -> str:
@@ -149,6 +181,11 @@ def format_comparison(a: Dataset, b: Dataset, c: Comparison, rtol: float) -> str
         for row in changed[:50]:
             at = ", ".join(f"{v:.6g}" for v in row["values"])
             lines.append(_class_line(row, at))
+    if c.unsettled:
+        lines.append(f"unsettled: A {_unsettled_words(c.unsettled['a'])}; B {_unsettled_words(c.unsettled['b'])}")
+        if c.class_changed:
+            lines.append(f"  of the {len(c.class_changed)} orbits whose class differs, "
+                         f"{c.unsettled['class_changed_unsettled']} changed class in the last doubling of A or B")
     verdict = ("identical (bit for bit)" if c.identical
                else "identical (bit for bit) on the cells both computed" if c.same_bits
                else "equal within tolerance" if c.within_tolerance else "DIFFERENT beyond tolerance")
@@ -168,4 +205,4 @@ def compare_files(path_a, path_b, rtol: float = 0.0, *, readings_differ: bool = 
     return a, b, compare_datasets(a, b, rtol, readings_differ=readings_differ)
 
 
-__all__ = ["Comparison", "compare_datasets", "compare_files", "format_comparison"]
+__all__ = ["Comparison", "check_same_grid", "compare_datasets", "compare_files", "format_comparison"]

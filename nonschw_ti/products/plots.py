@@ -228,6 +228,13 @@ def threshold_plot(ds, ax=None):
     if bad.any():
         ax.plot(x[bad], np.full(bad.sum(), thr if np.isfinite(thr) else np.nanmin(fli, initial=0.0)), "x",
                 color="k", ms=4, label=f"no {label} (status not ok)")
+    changed, words = _unsettled(ds)
+    if changed is not None:
+        ring = changed[keep]
+        ax.plot(x[ring], fli[ring], "o", ms=7, mfc="none", mew=0.9, color=UNSETTLED, zorder=4, label=words)
+    other, words = _step_disagreement(ds)
+    if other is not None:
+        ax.plot(x[other[keep]], fli[other[keep]], "^", ms=7, mfc="none", mew=0.9, color="k", zorder=4, label=words)
     if np.isfinite(thr):
         ax.axhline(thr, ls="--", color="k", lw=1.0, label=f"threshold {thr:g}")
     _mark_transitions(ax, _transitions(ds))
@@ -238,6 +245,35 @@ def threshold_plot(ds, ax=None):
     ax.set_title(_title(ds) + refined, fontsize="small")
     ax.legend(fontsize="x-small", loc="best", framealpha=0.85)
     return fig if fig is not None else ax.figure
+
+
+#: The colour of the rings around cells whose class changed in the last doubling ([convergence]).
+UNSETTLED = "#c000c0"
+
+
+def _unsettled(ds) -> tuple[np.ndarray | None, str]:
+    """(cells whose class changed between the last two checkpoints, their legend label with the
+    map's fraction and Wilson interval); (None, "") for a map without [convergence]."""
+    if getattr(ds, "readings", None) is None:
+        return None, ""
+    u = ds.unsettled_fraction()
+    a, b = u["between"]
+    share = (f"{100 * u['fraction']:.1f} %, 95 % {100 * u['low']:.1f}-{100 * u['high']:.1f} %" if u["of"]
+             else "no orbit read at both")
+    return ds.unsettled(), f"class changed from {a:g} to {b:g} ({u['changed']} of {u['of']}: {share})"
+
+
+def _step_disagreement(ds) -> tuple[np.ndarray | None, str]:
+    """(cells whose class at sigma/2 differs from the map's, their legend label with the
+    agreement and its Wilson interval); (None, "") without a sigma/2 twin."""
+    if getattr(ds, "twin", None) is None:
+        return None, ""
+    a = ds.step_agreement()
+    mask = np.zeros(ds.n_orbits, dtype=bool)
+    mask[a["disagree"]] = True
+    share = (f"{100 * a['fraction']:.1f} %, 95 % {100 * a['low']:.1f}-{100 * a['high']:.1f} %" if a["of"]
+             else "no twin read")
+    return mask, f"other class at sigma/2 ({len(a['disagree'])}; same on {a['agree']} of {a['of']}: {share})"
 
 
 def _mark_transitions(ax, found: list) -> None:
@@ -347,6 +383,14 @@ def map_plot(ds, ax=None):
     if edge.any():
         iy, ix = np.nonzero(edge)
         handles += ax.plot(x[ix], y[iy], "x", ms=3, mew=0.7, color="k", label=f"borderline ({edge.sum()})")
+    changed, words = _unsettled(ds)
+    if changed is not None:
+        iy, ix = np.nonzero(changed.reshape(grid.T.shape).T)
+        handles += ax.plot(x[ix], y[iy], "o", ms=3.5, mfc="none", mew=0.7, color=UNSETTLED, label=words)
+    other, words = _step_disagreement(ds)
+    if other is not None:
+        iy, ix = np.nonzero(other.reshape(grid.T.shape).T)
+        handles += ax.plot(x[ix], y[iy], "^", ms=4, mfc="none", mew=0.8, color="k", label=words)
     if handles:
         ax.legend(handles=handles, fontsize="x-small", loc="upper right", framealpha=0.8)
     ax.set_xlabel(axis_label(ds, a0["name"]))

@@ -29,7 +29,7 @@ from ..scan.dataset import Dataset, read_dataset
 from ..system import status_counts
 from .axes import INK, Frame, _rr, fmt, limits, log_frame, log_legend, nice
 from .colors import FILLED, fli_scale, status_grey_name
-from .plots import _panel_titles, axis_label, _span_label, first_passage_picture, quantity
+from .plots import _panel_titles, _step_disagreement, _unsettled, axis_label, _span_label, first_passage_picture, quantity
 
 APP_ID = files.APP_ID.decode()  # (the one definition: files.APP_ID)
 #: One colour per orbit of a panel: matplotlib's default cycle, as in ``plots.sections_plot``.
@@ -38,6 +38,8 @@ PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 1
 GREY, WHITE = (150, 150, 150), (255, 255, 255)
 REGULAR, CHAOTIC, TRANSITION, MEGNO = (31, 119, 180), (214, 39, 40), (44, 160, 44), (120, 60, 160)
 BORDERLINE = (255, 127, 14)
+UNSETTLED = (192, 0, 192)  # (plots.UNSETTLED: the cells whose class changed in the last doubling)
+HALF_STEP = (0, 150, 0)  # the cells whose class differs at sigma/2 ([convergence] half_step)
 
 
 def metadata_markdown(ds: Dataset) -> str:
@@ -195,6 +197,13 @@ def _log_scan(rec, ds: Dataset) -> list:
     classes = scan_classes(ds)
     fr = _log_points_plot(rec, "scan/plot", x, fli, classes, xlabel=xlabel, ylabel=f"{label} at {_span_label(ds)}",
                           lines=[("threshold", f"threshold {thr:g}", thr, INK)] if np.isfinite(thr) else [])
+    changed, words = _unsettled(ds)
+    if changed is not None:  # [convergence]: a halo behind each point whose class changed in the last doubling
+        ring = changed & shown & np.isfinite(fli)
+        if ring.any():
+            rec.log("scan/plot/unsettled", rr.Points2D(np.stack([x[ring], fli[ring]], -1), radii=-7.0,
+                                                       colors=[UNSETTLED], draw_order=20.0), static=True)
+        rec.log("scan/unsettled", rr.TextDocument(f"magenta halo: {words}"), static=True)
     found = transitions(ax["name"], x[shown], fli[shown], ds.status[shown], thr, ds.sup_fli[shown]) \
         if np.isfinite(thr) else []
     if found:
@@ -330,6 +339,16 @@ def _log_map(rec, ds: Dataset):
         iy, ix = np.nonzero(edge)
         rec.log("map/borderline", rr.Points2D(np.stack([ix + 0.5, (iy + 0.5) * sy], -1), radii=-2.5,
                                               colors=[INK]), static=True)
+    changed, words = _unsettled(ds)
+    if changed is not None and changed.any():  # [convergence]: rings on the cells whose class changed
+        iy, ix = np.nonzero(changed.reshape(ds.grid_shape).T[::-1])
+        rec.log("map/unsettled", rr.Points2D(np.stack([ix + 0.5, (iy + 0.5) * sy], -1), radii=-3.5,
+                                             colors=[UNSETTLED]), static=True)
+    other, other_words = _step_disagreement(ds)
+    if other is not None and other.any():  # [convergence] half_step: the cells whose class differs at sigma/2
+        iy, ix = np.nonzero(other.reshape(ds.grid_shape).T[::-1])
+        rec.log("map/half_step", rr.Points2D(np.stack([ix + 0.5, (iy + 0.5) * sy], -1), radii=-3.0,
+                                             colors=[HALF_STEP]), static=True)
     _log_map_frame(rec, ds, n0, n1, sy, scale)
     values = f"{fin.min():.3g} .. {fin.max():.3g}" if fin.size else "none"
     rec.log("map/axes", rr.TextDocument(
@@ -341,11 +360,13 @@ def _log_map(rec, ds: Dataset):
         + (f"black line: the threshold {thr:g} between neighbouring cells\n"
            f"classification: red chaotic ({label} >= {thr:g}), blue regular; black dots: borderline (FLI and "
            f"sup-FLI on opposite sides of the threshold), {int(edge.sum())} cells" if np.isfinite(thr) else
-           f"no reading ({ds.method} has none): the colours are centred at the median {scale.centre:g}")),
+           f"no reading ({ds.method} has none): the colours are centred at the median {scale.centre:g}")
+        + (f"\nmagenta dots: {words}" if changed is not None else "")
+        + (f"\ngreen dots (map/half_step): {other_words}" if other is not None else "")),
         static=True)
     name = f"{label} map at {_span_label(ds)} ({scale.vmin:g} .. {scale.vmax:g}, white at {scale.centre:g})"
-    contents = ["map/image", "map/filled", "map/contour", "map/borderline", "map/frame", "map/labels", "map/colorbar",
-                "map/explored", "map/cells"]
+    contents = ["map/image", "map/filled", "map/contour", "map/borderline", "map/unsettled", "map/half_step", "map/frame",
+                "map/labels", "map/colorbar", "map/explored", "map/cells"]
     view = rrb.Spatial2DView(origin="map", name=name, contents=contents, background=WHITE,
                              visual_bounds=rrb.VisualBounds2D(x_range=[-0.17 * n0, 1.33 * n0],
                                                               y_range=[-0.08 * n0, 1.16 * n0]))

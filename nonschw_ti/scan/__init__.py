@@ -1,6 +1,6 @@
 """Scans: specs (``spec``, the resolved model; ``spec_toml``, its TOML files read, checked and
 written), tiles of orbits (``tile``), the run with resume, lock and Ctrl-C (``run``), the
-crash-safe MCAP journal (``journal``), stored datasets read back (``dataset``), Dask
+crash-safe MCAP journal (``journal``), a finished map carried to a later time (``extend``), stored datasets read back (``dataset``), Dask
 (``distributed``) and what every dataset records of how it was made (``metadata``)."""
 from typing import TYPE_CHECKING
 
@@ -9,6 +9,7 @@ from .._lazy import lazy_names
 if TYPE_CHECKING:  # the public names; imported on first use (``_lazy``): reading a stored run
     # (dataset, journal, spec) imports no Taichi, running one (run, tile) does
     from .dataset import Dataset, read_dataset
+    from .extend import Seeds, extend_scan
     from .journal import JournalError
     from .run import ScanError, ScanOutcome, run_scan
     from .spec import ScanSpec, SpecError

@@ -50,7 +50,12 @@ class Dataset:
         computed (N,) bool: the orbits the journal holds (a refined map's other cells show the
         orbit of their finest computed ancestor, ``scan.refine``; ``present`` is then every cell
         that shows one); level (N,): for a refined map, the level at which the orbit a cell shows
-        was computed (-1 where none), None for a dense scan.
+        was computed (-1 where none), None for a dense scan;
+        checkpoint_times (K,) and readings (N, K): with [convergence], the map's reading
+        (``reads``) at each checkpoint time (NaN where not present; a refined map's other cells
+        show their source's, as for every array); None without;
+        twin (N,) and twin_step: with [convergence] half_step, the reading of each twin cell's
+        orbit run again at sigma/2 (NaN at the other cells), and that step; None without.
     """
 
     path: pathlib.Path
@@ -67,6 +72,10 @@ class Dataset:
     timing: dict
     computed: np.ndarray = None
     level: np.ndarray | None = None
+    checkpoint_times: np.ndarray | None = None
+    readings: np.ndarray | None = None
+    twin: np.ndarray | None = None
+    twin_step: float | None = None
 
     def __post_init__(self):
         if self.computed is None:
@@ -290,6 +299,61 @@ class Dataset:
             return self.classification()
         return reading(self.arrays["fli"], self.arrays["sup_fli"], self.threshold)
 
+    def classes_at(self) -> np.ndarray:
+        """(N, K) 'chaotic' / 'regular' / 'n/a' by the map's reading at each checkpoint
+        (``checkpoint_times``); a map without [convergence] has none (``NonschwError``)."""
+        if self.readings is None:
+            raise NonschwError(f"{self.path}: keeps no readings at checkpoints (add [convergence] checkpoints "
+                               f"to the spec)")
+        out = np.full(self.readings.shape, "n/a", dtype=object)
+        for j in range(self.readings.shape[1]):
+            out[:, j] = self.reads.read(self.readings[:, j], self.threshold)
+        return out
+
+    @property
+    def settled_since(self) -> np.ndarray:
+        """(N,) the earliest checkpoint time from which a cell's class no longer changes (the
+        end time where it changed in the last interval); NaN where the class is 'n/a' at the end."""
+        classes = self.classes_at()
+        same = classes == classes[:, -1:]
+        first = same.shape[1] - np.argmin(same[:, ::-1], axis=1)  # (the start of the trailing run of equal classes)
+        first = np.where(same.all(axis=1), 0, first)
+        return np.where(classes[:, -1] != "n/a", self.checkpoint_times[first], np.nan)
+
+    def unsettled(self) -> np.ndarray:
+        """(N,) bool: cells whose class changed between the last two checkpoints (the last doubling
+        with ``checkpoints = K``), among those with a class at both."""
+        classes = self.classes_at()
+        both = (classes[:, -1] != "n/a") & (classes[:, -2] != "n/a")
+        return both & (classes[:, -1] != classes[:, -2])
+
+    def unsettled_fraction(self, z: float = 1.959963984540054) -> dict:
+        """The fraction of the computed orbits with a class at the last two checkpoints whose class
+        changed between them, with its Wilson score interval (95 % by default): {"fraction",
+        "low", "high", "changed", "of", "between"}. Only computed orbits count (a refined map's
+        filled cells repeat their sources, so they are not independent trials)."""
+        classes = self.classes_at()
+        both = self.computed & (classes[:, -1] != "n/a") & (classes[:, -2] != "n/a")
+        changed, n = int((both & self.unsettled()).sum()), int(both.sum())
+        low, high = wilson_interval(changed, n, z) if n else (None, None)  # (None, not NaN: JSON holds it)
+        return {"fraction": changed / n if n else None, "low": low, "high": high, "changed": changed, "of": n,
+                "between": [float(self.checkpoint_times[-2]), float(self.checkpoint_times[-1])]}
+
+    def step_agreement(self, z: float = 1.959963984540054) -> dict:
+        """How often the map's class at sigma and its twin's at sigma/2 agree ([convergence]
+        half_step), on the twin cells with a class at both: {"fraction", "low", "high" (the
+        Wilson interval, 95 % by default), "agree", "of", "step", "disagree": [orbits]}."""
+        if self.twin is None:
+            raise NonschwError(f"{self.path}: has no sigma/2 twin (add [convergence] half_step = true to the spec)")
+        at_sigma = self.classification()
+        at_half = self.reads.read(self.twin, self.threshold)
+        both = self.computed & ~np.isnan(self.twin) & (at_sigma != "n/a") & (at_half != "n/a")
+        disagree = np.flatnonzero(both & (at_sigma != at_half))
+        n, k = int(both.sum()), int(both.sum()) - disagree.size
+        low, high = wilson_interval(k, n, z) if n else (None, None)
+        return {"fraction": k / n if n else None, "low": low, "high": high, "agree": k, "of": n,
+                "step": self.twin_step, "disagree": [int(o) for o in disagree]}
+
     def to_xarray(self):
         """The scan as an ``xarray.Dataset``: FLI scans on one dimension per axis, section and
         orbit scans on an ``orbit`` dimension, NaN-padded section points and samples
@@ -314,6 +378,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     present = np.zeros(n, dtype=bool)
     computed_level = np.full(n, -1, dtype=np.int64)
     sections, samples, tiles, timing = {}, {}, set(), {}
+    times, readings, twin, twin_step = None, None, None, None
     sample_fields = journal.sample_fields()
     for topic, msg, _ in contents.messages:
         if topic == "/scan/tile":
@@ -338,17 +403,49 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
             samples[int(d["orbit"])] = {**{c: d[f] for c, f in sample_fields.items()
                                            if c in journal.SAMPLE_FIELDS or d[f].size},  # (newer: where held)
                                         **{k: d[k] for k in journal.ORBIT_KEYS}, "scheme": d["scheme"], "step": d["step"]}
+        elif topic == "/scan/readings":
+            d = journal.message_arrays(msg)
+            if times is None:
+                times, readings = d["times"], np.full((n, d["times"].size), np.nan)
+            o = d["orbit"]
+            if (not np.array_equal(d["times"], times) or d["values"].size != o.size * times.size
+                    or (o.size and (o.min() < 0 or o.max() >= n))):
+                _corrupt(path, f"readings of tile {int(d['tile'])} do not fit the map's checkpoints")
+            readings[o] = d["values"].reshape(o.size, times.size)
+        elif topic == "/scan/twin":
+            d = journal.message_arrays(msg)
+            o = d["orbit"]
+            if twin is None:
+                twin, twin_step = np.full(n, np.nan), float(d["step"])
+            if d["values"].size != o.size or (o.size and (o.min() < 0 or o.max() >= n)):
+                _corrupt(path, f"the sigma/2 twin of tile {int(d['tile'])} does not fit the map")
+            twin[o] = d["values"]
         elif topic == "/scan/timing":
             timing[int(msg.tile)] = float(msg.wall_s)
     for k in set(optional) - held - set(legacy_outputs()):
         del arrays[k]
     computed, level = present.copy(), None
     if "refine" in spec:
+        if readings is not None:
+            arrays["readings"] = readings
         arrays, present, level = _filled(spec, n, arrays, present, computed_level, path)
+        readings = arrays.pop("readings", None)
     arrays, sections, samples = _renamed(spec, arrays, sections, samples)
     return Dataset(path=path, meta=meta, spec=spec, n_orbits=n, present=present, arrays=arrays, sections=sections,
                    samples=samples, tiles=sorted(tiles), truncated=contents.truncated,
-                   digest=journal.data_digest(contents.messages), timing=timing, computed=computed, level=level)
+                   digest=journal.data_digest(contents.messages), timing=timing, computed=computed, level=level,
+                   checkpoint_times=times, readings=readings, twin=twin, twin_step=twin_step)
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a proportion k/n (Wilson 1927; Brown, Cai & DasGupta 2001
+    recommend it over the normal interval for small n or p near 0 and 1); (nan, nan) for n = 0."""
+    if n == 0:
+        return math.nan, math.nan
+    p, z2 = k / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
+    return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
 
 
 #: The status codes a journal may hold (``system.Status``).

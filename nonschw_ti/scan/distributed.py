@@ -18,9 +18,10 @@ from ..errors import NonschwError, install_hint
 from .tile import compute_tile
 
 
-def tile_task(spec, orbits, arch: str, threads: int, lanes: int | None = None) -> dict:
-    """The Dask task: ``tile.compute_tile`` in the worker, plus who computed it."""
-    out = compute_tile(spec, orbits, arch=arch, threads=threads, lanes=lanes)
+def tile_task(spec, orbits, arch: str, threads: int, lanes: int | None = None, seeds: dict | None = None) -> dict:
+    """The Dask task: ``tile.compute_tile`` in the worker (``seeds``: the end states its orbits go
+    on from, ``nonschw-ti extend``), plus who computed it."""
+    out = compute_tile(spec, orbits, arch=arch, threads=threads, lanes=lanes, seeds=seeds)
     out["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return out
 
@@ -86,7 +87,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
 
 def run_tiles(client, spec, tiles: list, *, arch: str, threads: int, stop, lanes: int | None = None,
               scattered=None):
-    """Submit every tile ([(tile, its orbits)]); yield (tile, result) as they complete. ``stop()``
+    """Submit every tile ([(tile, its orbits)] or [(tile, its orbits, its seeds)]); yield (tile, result) as they complete. ``stop()``
     true: cancel the rest. ``scattered``: the spec already scattered to the workers (a run that
     submits several batches keeps one, so that no batch's end releases the next one's spec)."""
     from distributed import as_completed  # optional dependency (the dask extra)
@@ -94,9 +95,9 @@ def run_tiles(client, spec, tiles: list, *, arch: str, threads: int, stop, lanes
     digest = spec.digest()[:12]
     scattered = client.scatter(spec, broadcast=True) if scattered is None else scattered
     futures = {}
-    for t, orbits in tiles:
-        fut = client.submit(tile_task, scattered, orbits, arch, threads, lanes, key=f"nonschw-{digest}-tile-{t}",
-                            pure=False, retries=3)
+    for t, orbits, *seeds in tiles:
+        fut = client.submit(tile_task, scattered, orbits, arch, threads, lanes, *seeds,
+                            key=f"nonschw-{digest}-tile-{t}", pure=False, retries=3)
         futures[fut] = t
     done = as_completed(list(futures))
     try:

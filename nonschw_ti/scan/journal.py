@@ -8,6 +8,13 @@ Topics (package ``nonschw_ti.v1``; every float is an exact float64, packed):
                                     status codes, steps, w, tau, max/final |H + 1/2|
     /section/points  SectionPoints  one orbit's refined crossings (r, p_r, w, tau, dJ, ...)
     /orbit/samples   OrbitSamples   one orbit's strided history (w, tau, dJ, r, ..., FLI, MEGNO)
+    /scan/readings   Readings       per orbit of a map's tile with [convergence] (since 0.4): its
+                                    reading at each checkpoint
+    /scan/twin       HalfStep       per orbit of a map's tile with a sigma/2 twin (since 0.4): the
+                                    twin's reading ([convergence] half_step)
+    /scan/end        EndStates      per orbit of a map's tile (since 0.4): its state, companion,
+                                    accumulators and counters at the end, to go on from
+                                    (``nonschw-ti extend``; not part of the data digest)
     /scan/timing     TileTiming     wall time of a tile (not part of the dataset)
 
 The schemas are ``FileDescriptorProto``s made in Python (no protoc step); the MCAP schema
@@ -63,6 +70,7 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
         ("threads", "int64", False), ("started", "string", False), ("finished", "string", False),
         ("complete", "bool", False), ("state", "string", False), ("resumed", "int64", False),
         ("lanes", "int64", False),  # since 0.2 (orbits per CPU thread); 0 in journals of 0.1
+        ("extended_from", "string", False),  # since 0.4: the journal an ``extend`` went on from ('' otherwise)
     ],
     "SectionPoints": [
         ("tile", "int64", False), ("orbit", "int64", False), ("panel", "int64", False), ("member", "int64", False),
@@ -76,6 +84,27 @@ SCHEMAS: dict[str, list[tuple[str, str, bool]]] = {
         ("w", "double", True), ("tau", "double", True), ("dj", "double", True), ("r", "double", True),
         ("theta", "double", True), ("p_r", "double", True), ("p_theta", "double", True),
         ("fli", "double", True), ("megno", "double", True),
+    ],
+    # Since 0.4, per orbit of a map's tile, row-major: state (n x state_width), the indicator's
+    # companion (n x aux_width: neighbour or deviation vectors) and accumulators (n x acc_width);
+    # the counters that go on with them (``api.Carry``).
+    "EndStates": [
+        ("tile", "int64", False), ("orbit", "int64", True), ("state_width", "int64", False),
+        ("state", "double", True), ("aux_width", "int64", False), ("aux", "double", True),
+        ("acc_width", "int64", False), ("acc", "double", True), ("steps", "int64", True),
+        ("status", "int32", True), ("max_dj", "double", True), ("final_dj", "double", True),
+    ],
+    # Since 0.4, per orbit of a map's tile with [convergence]: its reading (the output ``name``)
+    # at each checkpoint time (``times``, the run's clock), row-major n x len(times).
+    "Readings": [
+        ("tile", "int64", False), ("orbit", "int64", True), ("name", "string", False), ("times", "double", True),
+        ("values", "double", True),
+    ],
+    # Since 0.4, per orbit of a map's tile that has a sigma/2 twin ([convergence] half_step): the
+    # twin's reading (the output ``name``) at the step ``step``.
+    "HalfStep": [
+        ("tile", "int64", False), ("orbit", "int64", True), ("name", "string", False), ("step", "double", False),
+        ("values", "double", True),
     ],
     "TileTiming": [("tile", "int64", False), ("orbits", "int64", False), ("wall_s", "double", False),
                    ("finished", "string", False), ("kernel_s", "double", False), ("worker", "string", False)],
@@ -93,8 +122,11 @@ _SCAN_TILE: list[tuple[str, str, bool, int]] = [
     ("level", "int64", False, 27),  # since 0.3: the level of a refined map (scan.refine); unset (0) otherwise
 ]
 TOPICS = {"/scan/meta": "ScanMeta", "/scan/tile": "ScanTile", "/section/points": "SectionPoints",
-          "/orbit/samples": "OrbitSamples", "/scan/timing": "TileTiming"}
-DATA_TOPICS = ("/scan/tile", "/section/points", "/orbit/samples")
+          "/orbit/samples": "OrbitSamples", "/scan/readings": "Readings", "/scan/twin": "HalfStep",
+          "/scan/end": "EndStates", "/scan/timing": "TileTiming"}
+DATA_TOPICS = ("/scan/tile", "/section/points", "/orbit/samples", "/scan/readings", "/scan/twin")
+#: Every topic whose messages belong to one tile (committed with it, recovered with it on --resume).
+TILE_TOPICS = DATA_TOPICS + ("/scan/end", "/scan/timing")
 #: The columns of a section point (``indicators.section.POINT_COLS``) as SectionPoints fields.
 SECTION_FIELDS = {"r": "r", "p_r": "p_r", "w": "w", "tau": "tau", "dJ": "dj", "theta": "theta", "p_theta": "p_theta"}
 #: The columns of a history row that every history has (``engine.history.HISTORY_COLS``) as

@@ -46,7 +46,7 @@ def versions() -> dict:
 
 def meta_message(spec: ScanSpec, *, tile_size: int, arch: str, threads: int, started: str,
                  finished: str = "", complete: bool = False, state: str = "running", resumed: int = 0,
-                 n_tiles: int | None = None):
+                 n_tiles: int | None = None, extended_from: str = ""):
     """The /scan/meta message of a run of ``spec``: ``n_tiles`` is the tiles it holds when done
     (a dense scan's by default; a refined map's is known at its end, 0 until then)."""
     if n_tiles is None:
@@ -57,5 +57,5 @@ def meta_message(spec: ScanSpec, *, tile_size: int, arch: str, threads: int, sta
         preset=spec.preset or "", axis_names=[a.name for a in spec.axes], grid_shape=list(spec.grid_shape),
         n_orbits=spec.n_orbits, tile_size=tile_size, n_tiles=n_tiles, git_commit=git_commit(),
         arch=arch, threads=threads, started=started, finished=finished, complete=complete, state=state,
-        resumed=resumed, lanes=runtime.default_lanes(arch, None, carrier(spec.method).lanes if spec.kind == "fli" else None),
+        resumed=resumed, extended_from=extended_from, lanes=runtime.default_lanes(arch, None, carrier(spec.method).lanes if spec.kind == "fli" else None),
         **versions())

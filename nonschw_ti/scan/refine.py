@@ -197,6 +197,7 @@ def fill(refine: Refine, arrays: dict, present: np.ndarray, computed_level: np.n
     out = {}
     for key, values in arrays.items():
         filled = values[take]
-        out[key] = np.where(have, filled, values)  # cells without a source keep their "not present" values
+        mask = have.reshape(-1, *([1] * (values.ndim - 1)))  # ((N, K) arrays too: readings at checkpoints)
+        out[key] = np.where(mask, filled, values)  # cells without a source keep their "not present" values
     out.update(grid_columns)
     return out, have, np.where(have, level_of[take], -1)

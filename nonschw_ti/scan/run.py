@@ -59,9 +59,15 @@ class ScanOutcome:
     build_s: float = 0.0
     orbits_computed: int = 0  # the orbits the journal holds (a refined map computes fewer than its cells)
     levels: int | None = None  # a refined map's levels after the start grid
+    unsettled: dict | None = None  # with [convergence] checkpoints: ``Dataset.unsettled_fraction``
+    step_agreement: dict | None = None  # with [convergence] half_step: ``Dataset.step_agreement``
 
     def as_json(self) -> dict:
         refined = {} if self.levels is None else {"levels": self.levels}
+        if self.unsettled is not None:
+            refined["unsettled"] = self.unsettled
+        if self.step_agreement is not None:
+            refined["step_agreement"] = self.step_agreement
         return {"mcap": str(self.mcap), "orbits": self.orbits, "orbits_computed": self.orbits_computed, **refined,
                 "status_counts": self.status_counts,
                 "transitions": self.transitions, "wall_s": round(self.wall_s, 3),
@@ -111,7 +117,7 @@ def recover(path: pathlib.Path, spec: ScanSpec, contents: journal.JournalContent
         raise ScanError(_foreign_spec_message(path, meta, spec))
     tiles: dict[int, list] = {}
     for topic, msg, log_time in contents.messages:
-        if topic in journal.DATA_TOPICS or topic == "/scan/timing":
+        if topic in journal.TILE_TOPICS:
             tiles.setdefault(int(msg.tile), []).append((topic, msg, log_time))
     complete = {t: msgs for t, msgs in tiles.items() if any(tp == "/scan/tile" for tp, _, _ in msgs)}
     return sorted(complete.items()), meta
@@ -236,21 +242,25 @@ class _SigintGuard:
         signal.signal(signal.SIGINT, self._previous)
 
 
-def _tile_source(stack, clients: dict, spec, todo, *, arch, threads, lanes, guard, scheduler, workers, on_progress):
+def _tile_source(stack, clients: dict, spec, todo, *, arch, threads, lanes, guard, scheduler, workers, on_progress,
+                 seeds=None):
     """(tile, result) pairs for the tiles ``todo`` ([(tile, orbits, level)]): computed here, or as
-    tasks on a Dask cluster (one client and one scattered spec for the whole run, kept in ``clients``)."""
+    tasks on a Dask cluster (one client and one scattered spec for the whole run, kept in ``clients``).
+    ``seeds`` (``extend.Seeds``): the end states that a tile's orbits go on from, sent with its task."""
+    seeds_of = (lambda orbits: None) if seeds is None else seeds.for_orbits
     if scheduler or workers:
         if "client" not in clients:
             clients["client"] = stack.enter_context(dask_client(scheduler, workers))
             clients["spec"] = clients["client"].scatter(spec, broadcast=True)
-        return run_tiles(clients["client"], spec, [(t, orbits) for t, orbits, _ in todo], arch=arch,
-                         threads=threads, lanes=lanes, stop=lambda: guard.flag, scattered=clients["spec"])
+        tiles = [(t, orbits) if seeds is None else (t, orbits, seeds_of(orbits)) for t, orbits, _ in todo]
+        return run_tiles(clients["client"], spec, tiles,
+                         arch=arch, threads=threads, lanes=lanes, stop=lambda: guard.flag, scattered=clients["spec"])
 
     def local():
         for t, orbits, _level in todo:
             if guard.flag:
                 return
-            yield t, compute_tile(spec, orbits, arch=arch, threads=threads, lanes=lanes,
+            yield t, compute_tile(spec, orbits, arch=arch, threads=threads, lanes=lanes, seeds=seeds_of(orbits),
                                   progress=lambda done, total, m=orbits.size: on_progress(m, done, total))
     return local()
 
@@ -429,8 +439,11 @@ def _run_tiles(out, spec, stages, bar, guard, place, **source_args) -> tuple[int
 
 def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool = False, arch: str = "cpu",
              threads: int | None = None, tile_size: int | None = None, show_progress: bool = True,
-             log=None, scheduler: str | None = None, workers: int | None = None) -> ScanOutcome:
+             log=None, scheduler: str | None = None, workers: int | None = None, seeds=None) -> ScanOutcome:
     """Run (or resume) ``spec`` into ``out_dir/NAME.mcap``; see the module docstring.
+
+    ``seeds`` (``extend.Seeds``): orbits that go on from the end states of a shorter run
+    (``extend_scan``) instead of from their starts; the journal says which (``extended_from``).
 
     With ``scheduler`` (a Dask scheduler address) or ``workers`` (start a local Dask cluster
     of that many single-threaded workers), tiles run as Dask tasks; ``threads`` is then the
@@ -467,7 +480,8 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
             if not stages.complete:  # the kernels built before the progress bar starts (the build says so on stderr)
                 build_s = prepare_kernels(spec, arch=arch, threads=threads, lanes=lanes)
         n_done = sum(len(next(m for tp, m, _ in msgs if tp == "/scan/tile").orbit) for _, msgs in recovered)
-        meta = dict(tile_size=tile_size, arch=arch, threads=threads, started=started, resumed=int(bool(recovered)))
+        meta = dict(tile_size=tile_size, arch=arch, threads=threads, started=started, resumed=int(bool(recovered)),
+                    extended_from="" if seeds is None else seeds.source)
         place = None
         try:
             with _open_tmp(tmp) as fh, _SigintGuard(log) as guard, \
@@ -481,7 +495,7 @@ def run_scan(spec: ScanSpec, out_dir, *, resume: bool = False, overwrite: bool =
                         place()
                     tiles_run, kernel_s, tiles_build_s = _run_tiles(out, spec, stages, bar, guard, place, arch=arch,
                                                                     threads=threads, lanes=lanes, scheduler=scheduler,
-                                                                    workers=workers)
+                                                                    workers=workers, seeds=seeds)
                     complete = stages.complete
                     n_tiles = stages.n_tiles
                     place.check()
@@ -522,4 +536,6 @@ def _outcome(path: pathlib.Path, spec: ScanSpec, t_start: float, **counts) -> Sc
     return ScanOutcome(mcap=path, orbits=spec.n_orbits, status_counts=status_counts(ds.status[ds.present]),
                        transitions=scan_transitions(spec, ds.arrays, ds.computed), wall_s=time.perf_counter() - t_start,
                        orbits_computed=int(ds.computed.sum()),
-                       levels=None if spec.refine is None else spec.refine.levels, **counts)
+                       levels=None if spec.refine is None else spec.refine.levels,
+                       unsettled=ds.unsettled_fraction() if ds.readings is not None and ds.complete else None,
+                       step_agreement=ds.step_agreement() if ds.twin is not None and ds.complete else None, **counts)

@@ -122,6 +122,25 @@ class ScanSpec:
     claims: tuple = ()  # Claim rows; not part of the digest (they judge results, they do not make them)
     statements: tuple = ()  # Statement rows; not part of the digest either
     system: str = DEFAULT  # a registered system's name (``system.contract``)
+    checkpoints: tuple[float, ...] = ()  # [convergence]: times before the end (the run's clock) with readings
+    half_step: int = 0  # [convergence]: the sigma/2 twin on every half_step-th cell (a refined map: 1, its start grid)
+
+    def twin_orbits(self) -> np.ndarray:
+        """The orbits whose sigma/2 twin a map with ``[convergence] half_step`` runs (sorted flat
+        indices): a refined map's start grid, or every ``half_step``-th cell along each axis of a
+        dense one; none without."""
+        if not self.half_step:
+            return np.zeros(0, dtype=np.int64)
+        if self.refine is not None:
+            return np.sort(self.refine.points(0).ravel()).astype(np.int64)
+        idx = np.ix_(*[np.arange(0, n, self.half_step) for n in self.grid_shape])
+        return np.sort(np.ravel_multi_index(idx, self.grid_shape).ravel()).astype(np.int64)
+
+    @property
+    def checkpoint_times(self) -> tuple[float, ...]:
+        """The times at which a map with ``[convergence]`` keeps its reading: the checkpoints and
+        the end (until or until_tau); () without."""
+        return (*self.checkpoints, self.until if self.until is not None else self.until_tau) if self.checkpoints else ()
 
     @property
     def model(self) -> System:
@@ -176,6 +195,9 @@ class ScanSpec:
             "section": {"r0": [list(r) for r in self.section_r0], "capacity": self.capacity},
             "preset": self.preset,
             **({"refine": self.refine.as_dict()} if self.refine is not None else {}),  # (older digests hold)
+            **({"convergence": {**({"checkpoints": list(self.checkpoints)} if self.checkpoints else {}),
+                                **({"half_step": self.half_step} if self.half_step else {})}}
+               if self.checkpoints or self.half_step else {}),  # (and here)
         }
 
     def digest(self) -> str:

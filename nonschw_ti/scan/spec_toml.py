@@ -29,7 +29,7 @@ import sys
 
 import numpy as np
 
-from ..engine.batch import MAX_STEPS
+from ..engine.batch import MAX_STEPS, whole_steps
 from ..errors import NonschwError, did_you_mean
 from ..indicators import METHODS, carrier
 from ..indicators.two_particle import PULL_BACK
@@ -47,7 +47,12 @@ except ModuleNotFoundError:  # pragma: no cover
 #: The longest spec text, in characters.
 MAX_SPEC_CHARS = 1_000_000
 TOP_KEYS = ("name", "description", "system", "params", "integrator", "indicator", "axes", "section", "refine", "presets",
-            "claims", "statements")
+            "claims", "statements", "convergence")
+CONVERGENCE_KEYS = ("checkpoints", "half_step")
+#: The stride of the sigma/2 twin's cells on a dense map with half_step = true (every 4th cell per axis).
+HALF_STEP_STRIDE = 4
+#: The most checkpoints a map keeps (checkpoints = K: T/2^K ... T/2).
+MAX_CHECKPOINTS = 16
 CLAIM_KEYS = ("figure", "text", "axis", "value", "side", "state")
 STATEMENT_KEYS = ("figure", "text", "trend")
 INTEGRATOR_KEYS = ("scheme", "step", "until", "until_tau", "alpha", "fused", "variants")
@@ -539,6 +544,68 @@ def _statements_table(path, raw: dict, kind: str, axes: tuple) -> tuple:
     return tuple(out)
 
 
+def _convergence_table(path, raw: dict, integ: dict, ind: dict, refined: bool) -> tuple[tuple[float, ...], int]:
+    """[convergence]: ``checkpoints`` = K (the times T/2^K, ..., T/2 before the end T) or a list of
+    ascending times in (0, T), in the clock of the run (until in w, or until_tau): the times at
+    which each orbit of a map keeps its reading (``ScanSpec.checkpoint_times``); ``half_step`` =
+    true or N: the sigma/2 twin of every N-th cell per axis (true: ``HALF_STEP_STRIDE``; a refined
+    map: its start grid, true only). Returns (checkpoints, half_step stride or 0)."""
+    table = raw.get("convergence")
+    if table is None:
+        return (), 0
+    if not isinstance(table, dict):
+        _fail(path, "[convergence] must be a table")
+    _check_keys(path, "convergence", table, CONVERGENCE_KEYS)
+    if "checkpoints" not in table and "half_step" not in table:
+        _fail(path, "[convergence] needs checkpoints = K (readings at T/2^K ... T/2 and T) or a list of times, "
+                    "or half_step = true")
+    if ind["kind"] != "fli" or ind["threshold"] is None:
+        _fail(path, "[convergence] keeps the readings of a map (indicator.kind = \"fli\" with a threshold)")
+    if ind["stop_at_threshold"] or ind["samples"] is not None:
+        _fail(path, "[convergence] cannot be combined with stop_at_threshold or indicator.samples (yet)")
+    stride = _half_step(path, table.get("half_step", False), refined)
+    if "checkpoints" not in table:
+        return (), stride
+    if carrier(ind["method"]).driver is not None:
+        _fail(path, f"convergence.checkpoints: indicator.method = {ind['method']!r} reads once, at the end of its "
+                    f"run (and return); it has no readings along the way")
+    return _checkpoint_times(path, table["checkpoints"], integ), stride
+
+
+def _half_step(path, value, refined: bool) -> int:
+    """convergence.half_step: false (0), true, or a stride N >= 1 of a dense map."""
+    if value is False:
+        return 0
+    if value is True:
+        return 1 if refined else HALF_STEP_STRIDE
+    if refined:
+        _fail(path, f"convergence.half_step = {value!r}: a refined map's sigma/2 twin is its start grid; "
+                    f"give half_step = true")
+    return _integer(path, "convergence.half_step", value, 1)
+
+
+def _checkpoint_times(path, value, integ: dict) -> tuple[float, ...]:
+    """convergence.checkpoints as times before the end (module doc of ``_convergence_table``)."""
+    end, clock = (integ["until"], "until") if integ["until"] is not None else (integ["until_tau"], "until_tau")
+    if isinstance(value, list):
+        times = [_number(path, f"convergence.checkpoints[{i}]", t, positive=True) for i, t in enumerate(value)]
+        if not times or len(times) > MAX_CHECKPOINTS:
+            _fail(path, f"convergence.checkpoints lists {len(times)} times; give 1 to {MAX_CHECKPOINTS}")
+    else:
+        k = _integer(path, "convergence.checkpoints", value, 1)
+        if k > MAX_CHECKPOINTS:
+            _fail(path, f"convergence.checkpoints = {k} must be <= {MAX_CHECKPOINTS}")
+        times = [end / 2.0 ** j for j in range(k, 0, -1)]
+    if any(b <= a for a, b in zip(times, times[1:])) or times[-1] >= end:
+        _fail(path, f"convergence.checkpoints: the times must increase and end before {clock} = {end:g}")
+    if clock == "until":
+        steps = [whole_steps(t, integ["step"]) for t in (*times, end)]
+        if any(b <= a for a, b in zip(steps, steps[1:])):
+            _fail(path, f"convergence.checkpoints: two checkpoints fall on the same step (step {integ['step']:g}); "
+                        f"give fewer or a longer run")
+    return tuple(float(t) for t in times)
+
+
 def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_presets: bool = True,
                budget: bool = True) -> ScanSpec:
     """Parse and validate the TOML ``text`` of a scan spec, applying ``preset`` if given; every
@@ -562,6 +629,7 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
         _fail(path, f"[refine] refines where the reading changes; indicator.method = {ind['method']!r} has no reading")
     claims = _claims_table(path, raw, ind["kind"], axes)
     statements = _statements_table(path, raw, ind["kind"], axes)
+    checkpoints, half_step = _convergence_table(path, raw, integ, ind, refine is not None)
     if check_presets:
         for other in presets:
             if other != preset:
@@ -573,7 +641,8 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
         _fail(path, f"the sections make more than {MAX_ORBITS} orbits")
     return ScanSpec(name=name, description=description, params=params, variants=variants, axes=axes,
                     section_r0=section_r0, capacity=capacity, preset=preset, presets=presets, source=text,
-                    refine=refine, claims=claims, statements=statements, system=system.name, **integ, **ind)
+                    refine=refine, claims=claims, statements=statements, system=system.name, checkpoints=checkpoints,
+                    half_step=half_step, **integ, **ind)
 
 
 def _toml_value(value) -> str:
@@ -595,11 +664,11 @@ def _toml_value(value) -> str:
 def derive(spec: ScanSpec, name: str, description: str, **changes) -> ScanSpec:
     """A new spec made from ``spec`` with some tables changed (and no claims, statements or
     presets): ``params``, ``integrator`` and ``indicator`` update those tables key by key;
-    ``axes`` ([(name, values)]) and ``section_r0`` replace them, and ``refine`` (a [refine] table
-    as a dict) makes it a refined map. The result is parsed from the
+    ``axes`` ([(name, values)]) and ``section_r0`` replace them, ``refine`` (a [refine] table
+    as a dict) makes it a refined map and ``convergence`` (a [convergence] table) keeps readings. The result is parsed from the
     TOML text it is written as, so it passes every check of a spec file and its journal can be
     reread like any other."""
-    unknown = set(changes) - {"params", "integrator", "indicator", "axes", "section_r0", "refine"}
+    unknown = set(changes) - {"params", "integrator", "indicator", "axes", "section_r0", "refine", "convergence"}
     if unknown:
         raise ValueError(f"derive: unknown table(s) {sorted(unknown)}")
     params = {k: v for k, v in {**spec.params, **changes.get("params", {})}.items()
@@ -632,6 +701,10 @@ def derive(spec: ScanSpec, name: str, description: str, **changes) -> ScanSpec:
     refine = changes.get("refine")  # (a derived spec is dense unless it says otherwise)
     if refine:
         lines += ["", "[refine]"] + [f"{k} = {_toml_value(v)}" for k, v in refine.items() if k in REFINE_KEYS]
+    convergence = changes.get("convergence")  # (and has no checkpoints unless it says so)
+    if convergence:
+        lines += ["", "[convergence]"] + [f"{k} = {_toml_value(v)}" for k, v in convergence.items()
+                                          if k in CONVERGENCE_KEYS]
     return parse_spec("\n".join(lines) + "\n", f"<{name}, derived from {spec.name}>")
 
 

@@ -6,11 +6,12 @@ orbit is computed independently of tiling and threads, so any tiling gives the s
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
-from ..api import MAX_STEPS, check_buffers, propagate, whole_steps
+from ..api import MAX_STEPS, Carry, check_buffers, propagate, whole_steps
 from ..engine import runtime
 from ..errors import NonschwError
 from ..indicators import Section, carrier, declared_outputs, legacy_outputs, outputs_of
@@ -93,7 +94,35 @@ def _empty_result(spec, orbits, panel, member, params, r0, pr0, status) -> dict:
             "status": status.astype(np.int32), "steps": np.zeros(n, np.int64), "w": np.zeros(n),
             "tau": np.full(n, np.nan), "max_dj": np.full(n, np.nan), "final_dj": np.full(n, np.nan),
             "crossings": np.zeros(n, np.int64), "sections": None, "samples": None, "kernel_s": 0.0,
-            "build_s": 0.0}
+            "build_s": 0.0, "end": None}
+
+
+def keeps_end_states(spec: ScanSpec) -> bool:
+    """Whether a tile of ``spec`` stores its orbits' end states (/scan/end): maps (kind fli), whose
+    orbits ``nonschw-ti extend`` can carry to a longer time."""
+    return spec.kind == "fli"
+
+
+def _end_arrays(n: int, res) -> dict:
+    """Empty end-state arrays for ``n`` orbits shaped as ``res`` (a propagate result) holds them."""
+    width = lambda a: 0 if a is None else a.shape[1]  # noqa: E731
+    return {"state": np.full((n, res.state.shape[1]), np.nan), "aux": np.full((n, width(res.aux)), np.nan),
+            "acc": np.full((n, width(res.acc)), np.nan), "steps": np.zeros(n, np.int64),
+            "status": np.zeros(n, np.int32), "max_dj": np.full(n, np.nan), "final_dj": np.full(n, np.nan)}
+
+
+def _store_end(out: dict, idx: np.ndarray, res) -> None:
+    """Keep the end state, companion, accumulators and counters of ``res`` for orbits ``idx``."""
+    if out["end"] is None:
+        out["end"] = _end_arrays(out["orbit"].size, res)
+    end = out["end"]
+    end["state"][idx] = res.state
+    if res.aux is not None:
+        end["aux"][idx] = res.aux
+    if res.acc is not None:
+        end["acc"][idx] = res.acc
+    end["steps"][idx], end["status"][idx] = res.steps, res.status
+    end["max_dj"][idx], end["final_dj"][idx] = res.max_dJ, res.final_dJ
 
 
 def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float, state_names: tuple) -> None:
@@ -139,12 +168,17 @@ def run_options(spec: ScanSpec, scheme: str, **run) -> dict:
 
 
 def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threads: int | None = None,
-                 lanes: int | None = None, progress=None) -> dict:
+                 lanes: int | None = None, progress=None, seeds: dict | None = None) -> dict:
     """Run the orbits ``orbits`` (flat indices) of ``spec``; returns plain arrays:
 
     {"orbit", "panel", "member", "params" (n, 7), "r0", "pr0", "fli", "lyapunov", "megno", "status",
      "steps", "w", "tau", "max_dj", "final_dj", "crossings", "sections": [dict per orbit] | None,
      "samples": [dict per orbit] | None, "kernel_s" (stepping), "build_s" (building kernels)}
+
+    and for maps "end" (``keeps_end_states``): each orbit's end state, companion, accumulators
+    and counters. ``seeds`` (the "end" arrays of a shorter run for the orbits ``seeds["orbit"]``,
+    a subset of ``orbits``): those orbits go on from there (``api.Carry``), bit for bit as if run
+    from their start; they run apart from the others, which never changes a result.
 
     ``lanes`` (default: from the tile's size) is best the run's one value (``scan_lanes``), so
     that every tile uses the same kernel; it never changes a result.
@@ -155,13 +189,83 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
     out = _empty_result(spec, orbits, panel, member, params, r0, pr0, status)
     out["samples"] = [None] * orbits.size if spec.samples is not None else None
     out["sections"] = [None] * orbits.size if spec.kind == "section" else None
-    for idx, scheme, step in _groups(spec, member):
-        if idx.size == 0:
-            continue
-        res = propagate(state[idx], params[idx], step, steps_for(spec, step, params[idx]), status=status[idx],
-                        **run_options(spec, scheme, arch=arch, threads=threads, lanes=lanes, progress=progress))
-        _store(out, idx, res, scheme, step, spec.model.state_names)
+    seeded = np.zeros(orbits.size, dtype=bool)
+    if seeds is not None:
+        seeded = np.isin(orbits, seeds["orbit"])
+        row = np.searchsorted(seeds["orbit"], orbits[seeded])
+        if not np.array_equal(seeds["orbit"][row], orbits[seeded]) or seeded.sum() != seeds["orbit"].size:
+            raise NonschwError("seeds: orbits that are not this tile's, or not in order")
+    if spec.checkpoints:
+        out["readings"] = np.full((orbits.size, len(spec.checkpoint_times)), np.nan)
+    for group, scheme, step in _groups(spec, member):
+        for idx in (group[~seeded[group]], group[seeded[group]]):
+            if idx.size == 0:
+                continue
+            options = run_options(spec, scheme, arch=arch, threads=threads, lanes=lanes, progress=progress)
+            if seeded[idx[0]]:
+                k = np.searchsorted(seeds["orbit"], orbits[idx])
+                options.update(aux=seeds["aux"][k] if seeds["aux"].shape[1] else None,
+                               carry=Carry(acc=seeds["acc"][k] if seeds["acc"].shape[1] else None,
+                                           steps=seeds["steps"][k], max_dj=seeds["max_dj"][k],
+                                           final_dj=seeds["final_dj"][k]))
+                start, start_status = seeds["state"][k], seeds["status"][k]
+            else:
+                start, start_status = state[idx], status[idx]
+            res = _segments(spec, start, start_status, params[idx], step, options, out, idx,
+                            seeds["times"] if seeded[idx[0]] and "times" in seeds else None,
+                            seeds["readings"][k] if seeded[idx[0]] and "times" in seeds else None)
+            _store(out, idx, res, scheme, step, spec.model.state_names)
+            if keeps_end_states(spec):
+                _store_end(out, idx, res)
+    if spec.half_step:
+        _twin(spec, orbits, state, status, params, out, arch=arch, threads=threads, lanes=lanes)
     return out
+
+
+def _twin(spec: ScanSpec, orbits, state, status, params, out: dict, **run) -> None:
+    """The sigma/2 twin (``[convergence] half_step``) of the tile's orbits among
+    ``ScanSpec.twin_orbits``, from their starts: its reading in ``out["twin"]``."""
+    pos = np.flatnonzero(np.isin(orbits, spec.twin_orbits()))
+    out["twin"] = {"orbit": orbits[pos], "values": np.zeros(0)}
+    if pos.size:
+        half = spec.step / 2.0
+        res = propagate(state[pos], params[pos], half, steps_for(spec, half, params[pos]), status=status[pos],
+                        **run_options(spec, spec.scheme, **run))
+        out["kernel_s"] += res.wall_s
+        out["build_s"] += res.build_s
+        out["twin"]["values"] = res.outputs[spec.reads.name]
+
+
+def _segments(spec: ScanSpec, start, status, params, step: float, options: dict, out: dict, idx,
+              seed_times=None, seed_readings=None):
+    """One propagate run of the orbits ``idx`` to the spec's end, or, with checkpoints
+    (``[convergence]``), one run per checkpoint, each going on from the one before (``api.Carry``:
+    bit for bit one run), the map's reading kept at each in ``out["readings"]``. Orbits seeded
+    from a shorter run (``seed_times``: its checkpoint times, the last its end) take their readings
+    up to its end from there (``seed_readings``) and run only the checkpoints after it. Returns the
+    last run's result, its stepping seconds those of every run."""
+    ends = [(steps_for(spec, step, params), spec.until_tau)]
+    if spec.checkpoints:
+        ends = [(whole_steps(t, step), None) if spec.until is not None else (ends[0][0], t)
+                for t in spec.checkpoints] + ends
+    first = 0
+    if seed_times is not None:
+        first = sum(1 for t in spec.checkpoint_times if t <= seed_times[-1])
+        for j, t in enumerate(spec.checkpoint_times[:first]):
+            out["readings"][idx, j] = seed_readings[:, int(np.flatnonzero(seed_times == t)[0])]
+    progress, wall, build = options.pop("progress", None), 0.0, 0.0
+    for j, (n_steps, until_tau) in enumerate(ends):
+        if j < first:
+            continue
+        if progress is not None:
+            options["progress"] = lambda done, total, j=j: progress(j * total + done, len(ends) * total)
+        res = propagate(start, params, step, n_steps, status=status, **{**options, "until_tau": until_tau})
+        wall, build = wall + res.wall_s, build + res.build_s
+        if spec.checkpoints:
+            out["readings"][idx, j] = res.outputs[spec.reads.name]
+        start, status = res.state, res.status
+        options.update(aux=res.aux, carry=res.carry())
+    return dataclasses.replace(res, wall_s=wall, build_s=build)
 
 
 def rerun_orbit(spec: ScanSpec, orbit: int, *, samples: int | None = None, capacity: int | None = None,
@@ -223,6 +327,21 @@ def _tile_record(spec: ScanSpec, tile: int, result: dict):
 def tile_messages(spec: ScanSpec, tile: int, result: dict) -> list:
     """The journal messages (topic, message) of a computed tile."""
     msgs = [("/scan/tile", _tile_record(spec, tile, result))]
+    if result.get("readings") is not None:
+        msgs.append(("/scan/readings", journal.new_message(
+            "Readings", tile=tile, orbit=result["orbit"], name=spec.reads.name, times=list(spec.checkpoint_times),
+            values=result["readings"].ravel())))
+    if result.get("twin") is not None and result["twin"]["orbit"].size:
+        msgs.append(("/scan/twin", journal.new_message(
+            "HalfStep", tile=tile, orbit=result["twin"]["orbit"], name=spec.reads.name, step=spec.step / 2.0,
+            values=result["twin"]["values"])))
+    end = result.get("end")
+    if end is not None:
+        msgs.append(("/scan/end", journal.new_message(
+            "EndStates", tile=tile, orbit=result["orbit"], state_width=end["state"].shape[1],
+            state=end["state"].ravel(), aux_width=end["aux"].shape[1], aux=end["aux"].ravel(),
+            acc_width=end["acc"].shape[1], acc=end["acc"].ravel(), steps=end["steps"], status=end["status"],
+            max_dj=end["max_dj"], final_dj=end["final_dj"])))
 
     def common(k: int) -> dict:
         return dict(tile=tile, orbit=int(result["orbit"][k]), panel=int(result["panel"][k]),

@@ -18,9 +18,13 @@ from conftest import FIG1
 
 
 def test_registry_rows_are_complete():
-    assert set(indicators.METHODS) == {"two-particle", "tangent", "sali", "gali", "spectrum"}
+    assert set(indicators.METHODS) == {"two-particle", "tangent", "sali", "gali", "spectrum", "rem"}
     for row in REGISTRY.values():
-        assert row.columns and row.outputs and row.summary and row.citation
+        assert row.outputs and row.summary and row.citation
+        if row.driver is not None:  # (read from whole runs, the REM: no columns, no companion)
+            assert row.role == "carrier" and not row.columns and row.aux_width == 0
+            continue
+        assert row.columns
         if row.role == "carrier":  # (a companion state, started by the row)
             assert row.start is not None and row.aux_width > 0
         else:

@@ -49,6 +49,16 @@ def test_dask_run_is_bit_identical_to_a_local_run(cluster, local_run, tmp_path):
     assert len(workers) == 2, workers  # both workers computed tiles; only this process wrote the file
 
 
+def test_an_extend_on_dask_is_bit_identical_to_the_direct_local_run(cluster, local_run, tmp_path):
+    from nonschw_ti.scan.extend import extend_scan
+
+    short = run_scan(parse_spec(fig6a_spec(2e5)), tmp_path / "short", tile_size=TILE, show_progress=False)
+    out = extend_scan(short.mcap, tmp_path / "extended", until=4e5, tile_size=TILE, show_progress=False,
+                      scheduler=cluster.scheduler_address)
+    assert out.complete and out.tiles_run == 8
+    assert read_dataset(out.mcap).digest == local_run.digest  # (the seeds went with the tasks)
+
+
 @pytest.mark.slow
 def test_killed_worker_is_retried_and_the_scan_completes_identically(cluster, local_run, tmp_path):
     spec = parse_spec(fig6a_spec(4e5))

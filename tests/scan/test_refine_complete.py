@@ -20,42 +20,8 @@ from nonschw_ti.scan import journal, parse_spec, read_dataset, run_scan
 from nonschw_ti.scan import run as scan_run
 from nonschw_ti.scan.run import ScanError
 
-#: A 16 x 16 (Q, k0) map refined from 4 x 4 in 2 levels; tau = 1e3 and threshold 0.5 leave a
-#: ragged edge, so each level has several tiles of TILE orbits (2, 4 and 10) and runs in well under a second.
-SPEC = """
-name = "{name}"
-description = "refined completeness test map"
-[params]
-E = 0.9915
-L = 4.0
-Q = 0.0008
-k0 = 0.0001
-k1 = 0.01
-k2 = 0.1
-k3 = 1.0
-r0 = 70.0
-[integrator]
-scheme = "S4"
-step = 0.04
-alpha = 1.5
-until_tau = 1e3
-[indicator]
-kind = "fli"
-method = "two-particle"
-d0 = 1e-8
-threshold = 0.5
-[[axes]]
-name = "Q"
-start = 0.0004
-stop = 0.0014
-num = 16
-[[axes]]
-name = "k0"
-start = -0.01
-stop = 0.008
-num = 16
-{refine}
-"""
+from conftest import SMALL_MAP_SPEC as SPEC  # (the 16 x 16 map of these tests, shared)
+
 REFINE = "[refine]\nstart = [4, 4]\n"
 TILE = 8
 NAME = "stopped"
