@@ -93,10 +93,20 @@ def test_killed_worker_is_retried_and_the_scan_completes_identically(cluster, lo
     assert pids[0] not in _worker_pids(cluster.scheduler_address).values()
 
 
+def _cut_inside_the_tiles(data: bytes, path) -> None:
+    """``path``: a prefix of the journal ``data`` that holds some of its 8 tiles, not all (the cut
+    is searched for: where the tiles end in the file depends on the size of its summary)."""
+    for share in [k / 40 for k in range(1, 40)]:
+        path.write_bytes(data[: int(len(data) * share)])
+        n = sum(1 for t, _, _ in storage.read_journal(path).messages if t == "/scan/tile")
+        if 2 <= n <= 6:
+            return
+    raise AssertionError("no cut of the journal holds 2 to 6 of its tiles")
+
+
 def test_resume_on_dask_from_a_cut_journal(cluster, local_run, tmp_path):
-    data = local_run.path.read_bytes()
     path = tmp_path / "resume_test.mcap"
-    path.write_bytes(data[: int(len(data) * 0.3)])
+    _cut_inside_the_tiles(local_run.path.read_bytes(), path)
     spec = parse_spec(fig6a_spec(4e5))
     out = run_scan(spec, tmp_path, resume=True, show_progress=False, scheduler=cluster.scheduler_address)
     assert 0 < out.tiles_recovered < 8 and out.tiles_recovered + out.tiles_run == 8
