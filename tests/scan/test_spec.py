@@ -58,9 +58,9 @@ def test_good_spec_and_preset():
     (("k3 = 1.0", "k3 = -30.0"), "invalid deformation"),
     (("name = \"Q\"", "name = \"q\""), "axes[0].name = 'q' is not one of"),
     (("kind = \"fli\"", "kind = \"fly\""), "indicator.kind = 'fly' is not one of fli, section, orbit, two-particle, "
-                                          "tangent, sali, gali, spectrum (did you mean 'fli'?)"),
+                                          "tangent, sali, gali, spectrum, rem (did you mean 'fli'?)"),
     (("method = \"two-particle\"", "method = \"salli\""), "indicator.method = 'salli' is not one of two-particle, "
-                                                         "tangent, sali, gali, spectrum (did you mean 'sali'?)"),
+                                                         "tangent, sali, gali, spectrum, rem (did you mean 'sali'?)"),
     (("kind = \"fli\"", "kind = \"sali\""), "indicator.kind = 'sali' maps method 'sali', but indicator.method = "
                                            "'two-particle'"),
     (("method = \"two-particle\"", "method = \"spectrum\""), "indicator.method = 'spectrum' has no reading"),
