@@ -52,8 +52,10 @@ class Seeds:
     def for_orbits(self, orbits) -> dict | None:
         """The seeds of those of ``orbits`` that have one (sorted by orbit), or None if none has."""
         orbits = np.asarray(orbits, dtype=np.int64)
-        k = np.clip(np.searchsorted(self.orbit, orbits), 0, max(0, self.orbit.size - 1))
-        have = (self.orbit.size > 0) & (self.orbit[k] == orbits) if self.orbit.size else np.zeros(orbits.size, bool)
+        if self.orbit.size == 0:
+            return None
+        k = np.minimum(np.searchsorted(self.orbit, orbits), self.orbit.size - 1)
+        have = self.orbit[k] == orbits
         if not have.any():
             return None
         rows = np.sort(k[have])
@@ -180,7 +182,7 @@ def extend_scan(path, out_dir, *, until: float | None = None, until_tau: float |
         raise ScanError(f"{path}: holds no end states for {missing.size} of its {computed.size} orbits (a journal "
                         f"written before 0.4 keeps none); run the scan to the later time instead")
     target = pathlib.Path(out_dir) / f"{new.name}.mcap"
-    if target.exists() and os.path.samefile(target, path) or target.resolve() == path.resolve():
+    if target.resolve() == path.resolve() or (target.exists() and os.path.samefile(target, path)):
         raise ScanError(f"--out {out_dir}: the extended journal would be {path} itself; give another folder")
     if log:
         own, old = _clock(spec)
