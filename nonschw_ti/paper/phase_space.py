@@ -6,10 +6,12 @@ of its panels, not about the seven orbits drawn. So each panel gets a map of ini
 over the allowed region of its section (``allowed_box``): a grid of (r0, p_r0) on theta = pi/2,
 p_theta > 0 from the constraint H = -1/2, at the panel's parameters (E, L, Q, k0..k3), with the
 paper's FLI reading (two-particle FLI at w = 2e6, S4, sigma = 4, d0 = 1e-8, threshold 6). Cells
-outside the allowed region start nowhere (status ``forbidden``) and are not counted. The same map
-is run at sigma / 2, to see how much the reading owes to the step: on the same cells for a dense
-map, and on the start grid's cells (``REFINE_FROM`` a side, the points that level 0 of the refined
-map computes) for a refined one, where the fraction at sigma on those cells is compared with it.
+outside the allowed region start nowhere (status ``forbidden``) and are not counted. The map keeps
+its sigma / 2 twin (``[convergence] half_step``, the scans' own implementation: each twin cell's
+orbit run again at sigma / 2 in the same tile), to see how much the reading owes to the step: on
+every cell of a dense map, and on the start grid's cells (``REFINE_FROM`` a side, the points that
+level 0 of the refined map computes) for a refined one, where the fraction at sigma on those
+cells is compared with it.
 
 Per panel (``panel_fraction``): the **chaotic fraction** of the classified cells (the robust
 reading: a borderline cell, its FLI and sup-FLI on opposite sides of the threshold, counts for
@@ -83,11 +85,11 @@ def refine_table(n: int) -> dict | None:
     return None
 
 
-def panel_maps(spec: ScanSpec, n: int, reading: dict) -> list[tuple[ScanSpec, ScanSpec]]:
+def panel_maps(spec: ScanSpec, n: int, reading: dict) -> list[ScanSpec]:
     """Per panel of ``spec``: its phase-space map, an n x n FLI scan over (r0, pr0) with the
     ``reading`` tables (``derive``'s integrator and indicator changes: the paper's,
-    ``statements.reading_changes()``), refined where ``refine_table`` says so; and its twin at
-    sigma / 2, a dense map of the same cells, or of the start grid's cells where it is refined."""
+    ``statements.reading_changes()``), refined where ``refine_table`` says so, with its sigma / 2
+    twin (``[convergence] half_step``): every cell of a dense map, the start grid of a refined one."""
     axis = spec.axes[0]
     out = []
     for p, value in enumerate(axis.values):
@@ -97,20 +99,12 @@ def panel_maps(spec: ScanSpec, n: int, reading: dict) -> list[tuple[ScanSpec, Sc
         r_lo, r_hi, p_max = allowed_box(base, float(np.median(hints)))
         axes = [("r0", cell_centres(r_lo, r_hi, n)), ("pr0", cell_centres(-p_max, p_max, n))]
         refine = refine_table(n)
-        every = n // REFINE_FROM if refine else 1  # (level 0 computes every n/REFINE_FROM-th point)
-        pair = []
-        step = reading["integrator"]["step"]
-        for half, sigma in ((False, step), (True, step / 2)):
-            name = f"{spec.name}-panel{p}-map{n}" + ("-half" if half else "")
-            what = f"{spec.name} panel {p} ({axis.name} = {value:g}): FLI over the allowed (r0, p_r0) of its section"
-            if half and refine:
-                what += f", its {REFINE_FROM} x {REFINE_FROM} start grid"
-            pair.append(derive(spec, name, what + (", sigma/2" if half else ""),
-                               params={axis.name: value, "r0": None, "pr0": None},
-                               axes=[(a, v[::every]) for a, v in axes] if half else axes,
-                               integrator={**reading["integrator"], "step": sigma}, indicator=reading["indicator"],
-                               refine=None if half else refine))
-        out.append(tuple(pair))
+        what = (f"{spec.name} panel {p} ({axis.name} = {value:g}): FLI over the allowed (r0, p_r0) of its section, "
+                f"with its sigma/2 twin" + (f" on its {REFINE_FROM} x {REFINE_FROM} start grid" if refine else ""))
+        out.append(derive(spec, f"{spec.name}-panel{p}-map{n}-twin", what,
+                          params={axis.name: value, "r0": None, "pr0": None}, axes=axes,
+                          integrator=reading["integrator"], indicator=reading["indicator"], refine=refine,
+                          convergence={"half_step": True if refine else 1}))
     return out
 
 
@@ -132,10 +126,11 @@ def allowed_cells(ds) -> np.ndarray:
     return p_theta_squared(ds.arrays["r0"], math.pi / 2, ds.arrays["pr0"], row) > 0.0
 
 
-def _counts(ds, cells=None) -> dict:
-    """The panel's cell counts (of ``cells`` only, a mask, where given)."""
+def _counts(ds, cells=None, read=None) -> dict:
+    """The panel's cell counts (of ``cells`` only, a mask, where given), by the robust reading
+    ``read`` (default: the map's, ``Dataset.reading``)."""
     status = ds.status
-    read = ds.reading()
+    read = ds.reading() if read is None else read
     allowed = allowed_cells(ds) & (True if cells is None else cells)
     chaotic, regular = allowed & (read == "chaotic"), allowed & (read == "regular")
     return {"allowed": int(allowed.sum()), "forbidden": int((~allowed).sum()),
@@ -145,24 +140,21 @@ def _counts(ds, cells=None) -> dict:
             "mean_lyapunov_chaotic": float(np.mean(ds.lyapunov[chaotic])) if chaotic.any() else float("nan")}
 
 
-def twin_cells(ds, ds_half) -> np.ndarray:
-    """The cells of the map ``ds`` that its sigma / 2 twin also holds (all of them, or the start
-    grid's of a refined map), by their coordinates: the twin's axes are a subset of the map's."""
-    (r_half, p_half) = (np.asarray(a["values"]) for a in ds_half.axes)
-    cells = np.isin(ds.arrays["r0"], r_half) & np.isin(ds.arrays["pr0"], p_half)
-    if int(cells.sum()) != r_half.size * p_half.size:
-        raise NonschwError(f"{ds_half.name}: its cells are not among those of {ds.name}")
-    return cells
+def twin_cells(ds) -> np.ndarray:
+    """The cells of the map ``ds`` that have a sigma / 2 twin (``[convergence] half_step``)."""
+    if ds.twin_cells is None:
+        raise NonschwError(f"{ds.name}: has no sigma/2 twin (a phase-space map keeps one: [convergence] half_step)")
+    return ds.twin_cells
 
 
 def _fraction(c: dict) -> float:
     return c["chaotic"] / c["cells"] if c["cells"] else float("nan")
 
 
-def panel_fraction(value: float, ds, ds_half) -> dict:
-    """A panel's measured figure (module doc) from its map at sigma and its twin at sigma / 2."""
-    c, h = _counts(ds), _counts(ds_half)
-    same = _counts(ds, twin_cells(ds, ds_half))
+def panel_fraction(value: float, ds) -> dict:
+    """A panel's measured figure (module doc) from its map at sigma and the map's twin at sigma / 2."""
+    cells = twin_cells(ds)
+    c, h, same = _counts(ds), _counts(ds, cells, ds.twin_reading()), _counts(ds, cells)
     fraction, half, at_sigma = _fraction(c), _fraction(h), _fraction(same)
     numerical = abs(at_sigma - half) if same["cells"] and h["cells"] else 1.0
     lo, hi = wilson(c["chaotic"], c["cells"])
@@ -194,9 +186,9 @@ def maps_figure(row: dict, maps: list, sections=None):
     n = len(maps)
     fig, axs = plt.subplots(1, n, figsize=plots._size(3.6 * n, 3.4), constrained_layout=True, squeeze=False,
                             sharey=False)
-    scale = fli_scale(maps[0][0].threshold)
+    scale = fli_scale(maps[0].threshold)
     mesh = None
-    for p, (ax, (ds, _), frac) in enumerate(zip(axs[0], maps, row["fractions"])):
+    for p, (ax, ds, frac) in enumerate(zip(axs[0], maps, row["fractions"])):
         (a0, a1) = ds.axes
         x, y = np.asarray(a0["values"]), np.asarray(a1["values"])
         grid = ds.grid("fli").T

@@ -103,7 +103,7 @@ def run_statements(out_dir="runs", *, preset: str = "quick", grid: int | None = 
     """Run (or reuse) the measuring scans of every statement (or those of ``figures``): the
     panels' orbits, and their phase-space maps at ``grid`` x ``grid`` cells (default by
     ``preset``, ``phase_space.GRID``; 0: none). Returns (rows, {spec name: {"orbits": datasets,
-    "maps": [(map, map at sigma/2) per panel], "sections": the section scan or None}})."""
+    "maps": [the map, with its sigma/2 twin, per panel], "sections": the section scan or None}})."""
     n = phase_space.GRID[preset] if grid is None else grid
     run = lambda s: _run(s, out_dir, threads=threads, show_progress=show_progress, log=log)
     rows, measured = [], {}
@@ -112,8 +112,8 @@ def run_statements(out_dir="runs", *, preset: str = "quick", grid: int | None = 
         if figures is not None and not {st.figure for st in spec.statements} & set(figures):
             continue
         datasets = [run(m) for m in measuring_specs(spec)]
-        maps = [(run(m), run(h)) for m, h in phase_space.panel_maps(spec, n, reading_changes())] if n else []
-        fractions = [phase_space.panel_fraction(v, m, h) for v, (m, h) in zip(spec.axes[0].values, maps)]
+        maps = [run(m) for m in phase_space.panel_maps(spec, n, reading_changes())] if n else []
+        fractions = [phase_space.panel_fraction(v, m) for v, m in zip(spec.axes[0].values, maps)]
         sections = run(load_spec(path, preset)) if maps and spec.kind == "section" else None
         measured[spec.name] = {"orbits": datasets, "maps": maps, "sections": sections}
         panels = panel_figures(spec, datasets)

@@ -55,7 +55,9 @@ class Dataset:
         (``reads``) at each checkpoint time (NaN where not present; a refined map's other cells
         show their source's, as for every array); None without;
         twin (N,) and twin_step: with [convergence] half_step, the reading of each twin cell's
-        orbit run again at sigma/2 (NaN at the other cells), and that step; None without.
+        orbit run again at sigma/2 (NaN at the other cells), and that step; None without;
+        twin_cells (N,) bool: the cells that have a twin; twin_outputs: {name: (N,)} of the other
+        outputs the twin keeps (FLI maps: sup_fli), for ``twin_reading``.
     """
 
     path: pathlib.Path
@@ -76,6 +78,8 @@ class Dataset:
     readings: np.ndarray | None = None
     twin: np.ndarray | None = None
     twin_step: float | None = None
+    twin_cells: np.ndarray | None = None
+    twin_outputs: dict | None = None
 
     def __post_init__(self):
         if self.computed is None:
@@ -354,6 +358,17 @@ class Dataset:
         return {"fraction": k / n if n else None, "low": low, "high": high, "agree": k, "of": n,
                 "step": self.twin_step, "disagree": [int(o) for o in disagree]}
 
+    def twin_reading(self) -> np.ndarray:
+        """The robust reading (``reading``) of the sigma/2 twin per cell: for FLI maps by its FLI
+        and sup-FLI; 'n/a' off the twin's cells."""
+        if self.twin is None:
+            raise NonschwError(f"{self.path}: has no sigma/2 twin (add [convergence] half_step = true to the spec)")
+        if self.shows.name == "fli":
+            out = reading(self.twin, self.twin_outputs.get("sup_fli"), self.threshold)
+        else:
+            out = self.reads.read(self.twin, self.threshold)
+        return np.where(self.twin_cells, out, "n/a")
+
     def to_xarray(self):
         """The scan as an ``xarray.Dataset``: FLI scans on one dimension per axis, section and
         orbit scans on an ``orbit`` dimension, NaN-padded section points and samples
@@ -378,7 +393,7 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     present = np.zeros(n, dtype=bool)
     computed_level = np.full(n, -1, dtype=np.int64)
     sections, samples, tiles, timing = {}, {}, set(), {}
-    times, readings, twin, twin_step = None, None, None, None
+    times, readings, twins, twin_step, twin_cells = None, None, {}, None, np.zeros(n, dtype=bool)
     sample_fields = journal.sample_fields()
     for topic, msg, _ in contents.messages:
         if topic == "/scan/tile":
@@ -415,11 +430,11 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
         elif topic == "/scan/twin":
             d = journal.message_arrays(msg)
             o = d["orbit"]
-            if twin is None:
-                twin, twin_step = np.full(n, np.nan), float(d["step"])
+            twin_step = float(d["step"]) if twin_step is None else twin_step
             if d["values"].size != o.size or (o.size and (o.min() < 0 or o.max() >= n)):
                 _corrupt(path, f"the sigma/2 twin of tile {int(d['tile'])} does not fit the map")
-            twin[o] = d["values"]
+            twins.setdefault(str(d["name"]), np.full(n, np.nan))[o] = d["values"]  # (the first name: the reading)
+            twin_cells[o] = True
         elif topic == "/scan/timing":
             timing[int(msg.tile)] = float(msg.wall_s)
     for k in set(optional) - held - set(legacy_outputs()):
@@ -434,7 +449,8 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     return Dataset(path=path, meta=meta, spec=spec, n_orbits=n, present=present, arrays=arrays, sections=sections,
                    samples=samples, tiles=sorted(tiles), truncated=contents.truncated,
                    digest=journal.data_digest(contents.messages), timing=timing, computed=computed, level=level,
-                   checkpoint_times=times, readings=readings, twin=twin, twin_step=twin_step)
+                   checkpoint_times=times, readings=readings, twin=next(iter(twins.values()), None), twin_step=twin_step,
+                   twin_cells=twin_cells if twins else None, twin_outputs=dict(list(twins.items())[1:]) if twins else None)
 
 
 def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

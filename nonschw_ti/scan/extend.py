@@ -149,7 +149,7 @@ def extended_spec(spec: ScanSpec, until: float | None = None, until_tau: float |
                         f"(at step {spec.step:g}); extend goes on to a later time")
     changes = {"integrator": {key: float(value)}}
     if spec.refine is not None:
-        changes["refine"] = {"start": list(spec.refine.start), "near": spec.refine.near, "guard": spec.refine.guard}
+        changes["refine"] = {k: v for k, v in spec.refine.as_dict().items() if k != "levels"}
     if spec.checkpoints:  # the old checkpoints and the old end: readings the old journal holds, and the new end
         changes["convergence"] = {"checkpoints": list(spec.checkpoint_times)}
     if spec.half_step:  # (the sigma/2 twins run again from their starts: they keep no end states)

@@ -11,7 +11,8 @@ Topics (package ``nonschw_ti.v1``; every float is an exact float64, packed):
     /scan/readings   Readings       per orbit of a map's tile with [convergence] (since 0.4): its
                                     reading at each checkpoint
     /scan/twin       HalfStep       per orbit of a map's tile with a sigma/2 twin (since 0.4): the
-                                    twin's reading ([convergence] half_step)
+                                    twin's reading ([convergence] half_step), then, in messages of
+                                    their own, the outputs it keeps beside (FLI maps: sup_fli)
     /scan/end        EndStates      per orbit of a map's tile (since 0.4): its state, companion,
                                     accumulators and counters at the end, to go on from
                                     (``nonschw-ti extend``; not part of the data digest)

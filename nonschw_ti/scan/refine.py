@@ -15,7 +15,9 @@ dense map: the same orbit, with the same bits.
   differs from a face neighbour's (classes: regular, chaotic, or the status that ended the
   orbit, so a captured region's edge is refined too), a cell whose FLI lies within ``near`` of
   the threshold (below it only, when orbits stop at the threshold: a stopped orbit's FLI is the
-  threshold by construction), a borderline cell (its sup-FLI and its final FLI on opposite sides), and a
+  threshold by construction), a borderline cell (its sup-FLI and its final FLI on opposite sides),
+  with ``unsettled = true`` (and ``[convergence] checkpoints``) a cell whose class changed between the
+  last checkpoint and the end (``Dataset.unsettled``: the class has not settled in time), and a
   ring of ``guard`` cells around all of those. The children of a refined cell are computed at
   level l + 1 (those whose point is not yet computed).
 - **The final map**: every finest cell shows the orbit that its finest computed ancestor
@@ -43,20 +45,25 @@ REGULAR, CHAOTIC, ENDED, UNKNOWN = 0, 1, 100, -1
 @dataclasses.dataclass(frozen=True)
 class Refine:
     """A ``[refine]`` table: the start grid, the number of doublings, the FLI margin around the
-    threshold that is refined, and the width of the guard ring (in cells of the level)."""
+    threshold that is refined, the width of the guard ring (in cells of the level), and whether
+    cells whose class has not settled (changed since the last checkpoint) are refined too."""
 
     start: tuple[int, ...]
     levels: int
     near: float = 0.5
     guard: int = 1
+    unsettled: bool = False
 
     def as_dict(self) -> dict:
-        return {"start": list(self.start), "levels": self.levels, "near": self.near, "guard": self.guard}
+        out = {"start": list(self.start), "levels": self.levels, "near": self.near, "guard": self.guard}
+        if self.unsettled:  # (absent when false: the digests of older refined maps hold)
+            out["unsettled"] = True
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "Refine":
         return cls(start=tuple(int(n) for n in d["start"]), levels=int(d["levels"]), near=float(d["near"]),
-                   guard=int(d["guard"]))
+                   guard=int(d["guard"]), unsettled=bool(d.get("unsettled", False)))
 
     def shape(self, level: int) -> tuple[int, ...]:
         """The cells of ``level`` along each axis (start * 2^level)."""
@@ -111,10 +118,11 @@ def cell_class(fli: np.ndarray, status: np.ndarray, threshold: float) -> np.ndar
 
 
 def flags(refine: Refine, fli: np.ndarray, sup_fli: np.ndarray, status: np.ndarray, threshold: float,
-          first_passage: bool = False) -> np.ndarray:
+          first_passage: bool = False, before: np.ndarray | None = None) -> np.ndarray:
     """The cells of a level's picture that are refined (module doc), as a boolean array. With
     ``first_passage`` (orbits stopped when the FLI reached the threshold) a chaotic cell's FLI is
-    the threshold by construction, so only regular cells count as near it."""
+    the threshold by construction, so only regular cells count as near it. ``before``: the score at
+    the last checkpoint before the end (``refine.unsettled``; NaN where unknown)."""
     cls = cell_class(fli, status, threshold)
     out = np.zeros(cls.shape, dtype=bool)
     for axis in range(cls.ndim):
@@ -130,6 +138,9 @@ def flags(refine: Refine, fli: np.ndarray, sup_fli: np.ndarray, status: np.ndarr
         if first_passage:
             near &= np.asarray(fli) < threshold
         borderline = ok & np.isfinite(sup_fli) & ((np.asarray(sup_fli) >= threshold) != (np.asarray(fli) >= threshold))
+        if before is not None:
+            before = np.asarray(before)
+            borderline |= ok & np.isfinite(before) & np.isfinite(fli) & ((before >= threshold) != (np.asarray(fli) >= threshold))
     return _dilate(out | near | borderline, refine.guard)
 
 
@@ -144,12 +155,18 @@ class Refiner:
         self.fli = np.full(n, np.nan)
         self.sup_fli = np.full(n, np.nan)
         self.status = np.full(n, NOT_RUN, dtype=np.int64)
+        self.before = np.full(n, np.nan) if refine.unsettled else None  # (the score at the last checkpoint)
 
-    def add(self, orbits, level: int, fli, sup_fli, status) -> None:
-        """Record computed orbits (flat fine indices) of ``level``."""
+    def add(self, orbits, level: int, fli, sup_fli, status, before=None) -> None:
+        """Record computed orbits (flat fine indices) of ``level``; ``before``: their scores at the
+        last checkpoint before the end, where ``refine.unsettled`` asks for them."""
         orbits = np.asarray(orbits, dtype=np.int64)
         self.level[orbits] = level
         self.fli[orbits], self.sup_fli[orbits], self.status[orbits] = fli, sup_fli, status
+        if self.before is not None:
+            if before is None:
+                raise ValueError("refine.unsettled: the scores at the last checkpoint are needed")
+            self.before[orbits] = before
 
     def sources(self, level: int, upto: int | None = None) -> np.ndarray:
         """Per cell of ``level`` (shaped as the level): the fine index whose orbit its picture shows,
@@ -167,7 +184,8 @@ class Refiner:
         fli = np.where(known, self.fli[take], np.nan)
         sup = np.where(known, self.sup_fli[take], np.nan)
         status = np.where(known, self.status[take], NOT_RUN)
-        refined = _upsample(flags(self.refine, fli, sup, status, self.threshold, self.first_passage))
+        before = None if self.before is None else np.where(known, self.before[take], np.nan)
+        refined = _upsample(flags(self.refine, fli, sup, status, self.threshold, self.first_passage, before))
         pts = self.refine.points(level)[refined]
         return np.sort(pts[self.level[pts] < 0])
 

@@ -314,8 +314,7 @@ class _RefinedStages:
                                first_passage=spec.stop_at_threshold)
         self._spec = spec
         self._levels, self._tile_size, self._path = spec.refine.levels, tile_size, path
-        self._recovered = {t: next(journal.message_arrays(m) for tp, m, _ in msgs if tp == "/scan/tile")
-                           for t, msgs in recovered}
+        self._recovered = {t: _recovered_tile(msgs, spec.refine.unsettled) for t, msgs in recovered}
         self.n_tiles, self._chosen = 0, 0  # (tiles so far; levels whose selection is known)
         self._pending = np.zeros(int(np.prod(spec.refine.fine_shape)), dtype=bool)  # chosen, not yet recorded
         self._left, self._level = 0, -1
@@ -339,9 +338,18 @@ class _RefinedStages:
         return True
 
     def _add(self, orbits, level: int, arrays: dict) -> None:
-        """Record computed orbits by their scores (``ScanSpec.scores``: the FLI of FLI maps)."""
-        sup = arrays["sup_fli"] if self._spec.reads.name == "fli" else np.full(len(orbits), np.nan)
-        self.refiner.add(orbits, level, self._spec.scores(arrays)[0], sup, arrays["status"])
+        """Record computed orbits by their scores (``ScanSpec.scores``: the FLI of FLI maps), with
+        ``[refine] unsettled`` their scores at the last checkpoint before the end too."""
+        spec = self._spec
+        sup = arrays["sup_fli"] if spec.reads.name == "fli" else np.full(len(orbits), np.nan)
+        before = None
+        if spec.refine.unsettled:
+            readings = arrays.get("readings")
+            if readings is None or readings.shape != (len(orbits), len(spec.checkpoint_times)):
+                raise ScanError(f"{self._path}: a tile of level {level} has no readings at the checkpoints, which "
+                                f"refine.unsettled needs; not a journal of this run (use --overwrite to start again)")
+            before = spec.reads.oriented(readings[:, -2], spec.threshold)[0]
+        self.refiner.add(orbits, level, spec.scores(arrays)[0], sup, arrays["status"], before)
 
     def __iter__(self):
         for level in range(self._levels + 1):
@@ -372,6 +380,17 @@ class _RefinedStages:
         self._pending[orbits] = False
         self._left -= orbits.size
         self._add(orbits, self._level, result)
+
+
+def _recovered_tile(msgs, with_readings: bool) -> dict:
+    """A recovered tile's ScanTile arrays; with ``with_readings`` its readings at the checkpoints
+    too (``readings``, orbits x times, in the tile's orbit order), where the tile holds them."""
+    d = next(journal.message_arrays(m) for tp, m, _ in msgs if tp == "/scan/tile")
+    if with_readings:
+        r = next((journal.message_arrays(m) for tp, m, _ in msgs if tp == "/scan/readings"), None)
+        if r is not None and np.array_equal(r["orbit"], d["orbit"]) and r["values"].size == r["orbit"].size * r["times"].size:
+            d["readings"] = r["values"].reshape(r["orbit"].size, r["times"].size)
+    return d
 
 
 def _write_tile(out: journal.Journal, t: int, result: dict, spec: ScanSpec, wall_s: float) -> None:

@@ -9,9 +9,9 @@
     [[axes]]      name (one of [params]' names), start stop num | values
     [section]     r0 = [...] (the orbits of every panel) or [[...], ...] (one list per panel), capacity
                   (the system's first start name: Henon-Heiles' y0)
-    [refine]      start = [per axis] (FLI maps computed level by level; scan.refine), near, guard
+    [refine]      start = [per axis] (FLI maps computed level by level; scan.refine), near, guard, unsettled
     [presets.N]   overrides: until step scheme samples capacity r0 (y0, ...) num = [per axis], stop_at_threshold,
-                  refine = {start, near, guard}
+                  refine = {start, near, guard, unsettled}
 
 Unknown keys are rejected with the nearest valid one; every error is one line that names the
 file and the key. ``load_spec(path, preset)`` returns a frozen, fully resolved ``ScanSpec`` (``spec``); ``derive``
@@ -75,7 +75,7 @@ def _system(path, raw: dict) -> System:
         return get_system(name)
     except NonschwError as exc:
         _fail(path, f"system: {exc}")
-REFINE_KEYS = ("start", "near", "guard")
+REFINE_KEYS = ("start", "near", "guard", "unsettled")
 VARIANT_KEYS = ("scheme", "step")
 
 
@@ -451,7 +451,10 @@ def _refine_table(path, raw: dict, over: dict, kind: str, axes: tuple, preset: s
     if guard > widest:
         _fail(path, f"refine.guard = {guard} is wider than the map ({widest} cells along its longest axis); "
                     f"at most {widest}")
-    return Refine(start=start, levels=levels.pop(), near=near, guard=guard)
+    unsettled = table.get("unsettled", False)
+    if not isinstance(unsettled, bool):
+        _fail(path, f"refine.unsettled = {unsettled!r} must be true or false")
+    return Refine(start=start, levels=levels.pop(), near=near, guard=guard, unsettled=unsettled)
 
 
 def _section_r0(path, r0_list, n_panels: int, key: str = "r0", positive: bool = True) -> tuple:
@@ -630,6 +633,9 @@ def parse_spec(text: str, path="<spec>", preset: str | None = None, *, check_pre
     claims = _claims_table(path, raw, ind["kind"], axes)
     statements = _statements_table(path, raw, ind["kind"], axes)
     checkpoints, half_step = _convergence_table(path, raw, integ, ind, refine is not None)
+    if refine is not None and refine.unsettled and not checkpoints:
+        _fail(path, "refine.unsettled = true refines where the class changed since the last checkpoint; add "
+                    "[convergence] checkpoints = K")
     if check_presets:
         for other in presets:
             if other != preset:

@@ -222,11 +222,17 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
     return out
 
 
+#: The outputs a sigma/2 twin keeps beside its reading, by the reading: the FLI's sup-FLI (the
+#: robust reading of ``indicators.reading``, which the paper's phase-space maps count by).
+TWIN_OUTPUTS = {"fli": ("sup_fli",)}
+
+
 def _twin(spec: ScanSpec, orbits, state, status, params, out: dict, **run) -> None:
     """The sigma/2 twin (``[convergence] half_step``) of the tile's orbits among
-    ``ScanSpec.twin_orbits``, from their starts: its reading in ``out["twin"]``."""
+    ``ScanSpec.twin_orbits``, from their starts: its reading in ``out["twin"]``, and for FLI
+    maps its sup-FLI too (``twin_outputs``: the robust reading, ``Dataset.twin_reading``)."""
     pos = np.flatnonzero(np.isin(orbits, spec.twin_orbits()))
-    out["twin"] = {"orbit": orbits[pos], "values": np.zeros(0)}
+    out["twin"] = {"orbit": orbits[pos], "values": np.zeros(0), "outputs": {}}
     if pos.size:
         half = spec.step / 2.0
         res = propagate(state[pos], params[pos], half, steps_for(spec, half, params[pos]), status=status[pos],
@@ -234,6 +240,7 @@ def _twin(spec: ScanSpec, orbits, state, status, params, out: dict, **run) -> No
         out["kernel_s"] += res.wall_s
         out["build_s"] += res.build_s
         out["twin"]["values"] = res.outputs[spec.reads.name]
+        out["twin"]["outputs"] = {k: res.outputs[k] for k in TWIN_OUTPUTS.get(spec.reads.name, ()) if k in res.outputs}
 
 
 def _segments(spec: ScanSpec, start, status, params, step: float, options: dict, out: dict, idx,
@@ -243,7 +250,12 @@ def _segments(spec: ScanSpec, start, status, params, step: float, options: dict,
     bit for bit one run), the map's reading kept at each in ``out["readings"]``. Orbits seeded
     from a shorter run (``seed_times``: its checkpoint times, the last its end) take their readings
     up to its end from there (``seed_readings``) and run only the checkpoints after it. Returns the
-    last run's result, its stepping seconds those of every run."""
+    last run's result, its stepping seconds those of every run.
+
+    In proper time each orbit reaches a checkpoint after steps of its own, and the lanes of a
+    group wait for their slowest orbit at each; so after the first piece the orbits run sorted by
+    the steps it took (lanes of like rates; a lane count or an order never changes a result),
+    and the result comes back in their own order."""
     ends = [(steps_for(spec, step, params), spec.until_tau)]
     if spec.checkpoints:
         ends = [(whole_steps(t, step), None) if spec.until is not None else (ends[0][0], t)
@@ -253,19 +265,38 @@ def _segments(spec: ScanSpec, start, status, params, step: float, options: dict,
         first = sum(1 for t in spec.checkpoint_times if t <= seed_times[-1])
         for j, t in enumerate(spec.checkpoint_times[:first]):
             out["readings"][idx, j] = seed_readings[:, int(np.flatnonzero(seed_times == t)[0])]
-    progress, wall, build = options.pop("progress", None), 0.0, 0.0
+    progress, wall, build, order = options.pop("progress", None), 0.0, 0.0, None
     for j, (n_steps, until_tau) in enumerate(ends):
         if j < first:
             continue
         if progress is not None:
             options["progress"] = lambda done, total, j=j: progress(j * total + done, len(ends) * total)
+        if order is not None and np.ndim(n_steps):
+            n_steps = np.asarray(n_steps)[order]
         res = propagate(start, params, step, n_steps, status=status, **{**options, "until_tau": until_tau})
         wall, build = wall + res.wall_s, build + res.build_s
         if spec.checkpoints:
-            out["readings"][idx, j] = res.outputs[spec.reads.name]
+            out["readings"][idx if order is None else idx[order], j] = res.outputs[spec.reads.name]
         start, status = res.state, res.status
         options.update(aux=res.aux, carry=res.carry())
-    return dataclasses.replace(res, wall_s=wall, build_s=build)
+        if order is None and spec.until is None and j + 1 < len(ends):
+            order = np.argsort(res.steps, kind="stable")
+            start, status, params = start[order], status[order], params[order]
+            c = res.carry()
+            options.update(aux=None if res.aux is None else res.aux[order], carry=Carry(
+                acc=None if c.acc is None else c.acc[order], steps=c.steps[order], max_dj=c.max_dj[order],
+                final_dj=c.final_dj[order]))
+    res = dataclasses.replace(res, wall_s=wall, build_s=build)
+    return res if order is None else _in_order(res, np.argsort(order))
+
+
+def _in_order(res, back: np.ndarray):
+    """``res`` of orbits run in a sorted order, its per-orbit arrays taken back by ``back``."""
+    if res.history is not None or res.section is not None:  # (checkpoints keep neither: ``_convergence_table``)
+        raise NonschwError("a sorted run keeps no history or section points")
+    per_orbit = ("params", "initial", "state", "status", "steps", "sigma", "max_dJ", "final_dJ", "aux", "acc")
+    return dataclasses.replace(res, outputs={k: v[back] for k, v in res.outputs.items()},
+                               **{k: None if getattr(res, k) is None else getattr(res, k)[back] for k in per_orbit})
 
 
 def rerun_orbit(spec: ScanSpec, orbit: int, *, samples: int | None = None, capacity: int | None = None,
@@ -335,6 +366,9 @@ def tile_messages(spec: ScanSpec, tile: int, result: dict) -> list:
         msgs.append(("/scan/twin", journal.new_message(
             "HalfStep", tile=tile, orbit=result["twin"]["orbit"], name=spec.reads.name, step=spec.step / 2.0,
             values=result["twin"]["values"])))
+        for name, values in result["twin"].get("outputs", {}).items():  # (after the reading: the first is it)
+            msgs.append(("/scan/twin", journal.new_message(
+                "HalfStep", tile=tile, orbit=result["twin"]["orbit"], name=name, step=spec.step / 2.0, values=values)))
     end = result.get("end")
     if end is not None:
         msgs.append(("/scan/end", journal.new_message(

@@ -60,15 +60,14 @@ def test_large_maps_are_refined_maps_of_the_same_cells():
 
     spec = load_spec(find_spec("fig03"))
     assert phase_space.refine_table(32) is None and phase_space.refine_table(96) is None
-    (full, half), *_ = phase_space.panel_maps(spec, 128, reading_changes())
-    (dense, _), *_ = phase_space.panel_maps(spec, 32, reading_changes())
+    full, *_ = phase_space.panel_maps(spec, 128, reading_changes())
+    dense, *_ = phase_space.panel_maps(spec, 32, reading_changes())
     assert full.refine.start == (32, 32) and full.refine.levels == 2 and dense.refine is None
-    assert full.grid_shape == (128, 128) and half.step == full.step / 2 and full.params["L"] == spec.axes[0].values[0]
-    # the sigma/2 twin of a refined map: a dense map of the start grid's points (those level 0 computes)
-    assert half.refine is None and half.grid_shape == (32, 32)
-    assert [a.values for a in half.axes] == [a.values[::4] for a in full.axes]
-    (_, dense_half), *_ = phase_space.panel_maps(spec, 32, reading_changes())
-    assert [a.values for a in dense_half.axes] == [a.values for a in dense.axes]
+    assert full.grid_shape == (128, 128) and full.params["L"] == spec.axes[0].values[0]
+    # the sigma/2 twin ([convergence] half_step): a refined map's start grid, every cell of a dense one
+    assert full.half_step == 1 and dense.half_step == 1
+    assert np.array_equal(full.twin_orbits(), np.sort(full.refine.points(0).ravel()))
+    assert np.array_equal(dense.twin_orbits(), np.arange(32 * 32))
     r = np.asarray(full.axes[0].values)
     assert r[0] > phase_space.allowed_box(Params(**{k: full.params[k] for k in ("E", "L", "Q", "k0", "k1", "k2",
                                                                                      "k3")}), 25.0)[0]
@@ -77,24 +76,36 @@ def test_large_maps_are_refined_maps_of_the_same_cells():
 def test_a_refined_maps_sigma_half_twin_is_compared_on_its_start_grid(tmp_path, monkeypatch):
     from nonschw_ti.paper.statements import reading_changes
     from nonschw_ti.scan import find_spec, load_spec, read_dataset, run_scan
+    from nonschw_ti.scan.spec_toml import derive
 
     monkeypatch.setattr(phase_space, "REFINE_FROM", 2)  # (an 8 x 8 map refined from 2 x 2, short orbits)
     reading = reading_changes()
     reading["integrator"]["until"] = 2e4
     spec = load_spec(find_spec("fig04b"))
-    (full, half), *_ = phase_space.panel_maps(spec, 8, reading)
-    assert full.refine.start == (2, 2) and half.grid_shape == (2, 2)
-    ds, ds_half = (read_dataset(run_scan(s, tmp_path, threads=1, show_progress=False).mcap) for s in (full, half))
-    cells = phase_space.twin_cells(ds, ds_half)
+    full, *_ = phase_space.panel_maps(spec, 8, reading)
+    assert full.refine.start == (2, 2)
+    ds = read_dataset(run_scan(full, tmp_path, threads=1, show_progress=False).mcap)
+    cells = phase_space.twin_cells(ds)
     # the twin's cells are the refined map's level-0 points, every 4th along each axis
     expected = np.zeros(ds.grid_shape, bool)
     expected[::4, ::4] = True
     assert np.array_equal(cells.reshape(ds.grid_shape), expected)
-    f = phase_space.panel_fraction(spec.axes[0].values[0], ds, ds_half)
-    on_twin = phase_space._counts(ds, cells)
-    assert f["twin_cells"] == phase_space._counts(ds_half)["cells"] and f["allowed"] + f["forbidden"] == 64
+    # the twin reads as an independent dense map of those cells at sigma/2 (the paper's own twin
+    # before half_step), its robust reading (FLI and sup-FLI) too
+    half = derive(full, "fig04b-half", "the start grid at sigma/2",
+                  axes=[(a.name, a.values[::4]) for a in full.axes], integrator={"step": full.step / 2})
+    ds_half = read_dataset(run_scan(half, tmp_path, threads=1, show_progress=False).mcap)
+    assert np.array_equal(ds.twin[cells], ds_half.fli, equal_nan=True)
+    assert np.array_equal(ds.twin_outputs["sup_fli"][cells], ds_half.sup_fli, equal_nan=True)
+    assert list(ds.twin_reading()[cells]) == list(ds_half.reading())
+    f = phase_space.panel_fraction(spec.axes[0].values[0], ds)
+    on_twin, twin = phase_space._counts(ds, cells), phase_space._counts(ds_half)
+    assert f["twin_cells"] == twin["cells"] and f["fraction_half_step"] == phase_space._fraction(twin)
+    assert f["allowed"] + f["forbidden"] == 64
     assert on_twin["cells"] > 0 and f["fraction_twin_cells"] == on_twin["chaotic"] / on_twin["cells"]
     assert f["numerical"] == abs(f["fraction_twin_cells"] - f["fraction_half_step"])
     assert f["low"] <= f["fraction"] <= f["high"]
-    with pytest.raises(Exception, match="not among"):
-        phase_space.twin_cells(ds_half, ds)
+    plain = read_dataset(run_scan(derive(full, "fig04b-plain", "no twin", convergence=None), tmp_path, threads=1,
+                                  show_progress=False).mcap)
+    with pytest.raises(Exception, match="has no sigma/2 twin"):
+        phase_space.twin_cells(plain)

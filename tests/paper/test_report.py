@@ -252,7 +252,8 @@ def test_claims_command_measures_a_statement(tmp_path):
         assert f["low"] <= f["fraction"] <= f["high"] and f["numerical"] == abs(f["fraction"] - f["fraction_half_step"])
         assert f["fraction_twin_cells"] == f["fraction"] and f["twin_cells"] <= f["allowed"]  # (dense: the same cells)
     assert st["verdict"] == phase_space.verdict(st["trend"], fr)
-    assert (tmp_path / "runs" / "fig04b-panel0-map4-half.mcap").is_file()
+    assert (tmp_path / "runs" / "fig04b-panel0-map4-twin.mcap").is_file()  # (the map keeps its sigma/2 twin)
+    assert not (tmp_path / "runs" / "fig04b-panel0-map4-half.mcap").exists()
     bad = subprocess.run([sys.executable, "-m", "nonschw_ti", "claims", "--figures", "4c", "--docs", ""],
                          capture_output=True, text=True, env=env, timeout=300)
     assert bad.returncode == 2 and "'4c'" in bad.stderr and "Traceback" not in bad.stderr

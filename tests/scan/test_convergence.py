@@ -101,6 +101,31 @@ def test_a_refined_map_keeps_readings_and_counts_only_its_computed_orbits(tmp_pa
     assert u["of"] <= ds.computed.sum() < ds.n_orbits
 
 
+def test_a_refined_map_refines_where_the_class_has_not_settled(tmp_path):
+    # at threshold -0.4 a fifth of the 16 x 16 cells change class between tau = 500 and 1000;
+    # near = 0.05 and no guard ring, so that the unsettled cells are what adds orbits
+    base = MAP_SPEC.replace("threshold = 0.5", "threshold = -0.4")
+    table, ck = "[refine]\nstart = [4, 4]\nnear = 0.05\nguard = 0\n", "[convergence]\ncheckpoints = 2\n"
+    plain = _run(base.format(name="u", refine=table) + ck, tmp_path / "plain", tile_size=8)
+    text = base.format(name="u", refine=table + "unsettled = true\n") + ck
+    ds = _run(text, tmp_path / "unsettled", tile_size=8)
+    assert np.all(ds.computed >= plain.computed) and ds.computed.sum() > plain.computed.sum()
+    # every computed orbit below the finest level whose class changed has its cell's children computed
+    moved = np.flatnonzero(ds.computed & ds.unsettled() & (ds.level < 2))
+    assert moved.size > 0
+    for o in moved:
+        (i, j), s = np.unravel_index(o, (16, 16)), 1 << (1 - int(ds.level[o]))
+        assert all(ds.computed[np.ravel_multi_index((i + a * s, j + b * s), (16, 16))] for a in (0, 1) for b in (0, 1))
+    # resumed from a journal cut after its first level: the same data (readings recovered with the tiles)
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    data = ds.path.read_bytes()
+    (cut / "u.mcap").write_bytes(data[:len(data) // 2])
+    again = run_scan(parse_spec(text), cut, resume=True, tile_size=8, show_progress=False)
+    assert again.complete and again.tiles_recovered > 0
+    assert read_dataset(again.mcap).digest == ds.digest
+
+
 def test_extend_carries_the_readings_up_to_the_old_end(tmp_path):
     old = run_scan(parse_spec(_fig6a("4e4", "[convergence]\ncheckpoints = 3\n")), tmp_path / "old",
                    show_progress=False, tile_size=5)

@@ -150,6 +150,11 @@ def test_a_change_of_status_is_a_boundary_and_near_threshold_cells_are_refined()
     assert near.tolist() == [[True, False], [False, False]]
     border = flags(ref, np.array([[2.0, 2.0]]), np.array([[7.0, 2.0]]), np.zeros((1, 2), np.int64), 6.0)
     assert border.tolist() == [[True, False]]
+    # with refine.unsettled: a cell whose class changed since the last checkpoint (``before``),
+    # however far from the threshold it ends; an unknown earlier score flags nothing
+    moved = flags(ref, np.array([[9.0, 9.0, 9.0]]), np.full((1, 3), np.nan), np.zeros((1, 3), np.int64), 6.0,
+                  before=np.array([[2.0, 9.0, np.nan]]))
+    assert moved.tolist() == [[True, False, False]]
 
 
 def test_one_dimensional_refinement():
@@ -172,6 +177,8 @@ def test_one_dimensional_refinement():
     ("[refine]\nstart = [4, 4]\nguard = 1.5\n", "refine.guard = 1.5 must be an integer"),
     ("[refine]\nstart = [4, 4]\nstrat = 2\n", "unknown key 'refine.strat'"),
     ("[refine]\nstart = [0, 4]\n", "refine.start[0] = 0 must be >= 1"),
+    ("[refine]\nstart = [4, 4]\nunsettled = 1\n", "refine.unsettled = 1 must be true or false"),
+    ("[refine]\nstart = [4, 4]\nunsettled = true\n", "add [convergence] checkpoints = K"),
 ])
 def test_bad_refine_tables_are_refused_with_one_line(table, words):
     with pytest.raises(SpecError) as caught:
