@@ -94,7 +94,7 @@ def test_multiprocess_run_matches_the_in_process_batch(spec, heyoka_batch):
     state, nb, params, _ = heyoka.fig06a_points(spec)
     idx = np.array([0, 7, 14, 21, 28])
     out = heyoka.two_particle_fli(state[idx], nb[idx], params[idx], d0=spec.d0, until=3e3, tol=1e-12,
-                                  processes=2)
+                                  processes=2, batch=4)  # (the fixture's width: not this CPU's recommended one)
     assert out["processes"] == 2 and out["batch_size"] == 4 and out["tol"] == 1e-12
     assert out["ok"].all() and out["fli"].shape == (5,)
     here = [heyoka.run_batch(hy, ta, state[j], nb[j], params[j], d0=spec.d0, until=3e3)["fli"]

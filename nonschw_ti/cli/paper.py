@@ -40,8 +40,9 @@ def claims_parser(sub) -> None:
                         "judges the statements on the drawn orbits only (default: 32 with quick, 128 with full)")
     p.add_argument("--investigate", action="store_true",
                    help="scan the window of every claim that does not reproduce again, one change at a time: "
-                        "sigma/2, S6-KahanLi, alpha = 3/2, tangent FLI, w = 1e7, the paper's other r0, E +- 5e-4, "
-                        "L +- 0.1 (11 window points with quick, 21 with full)")
+                        "sigma/2, S6-KahanLi, alpha = 3/2, tangent FLI, w = 1e7, REM, SALI, the paper's other r0, "
+                        "E +- 5e-4, L +- 0.1 (11 window points with quick, 21 with full); the shipped scan keeps its "
+                        "readings at w/8 ... w/2 (the points still changing class)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=cmd_claims)
 

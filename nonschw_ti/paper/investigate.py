@@ -6,7 +6,11 @@ span) is scanned with the shipped settings and then with one change each (``VARI
 - **convergence of the reading**: sigma/2, a sixth-order scheme (S6-KahanLi), the alpha = 3/2
   time transformation (sigma = 0.04, to tau = 2e6), the tangent-map FLI instead of two particles,
   and a five times longer run (w = 1e7); points where sigma and sigma/2 disagree are *borderline*
-  (the claim is judged again with them left out);
+  (the claim is judged again with them left out); the shipped scan keeps its readings at
+  w / 8, w / 4, w / 2 (``[convergence] checkpoints = 3``), so each row of it says which points of
+  the window changed class in the last doubling (``Dataset.unsettled``);
+- **a second, independent reading**: the reversibility error (REM, threshold 12) and SALI
+  (threshold 1e-8), which share neither the FLI's d0 nor its pull-back;
 - **nearby parameters a misprint could explain**: the other starting radii the paper uses
   (r0 = 10, 15, 30, 50, 70) where they are allowed over the whole window, E +- 0.0005, L +- 0.1;
 - **the caption's reading**: besides the threshold rule, the *trend reading* of "the chaotic
@@ -28,7 +32,11 @@ from .claims import judge
 #: The starting radii of the paper's FLI figures (Zhang, Zhou, Liu & Wu, Universe 8 (2022)).
 PAPER_R0 = (10.0, 15.0, 30.0, 50.0, 70.0)
 POINTS = {"quick": 11, "full": 21}
-CONVERGENCE = ("shipped", "sigma-half", "S6", "alpha-1.5", "tangent", "w-1e7")
+CONVERGENCE = ("shipped", "sigma-half", "S6", "alpha-1.5", "tangent", "w-1e7", "rem", "sali")
+#: The variants read by another indicator than the FLI.
+SECOND_READINGS = ("rem", "sali")
+#: The readings the shipped scan keeps along its run (``[convergence]``): w/8, w/4, w/2 and w.
+CHECKPOINTS = 3
 
 
 def _variants(spec) -> list[tuple[str, str, dict]]:
@@ -39,7 +47,10 @@ def _variants(spec) -> list[tuple[str, str, dict]]:
            ("alpha-1.5", "alpha = 3/2, sigma = 0.04, tau = 2e6",
             {"integrator": {"alpha": 1.5, "step": 0.04, "until_tau": spec.until}}),
            ("tangent", "tangent-map FLI", {"indicator": {"method": "tangent"}}),
-           ("w-1e7", "w = 1e7 (5x longer)", {"integrator": {"until": 1e7}})]
+           ("w-1e7", "w = 1e7 (5x longer)", {"integrator": {"until": 1e7}}),
+           ("rem", "REM (reversibility error) at 12", {"indicator": {"method": "rem", "threshold": 12.0}}),
+           ("sali", "SALI at 1e-8", {"indicator": {"method": "sali", "threshold": 1e-8}})]
+    out[0] = (*out[0][:2], {"convergence": {"checkpoints": CHECKPOINTS}})
     for r0 in PAPER_R0:
         if r0 != spec.params["r0"]:
             out.append((f"r0-{r0:g}", f"r0 = {r0:g}", {"params": {"r0": r0}}))
@@ -66,7 +77,7 @@ def allowed_everywhere(spec) -> bool:
 def _side_figures(claim, ds) -> dict:
     values = np.asarray(ds.axes[0]["values"])
     sign = 1.0 if claim.side == "above" else -1.0
-    read, fli = ds.reading(), ds.fli
+    read, fli = ds.reading(), ds.scores()[0]  # (the map's score: the FLI itself, REM; -log10 SALI)
     out = {}
     for name, mask in (("claimed", sign * (values - claim.value) > 0), ("other", sign * (values - claim.value) < 0)):
         cls = mask & np.isin(read, ("chaotic", "regular"))
@@ -85,7 +96,8 @@ def investigate_claim(path, claim, preset: str, out_dir, *, threads=None, show_p
     window = window_values(spec, claim, POINTS.get(preset, POINTS["quick"]))
     rows, datasets = [], {}
     for key, label, changes in _variants(spec):
-        trial = derive(spec, f"{spec.name}-why-{key}", f"{spec.name}, claim window, {label}",
+        kept = "-checkpoints" if "convergence" in changes else ""  # (a journal of its own: an older one has none)
+        trial = derive(spec, f"{spec.name}-why-{key}{kept}", f"{spec.name}, claim window, {label}",
                        axes=[(spec.axes[0].name, tuple(float(v) for v in window))], **changes)
         if not allowed_everywhere(trial):
             rows.append({"variant": key, "label": label, "skipped": "a start is not allowed in the window"})
@@ -97,7 +109,7 @@ def investigate_claim(path, claim, preset: str, out_dir, *, threads=None, show_p
         datasets[key] = ds
         verdict = judge(claim, ds, span=span)
         rows.append({"variant": key, "label": label, "verdict": verdict["verdict"], "found": verdict["found"],
-                     **_side_figures(claim, ds)})
+                     **_side_figures(claim, ds), **{k: v for k, v in verdict["evidence"].items() if k == "unsettled"}})
     base, half = datasets["shipped"], datasets.get("sigma-half")
     disagree = ((base.fli >= base.threshold) != (half.fli >= half.threshold)) if half is not None else None
     again = judge(claim, base, span=span, borderline=disagree)
@@ -127,7 +139,7 @@ def investigation_figure(row: dict):
     plt = plots._pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     for key, ds in row["_datasets"].items():
-        if key not in CONVERGENCE:
+        if key not in CONVERGENCE or key in SECOND_READINGS:  # (the FLI's; REM and SALI have scales of their own)
             continue
         x = np.asarray(ds.axes[0]["values"])
         style = "-o" if key == "shipped" else "--."

@@ -93,9 +93,15 @@ def _investigation_lines(row: dict, docs_dir) -> list[str]:
              f"Points where sigma and sigma/2 disagree (borderline): "
              f"{', '.join(f'{v:.4g}' for v in row['sigma_borderline']) or 'none'}; with them left out the shipped scan is "
              f"**{row['verdict_with_sigma_borderline']}**.", "",
-             f"![why {row['figure']}](reproduction/{name})", "",
-             "| variant | transitions near the value | claimed side: chaotic / classified | mean FLI claimed / other "
-             "| trend reading | verdict |", "|---|---|---|---|---|---|"]
+             f"![why {row['figure']}](reproduction/{name})", ""]
+    shipped = next((v for v in row["variants"] if v["variant"] == "shipped" and "unsettled" in v), None)
+    if shipped is not None:
+        u = shipped["unsettled"]
+        lines += [f"Settled in time (the shipped scan's readings at w/8 ... w): {u['in_window']} of the "
+                  f"{u['window_points']} points of the window changed class between w = {u['map']['between'][0]:g} and "
+                  f"{u['map']['between'][1]:g}, {u['claimed_side']} of them on the claimed side.", ""]
+    lines += ["| variant | transitions near the value | claimed side: chaotic / classified | mean score claimed / other "
+              "(FLI, REM; -log10 SALI) | trend reading | verdict |", "|---|---|---|---|---|---|"]
     for v in row["variants"]:
         if "verdict" not in v:
             lines.append(f"| {v['label']} | (skipped: {v['skipped']}) | | | | |")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import socket
 
 from ..errors import NonschwError, install_hint
@@ -92,12 +93,14 @@ def run_tiles(client, spec, tiles: list, *, arch: str, threads: int, stop, lanes
     submits several batches keeps one, so that no batch's end releases the next one's spec)."""
     from distributed import as_completed  # optional dependency (the dask extra)
 
-    digest = spec.digest()[:12]
-    scattered = client.scatter(spec, broadcast=True) if scattered is None else scattered
+    # Keys of this run's own (the spec's digest, then a token): a run of the same spec just before,
+    # whose keys the scheduler may not have forgotten yet, shares none of them.
+    run = f"{spec.digest()[:12]}-{secrets.token_hex(4)}"
+    scattered = client.scatter(spec, broadcast=True, hash=False) if scattered is None else scattered
     futures = {}
     for t, orbits, *seeds in tiles:
         fut = client.submit(tile_task, scattered, orbits, arch, threads, lanes, *seeds,
-                            key=f"nonschw-{digest}-tile-{t}", pure=False, retries=3)
+                            key=f"nonschw-{run}-tile-{t}", pure=False, retries=3)
         futures[fut] = t
     done = as_completed(list(futures))
     try:

@@ -251,7 +251,7 @@ def _tile_source(stack, clients: dict, spec, todo, *, arch, threads, lanes, guar
     if scheduler or workers:
         if "client" not in clients:
             clients["client"] = stack.enter_context(dask_client(scheduler, workers))
-            clients["spec"] = clients["client"].scatter(spec, broadcast=True)
+            clients["spec"] = clients["client"].scatter(spec, broadcast=True, hash=False)
         tiles = [(t, orbits) if seeds is None else (t, orbits, seeds_of(orbits)) for t, orbits, _ in todo]
         return run_tiles(clients["client"], spec, tiles,
                          arch=arch, threads=threads, lanes=lanes, stop=lambda: guard.flag, scattered=clients["spec"])

@@ -118,7 +118,7 @@ def test_window_variants_and_allowed_starts():
     spec = load_spec(find_spec("fig08b"))
     (claim,) = spec.claims
     keys = [k for k, _, _ in investigate._variants(spec)]
-    assert keys[:6] == list(investigate.CONVERGENCE)
+    assert keys[:8] == list(investigate.CONVERGENCE)
     assert "r0-30" not in keys and {"r0-10", "r0-50", "r0-70", "E-0.9935", "E-0.9945", "L-4.5", "L-4.7"} <= set(keys)
     w = investigate.window_values(spec, claim, 11)
     span = np.ptp(spec.axes[0].values)
@@ -141,12 +141,12 @@ def test_investigating_a_claim_rescans_its_window_once_per_variant(tmp_path, mon
     monkeypatch.setattr(investigate, "POINTS", {"quick": 3})
     every = investigate._variants
     monkeypatch.setattr(investigate, "_variants", lambda spec: [v for v in every(spec) if v[0] in
-                                                                ("shipped", "sigma-half", "tangent")]
+                                                                ("shipped", "sigma-half", "tangent", "rem", "sali")]
                         + [("r0-1000", "r0 = 1000", {"params": {"r0": 1000.0}})])
     path = _tiny_claim_spec(tmp_path)
     (claim,) = load_spec(path).claims
     row = investigate.investigate_claim(path, claim, "quick", tmp_path / "runs", show_progress=False)
-    assert [v["variant"] for v in row["variants"]] == ["shipped", "sigma-half", "tangent", "r0-1000"]
+    assert [v["variant"] for v in row["variants"]] == ["shipped", "sigma-half", "tangent", "rem", "sali", "r0-1000"]
     assert row["variants"][-1]["skipped"].startswith("a start is not allowed")
     base, half = row["_datasets"]["shipped"], row["_datasets"]["sigma-half"]
     # the shipped variant is the spec itself at the window's points: the same FLI as a direct run
@@ -156,7 +156,17 @@ def test_investigating_a_claim_rescans_its_window_once_per_variant(tmp_path, mon
     np.testing.assert_array_equal(base.fli, ds.fli)
     expected = list(np.asarray(base.axes[0]["values"])[(base.fli >= 6) != (half.fli >= 6)])
     assert row["sigma_borderline"] == expected
-    assert row["summary"].startswith("the claim reproduces under") and "of 3 numerical settings" in row["summary"]
+    assert row["summary"].startswith("the claim reproduces under") and "of 5 numerical settings" in row["summary"]
+    # the shipped scan keeps its readings at w/8 ... w: which window points changed in the last doubling
+    u = row["variants"][0]["unsettled"]
+    assert base.checkpoint_times.tolist() == [2500.0, 5000.0, 1e4, 2e4] and u["window_points"] == 3
+    assert u["in_window"] == int(base.unsettled().sum()) and u["claimed_side"] <= u["in_window"]
+    # the second readings: each variant's own indicator and threshold, its trend read by its score
+    rem, sali = row["_datasets"]["rem"], row["_datasets"]["sali"]
+    assert (rem.reads.name, rem.threshold, sali.reads.name, sali.threshold) == ("rem", 12.0, "sali", 1e-8)
+    score = -np.log10(sali.arrays["sali"])
+    claimed = (np.asarray(sali.axes[0]["values"]) - claim.value) * (1 if claim.side == "above" else -1) > 0
+    assert row["variants"][4]["claimed"]["mean_fli"] == pytest.approx(float(np.mean(score[claimed])), rel=1e-12)
 
 
 def test_borderline_points_are_drawn_in_threshold_plots_and_maps(monkeypatch):
@@ -206,7 +216,7 @@ def test_the_page_is_reproducible_and_carries_every_part(tmp_path):
           "seven_orbit_verdict": "not consistent", "spec": "fig03", "fractions": fractions,
           "panels": [_panel(3.85, 3, 7, 9.0), _panel(4.0, 2, 6, 7.0)]}
     a_map = read_dataset(DATA / "map_Q_k0.mcap")  # (a stand-in for the panels' phase-space maps)
-    measured = {"fig03": {"maps": [(a_map, a_map), (a_map, a_map)], "sections": None}}
+    measured = {"fig03": {"maps": [a_map, a_map], "sections": None}}
     pages = []
     for k in range(2):
         docs = tmp_path / f"docs{k}"
