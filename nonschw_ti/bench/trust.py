@@ -1,13 +1,14 @@
 """``bench --trust``: what the checks of a map's convergence cost, in fresh processes.
 
-On the quick Fig. 6a map (29 orbits, two-particle FLI, S4, sigma = 4) run as fresh ``nonschw-ti
-scan`` processes into a scratch folder:
+On the full Fig. 6a scan (141 orbits, two-particle FLI, S4, sigma = 4; the quick one's 29 orbits
+fill too few SIMD lanes and threads on an AVX-512 machine to tell 3 % from the noise) run as fresh
+``nonschw-ti scan`` processes into a scratch folder:
 
 - **checkpoints**: the map to w = T with ``[convergence] checkpoints = 4`` against the map without;
   the cost is the ratio of the tiles' stepping seconds (``kernel_s``), target <= 1.03; and the same
   for the map in proper time (alpha = 3/2, sigma = 0.04, tau = T), where each orbit stops at every
-  checkpoint on its own clock and the lanes of a group wait for its slowest orbit five times
-  instead of once;
+  checkpoint on its own clock (the pieces after the first run their orbits sorted by rate, so that
+  the lanes of a group do not wait for a slow one);
 - **extend**: ``nonschw-ti extend`` of the map from T to 2T against the map run directly to 2T;
   both take the same orbit-steps from T to 2T, so the cost is the extended run's seconds per
   extra orbit-step over the direct run's seconds per orbit-step, target <= 1.05, and the two
@@ -77,7 +78,7 @@ def _fastest(runs: list) -> dict:
     return {**best, "rounds_kernel_s": [r["kernel_s"] for r in runs]}
 
 
-def run_trust_bench(spec_name: str = "fig06a", preset: str | None = "quick", rounds: int = ROUNDS) -> dict:
+def run_trust_bench(spec_name: str = "fig06a", preset: str | None = "full", rounds: int = ROUNDS) -> dict:
     """The costs of checkpoints and of ``extend`` (module doc), with their targets."""
     from ..scan import read_dataset
 

@@ -61,7 +61,7 @@ def bench_parser(sub) -> None:
                         "as fresh scans into --out, complete journals reused; class agreement, every differing "
                         "cell, orbit-steps")
     mode.add_argument("--trust", action="store_true",
-                      help="only the checks of a map's convergence: the quick fig06a map with and without "
+                      help="only the checks of a map's convergence: the full fig06a scan (141 orbits) with and without "
                            "checkpoints, and extended from w = 2e6 to 4e6 against the direct run (fresh processes)")
     p.add_argument("--atlas", action="store_true", help="with --map: also the 1024 x 1024 map_Q_k0 --preset atlas")
     p.add_argument("--out", default=None, metavar="DIR", help="with --map: the folder of the maps' journals (required)")

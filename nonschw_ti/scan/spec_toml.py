@@ -564,8 +564,8 @@ def _convergence_table(path, raw: dict, integ: dict, ind: dict, refined: bool) -
                     "or half_step = true")
     if ind["kind"] != "fli" or ind["threshold"] is None:
         _fail(path, "[convergence] keeps the readings of a map (indicator.kind = \"fli\" with a threshold)")
-    if ind["stop_at_threshold"] or ind["samples"] is not None:
-        _fail(path, "[convergence] cannot be combined with stop_at_threshold or indicator.samples (yet)")
+    if ind["samples"] is not None:
+        _fail(path, "[convergence] cannot be combined with indicator.samples (yet)")
     stride = _half_step(path, table.get("half_step", False), refined)
     if "checkpoints" not in table:
         return (), stride

@@ -252,10 +252,12 @@ def _segments(spec: ScanSpec, start, status, params, step: float, options: dict,
     up to its end from there (``seed_readings``) and run only the checkpoints after it. Returns the
     last run's result, its stepping seconds those of every run.
 
-    In proper time each orbit reaches a checkpoint after steps of its own, and the lanes of a
-    group wait for their slowest orbit at each; so after the first piece the orbits run sorted by
-    the steps it took (lanes of like rates; a lane count or an order never changes a result),
-    and the result comes back in their own order."""
+    With ``stop_at_threshold`` an orbit whose reading has reached the threshold has stopped there
+    (the first passage), so it runs no further piece and keeps that reading at the later
+    checkpoints. In proper time each orbit reaches a checkpoint after steps of its own, and the
+    lanes of a group wait for their slowest orbit at each; so after the first piece the orbits run
+    sorted by the steps it took (lanes of like rates; a lane count or an order never changes a
+    result), and the result comes back in their own order."""
     ends = [(steps_for(spec, step, params), spec.until_tau)]
     if spec.checkpoints:
         ends = [(whole_steps(t, step), None) if spec.until is not None else (ends[0][0], t)
@@ -265,38 +267,69 @@ def _segments(spec: ScanSpec, start, status, params, step: float, options: dict,
         first = sum(1 for t in spec.checkpoint_times if t <= seed_times[-1])
         for j, t in enumerate(spec.checkpoint_times[:first]):
             out["readings"][idx, j] = seed_readings[:, int(np.flatnonzero(seed_times == t)[0])]
-    progress, wall, build, order = options.pop("progress", None), 0.0, 0.0, None
+    progress, wall, build = options.pop("progress", None), 0.0, 0.0
+    whole, order, live = None, np.arange(len(idx)), None  # (the result so far, in ``order``; the orbits still running)
     for j, (n_steps, until_tau) in enumerate(ends):
         if j < first:
             continue
         if progress is not None:
             options["progress"] = lambda done, total, j=j: progress(j * total + done, len(ends) * total)
-        if order is not None and np.ndim(n_steps):
-            n_steps = np.asarray(n_steps)[order]
-        res = propagate(start, params, step, n_steps, status=status, **{**options, "until_tau": until_tau})
-        wall, build = wall + res.wall_s, build + res.build_s
+        if live is None or live.size:
+            pick = slice(None) if live is None else live
+            res = propagate(start[pick], params[order][pick], step,
+                            np.asarray(n_steps)[order][pick] if np.ndim(n_steps) else n_steps,
+                            status=status[pick], **{**options, "until_tau": until_tau, **_carried(whole, live)})
+            wall, build = wall + res.wall_s, build + res.build_s
+            whole = res if live is None else _put(whole, res, live)
         if spec.checkpoints:
-            out["readings"][idx if order is None else idx[order], j] = res.outputs[spec.reads.name]
-        start, status = res.state, res.status
-        options.update(aux=res.aux, carry=res.carry())
-        if order is None and spec.until is None and j + 1 < len(ends):
-            order = np.argsort(res.steps, kind="stable")
-            start, status, params = start[order], status[order], params[order]
-            c = res.carry()
-            options.update(aux=None if res.aux is None else res.aux[order], carry=Carry(
-                acc=None if c.acc is None else c.acc[order], steps=c.steps[order], max_dj=c.max_dj[order],
-                final_dj=c.final_dj[order]))
-    res = dataclasses.replace(res, wall_s=wall, build_s=build)
-    return res if order is None else _in_order(res, np.argsort(order))
+            out["readings"][idx[order], j] = whole.outputs[spec.reads.name]
+        start, status = whole.state, whole.status
+        if j + 1 == len(ends):
+            break
+        if spec.until is None and live is None:  # (after the first piece in proper time: by rate)
+            by_rate = np.argsort(whole.steps, kind="stable")
+            whole, order = _in_order(whole, by_rate), order[by_rate]
+            start, status = whole.state, whole.status
+        running = np.ones(len(idx), dtype=bool)
+        if spec.stop_at_threshold:
+            score, threshold = spec.reads.oriented(whole.outputs[spec.reads.name], spec.threshold)
+            running = ~(score >= threshold)
+        live = np.flatnonzero(running)
+    res = dataclasses.replace(whole, wall_s=wall, build_s=build)
+    return _in_order(res, np.argsort(order)) if not np.array_equal(order, np.arange(len(idx))) else res
 
 
-def _in_order(res, back: np.ndarray):
-    """``res`` of orbits run in a sorted order, its per-orbit arrays taken back by ``back``."""
+def _carried(whole, live) -> dict:
+    """The ``propagate`` options that go on from ``whole`` for its orbits ``live`` (the first piece: none)."""
+    if whole is None:
+        return {}
+    c = whole.carry()
+    return {"aux": None if whole.aux is None else whole.aux[live],
+            "carry": Carry(acc=None if c.acc is None else c.acc[live], steps=c.steps[live], max_dj=c.max_dj[live],
+                           final_dj=c.final_dj[live])}
+
+
+_PER_ORBIT = ("params", "initial", "state", "status", "steps", "sigma", "max_dJ", "final_dJ", "aux", "acc")
+
+
+def _in_order(res, take: np.ndarray):
+    """``res`` with its per-orbit arrays taken in the order ``take``."""
     if res.history is not None or res.section is not None:  # (checkpoints keep neither: ``_convergence_table``)
-        raise NonschwError("a sorted run keeps no history or section points")
-    per_orbit = ("params", "initial", "state", "status", "steps", "sigma", "max_dJ", "final_dJ", "aux", "acc")
-    return dataclasses.replace(res, outputs={k: v[back] for k, v in res.outputs.items()},
-                               **{k: None if getattr(res, k) is None else getattr(res, k)[back] for k in per_orbit})
+        raise NonschwError("a run in pieces keeps no history or section points")
+    return dataclasses.replace(res, outputs={k: v[take] for k, v in res.outputs.items()},
+                               **{k: None if getattr(res, k) is None else getattr(res, k)[take] for k in _PER_ORBIT})
+
+
+def _put(whole, part, rows: np.ndarray):
+    """``whole`` with the per-orbit arrays of its orbits ``rows`` those of the later run ``part``
+    (``initial`` stays the first piece's)."""
+    def put(a, b):
+        a = a.copy()
+        a[rows] = b
+        return a
+    return dataclasses.replace(part, outputs={k: put(v, part.outputs[k]) for k, v in whole.outputs.items()},
+                               **{k: None if getattr(whole, k) is None else put(getattr(whole, k), getattr(part, k))
+                                  for k in _PER_ORBIT if k != "initial"}, initial=whole.initial)
 
 
 def rerun_orbit(spec: ScanSpec, orbit: int, *, samples: int | None = None, capacity: int | None = None,

@@ -175,9 +175,30 @@ def test_a_convergence_table_is_refused_where_there_is_no_reading():
     spectrum = _fig6a(convergence="[convergence]\ncheckpoints = 2\n").replace('"two-particle"', '"spectrum"')
     with pytest.raises(SpecError, match="keeps the readings of a map"):
         parse_spec(spectrum.replace("threshold = 6.0\n", ""))
-    with pytest.raises(SpecError, match="stop_at_threshold"):
-        parse_spec(_fig6a(convergence="[convergence]\ncheckpoints = 2\n")
-                   .replace("threshold = 6.0", "threshold = 6.0\nstop_at_threshold = true"))
+    with pytest.raises(SpecError, match="indicator.samples"):
+        parse_spec(_fig6a(convergence="[convergence]\ncheckpoints = 2\n").replace("threshold = 6.0", "threshold = 6.0\nsamples = 10"))
+
+
+@pytest.mark.parametrize("clock", ["w", "tau"])
+def test_checkpoints_with_the_stop_at_the_threshold_read_as_the_stopped_runs_to_those_times(clock, tmp_path):
+    # an orbit that reached the threshold has stopped there (first passage): it runs no further piece
+    if clock == "w":
+        text, times, end = _fig6a().replace("threshold = 6.0", "threshold = 3.0\nstop_at_threshold = true"), (1e4, 3e4), 'until = 8e4'
+    else:
+        text = MAP_SPEC.format(name="tau", refine="").replace("threshold = 0.5", "threshold = 0.1\nstop_at_threshold = true")
+        times, end = (250.0, 600.0), "until_tau = 1e3"
+    ds = _run(text + f"[convergence]\ncheckpoints = {list(times)}\n", tmp_path / "ck")
+    plain = _run(text, tmp_path / "plain")
+    assert _same_arrays(plain, ds)
+    stopped = ds.steps < ds.steps.max()
+    assert 0 < stopped.sum() < ds.n_orbits  # (some orbits stop before the end, others run to it)
+    for j, t in enumerate(times):
+        direct = _run(text.replace(end, end.split(" = ")[0] + f" = {t!r}"), tmp_path / f"t{j}")
+        assert np.array_equal(ds.readings[:, j], direct.arrays[ds.reads.name], equal_nan=True), t
+    # once chaotic by the stop, a cell stays chaotic at every later checkpoint
+    classes = ds.classes_at()
+    for j in range(len(times)):
+        assert not np.any((classes[:, j] == "chaotic") & (classes[:, j + 1] != "chaotic"))
 
 
 def test_the_command_line_reports_the_unsettled_fraction(tmp_path):
