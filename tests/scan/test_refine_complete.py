@@ -127,7 +127,7 @@ def test_a_stop_of_the_dask_tasks_in_the_last_level_is_not_complete(tmp_path, mo
 
     @contextlib.contextmanager
     def client(scheduler, workers):
-        yield type("Client", (), {"scatter": lambda self, spec, broadcast: spec})()
+        yield type("Client", (), {"scatter": lambda self, spec, broadcast, hash=True: spec})()
 
     def run_tiles(client, spec, tiles, *, arch, threads, stop, lanes=None, scattered=None):
         results = [(t, scan_run.compute_tile(spec, orbits, arch=arch, lanes=lanes)) for t, orbits in tiles]
