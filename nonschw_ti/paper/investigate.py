@@ -41,7 +41,8 @@ CHECKPOINTS = 3
 
 def _variants(spec) -> list[tuple[str, str, dict]]:
     """(key, label, derive changes) of every variant (module doc); the first is the shipped setting."""
-    out = [("shipped", f"as shipped ({spec.scheme}, sigma = {spec.step:g}, w = {spec.until:g})", {}),
+    out = [("shipped", f"as shipped ({spec.scheme}, sigma = {spec.step:g}, w = {spec.until:g})",
+            {"convergence": {"checkpoints": CHECKPOINTS}}),  # (the results are the shipped ones, bit for bit)
            ("sigma-half", f"sigma/2 = {spec.step / 2:g}", {"integrator": {"step": spec.step / 2}}),
            ("S6", "S6-KahanLi (6th order)", {"integrator": {"scheme": "S6-KahanLi"}}),
            ("alpha-1.5", "alpha = 3/2, sigma = 0.04, tau = 2e6",
@@ -50,7 +51,6 @@ def _variants(spec) -> list[tuple[str, str, dict]]:
            ("w-1e7", "w = 1e7 (5x longer)", {"integrator": {"until": 1e7}}),
            ("rem", "REM (reversibility error) at 12", {"indicator": {"method": "rem", "threshold": 12.0}}),
            ("sali", "SALI at 1e-8", {"indicator": {"method": "sali", "threshold": 1e-8}})]
-    out[0] = (*out[0][:2], {"convergence": {"checkpoints": CHECKPOINTS}})
     for r0 in PAPER_R0:
         if r0 != spec.params["r0"]:
             out.append((f"r0-{r0:g}", f"r0 = {r0:g}", {"params": {"r0": r0}}))
@@ -89,6 +89,11 @@ def _side_figures(claim, ds) -> dict:
     return out
 
 
+def _unsettled(evidence: dict) -> dict:
+    """{"unsettled": ...} of a judged scan that keeps readings at checkpoints; {} otherwise."""
+    return {"unsettled": evidence["unsettled"]} if "unsettled" in evidence else {}
+
+
 def investigate_claim(path, claim, preset: str, out_dir, *, threads=None, show_progress=True, log=None) -> dict:
     """Scan the window of ``claim`` (spec file ``path``) once per variant; the evidence row."""
     spec = load_spec(path, preset)
@@ -109,7 +114,7 @@ def investigate_claim(path, claim, preset: str, out_dir, *, threads=None, show_p
         datasets[key] = ds
         verdict = judge(claim, ds, span=span)
         rows.append({"variant": key, "label": label, "verdict": verdict["verdict"], "found": verdict["found"],
-                     **_side_figures(claim, ds), **{k: v for k, v in verdict["evidence"].items() if k == "unsettled"}})
+                     **_side_figures(claim, ds), **_unsettled(verdict["evidence"])})
     base, half = datasets["shipped"], datasets.get("sigma-half")
     disagree = ((base.fli >= base.threshold) != (half.fli >= half.threshold)) if half is not None else None
     again = judge(claim, base, span=span, borderline=disagree)
