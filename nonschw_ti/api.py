@@ -89,6 +89,7 @@ class OrbitResult:
     system: "str | System" = SYSTEM_DEFAULT  # the system the orbits belong to (``system.contract.get_system``)
     aux: np.ndarray | None = None  # (N, aux_width) the indicator's companion at the end (neighbour, vectors)
     acc: np.ndarray | None = None  # (N, width) the indicators' accumulators at the end (``Carry``)
+    at_marks: dict | None = None  # with ``marks``: every indicator output at each mark, {name: (N, K)}
 
     def carry(self) -> "Carry":
         """What ``propagate(..., carry=)`` needs, with ``state`` and ``aux``, to go on from where this
@@ -504,7 +505,7 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
               progress: Callable[[int, int], None] | None = None, alpha: float = 0.0,
               until_tau=None, alpha_path: bool = False, lanes: int | None = None,
               stop_at_fli: float | None = None, stop_at: float | None = None,
-              system: str | System | None = None, carry: Carry | None = None) -> OrbitResult:
+              system: str | System | None = None, carry: Carry | None = None, marks=None) -> OrbitResult:
     """Advance explicit states with the Taichi kernels.
 
     Args:
@@ -533,6 +534,8 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         system: a registered system's name or a ``System`` (default: the paper's metric).
         carry: go on from a stop (``OrbitResult.carry``, with its end ``state``, ``aux``, ``status``):
             n_steps counts from the first start; bit for bit one run (tests/engine/test_carry.py).
+        marks: keep every indicator output along the way, at these rising step counts (with
+            ``until_tau``: proper times), each as a run stopped there reads (``at_marks``).
     """
     if indicators.carrier(indicator).driver is not None:  # (read from whole runs: the REM)
         return _driven(dict(locals()))
@@ -553,33 +556,21 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     hist = history.allocate(None if samples is None else int(samples), y, dj0, st, target, tau_end,
                             until_tau is not None, plan.carrier.has_fli, len(columns))
     sec = section_event.allocate(section, n, at)
+    mk = _mark_arrays(marks, until_tau, n, plan.width)
     config = KernelConfig(scheme=scheme, fused=bool(fused), indicator=indicator, section=section is not None,
                           history=samples is not None, spread=desc["arch"] == "cpu", alpha=alpha,
                           alpha_path=bool(alpha_path), lanes=lanes,
-                          stop_at_threshold=math.isfinite(stop_value), system=system.name)
+                          stop_at_threshold=math.isfinite(stop_value), system=system.name, marks=mk["count"],
+                          marks_in_tau=until_tau is not None)
     kernel = orbit_kernel(config)
 
     per_orbit = {"state": y, "params": p, "sigma": s, "target": target, "steps": steps, "status": st,
-                 "max_dj": max_dj, "final_dj": final_dj, "aux": aux_arr, "acc": acc, "tau_end": tau_end}
-    settings = _settings(d0, sec, hist, dj_stride, escape_radius, stop_value)
-
-    def launch(n_launch: int, order: np.ndarray, run: bool = True) -> None:
-        # the live orbits by groups of W lanes; the padding repeats the last one with no steps to do
-        # (run=False: a launch over no group, which builds and loads the kernel and changes nothing)
-        rows = batch.pad_order(order, lanes)
-        padded_target = target[rows]
-        padded_target[order.size:] = steps[rows[order.size:]]
-        g = {name: batch.group(padded_target if name == "target" else a[rows] if a.shape[0] == n else a, lanes)
-             for name, a in per_orbit.items()}
-        n_groups = rows.size // lanes if run else 0
-        arrays = {**g, "orbit": batch.group(rows, lanes), "sec": sec["sec"], "sec_count": sec["sec_count"],
-                  "hist": hist["hist"], "hist_count": hist["hist_count"]}
-        kernel(n_groups, *(arrays[name] for name in KERNEL_ARRAYS),
-               launch_options(**settings, n_launch=n_launch, n_blocks=batch.blocks_for(n_groups, desc["threads"])))
-        for name in ("state", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc"):
-            if run and per_orbit[name].shape[0] == n:
-                batch.unpack(per_orbit[name], order, g[name])
-
+                 "max_dj": max_dj, "final_dj": final_dj, "aux": aux_arr, "acc": acc, "tau_end": tau_end,
+                 **{name: mk[name] for name in MARK_OUTPUTS}}
+    shared = {"sec": sec["sec"], "sec_count": sec["sec_count"], "hist": hist["hist"], "hist_count": hist["hist_count"],
+              "marks": mk["marks"]}
+    launch = _launcher(kernel, per_orbit, shared, n, lanes, desc["threads"],
+                       _settings(d0, sec, hist, dj_stride, escape_radius, stop_value))
     build_s = _build(config, lambda: launch(0, np.zeros(1, np.int32), run=False))
 
     t0 = time.perf_counter()
@@ -596,7 +587,77 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
         d0=float(d0) if indicator == "two-particle" else None, outputs=outputs,
         section=(SectionPoints(sec["sec"], sec["sec_count"].astype(np.int64), system.section_names)
                  if section is not None else None), system=system,
-        **({} if plan.carrier.start is None else {"aux": aux_arr, "acc": acc}))
+        **({} if plan.carrier.start is None else {"aux": aux_arr, "acc": acc}),
+        at_marks=_at_marks(plan, mk, acc, steps, s, st) if mk["count"] else None)
+
+
+def _launcher(kernel, per_orbit: dict, shared: dict, n: int, lanes: int, threads: int, settings: dict):
+    """``launch(n_launch, order, run=True)``: one kernel launch over the live orbits ``order``, packed
+    by groups of W lanes (the padding repeats the last one with no steps to do) and written back;
+    ``run=False``: a launch over no group, which builds and loads the kernel and changes nothing.
+    ``shared``: the arrays that are not per orbit (section and history buffers, the marks)."""
+    def launch(n_launch: int, order: np.ndarray, run: bool = True) -> None:
+        rows = batch.pad_order(order, lanes)
+        padded_target = per_orbit["target"][rows]
+        padded_target[order.size:] = per_orbit["steps"][rows[order.size:]]
+        g = {name: batch.group(padded_target if name == "target" else a[rows] if a.shape[0] == n else a, lanes)
+             for name, a in per_orbit.items()}
+        n_groups = rows.size // lanes if run else 0
+        arrays = {**g, **shared, "orbit": batch.group(rows, lanes)}
+        kernel(n_groups, *(arrays[name] for name in KERNEL_ARRAYS),
+               launch_options(**settings, n_launch=n_launch, n_blocks=batch.blocks_for(n_groups, threads)))
+        for name in ("state", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc", *MARK_OUTPUTS):
+            if run and per_orbit[name].shape[0] == n:
+                batch.unpack(per_orbit[name], order, g[name])
+    return launch
+
+
+#: The largest step count a mark may have (the kernel compares step counts with marks as float64,
+#: exact up to 2^53; an i64 mark array written in the step loop cost 30 % of the step, measured).
+MARK_STEPS = 2**53
+
+
+#: The per-orbit arrays of the readings along the way (``kernel.make_marks``), written by the kernel.
+MARK_OUTPUTS = ("snap", "snap_steps", "marks_taken", "mark_next")
+
+
+def _mark_arrays(marks, until_tau, n: int, width: int) -> dict:
+    """The kernel's arrays of the marks (``propagate(marks=)``): "marks" (the K marks, proper times
+    with ``until_tau``, else step counts, as float64, and an entry K that no run reaches), the
+    per-orbit arrays (MARK_OUTPUTS) and "count" K; one-entry dummies without marks."""
+    if marks is None:
+        return {"count": 0, "marks": np.array([np.inf]), "snap": np.zeros((1, 1, 1)),
+                "snap_steps": np.zeros((1, 1), np.int64), "marks_taken": np.zeros(1, np.int32),
+                "mark_next": np.array([np.inf])}
+    values = _numbers("marks", marks, ndmin=1)
+    if values.ndim != 1 or values.size == 0 or not np.all(np.isfinite(values) & (values >= 0)) \
+            or np.any(np.diff(values) <= 0):
+        raise NonschwError(f"marks = {marks!r} must be rising finite values >= 0, at least one")
+    if until_tau is None:
+        steps = _whole_numbers("marks", marks).reshape(-1)
+        if np.any(steps > MARK_STEPS):
+            raise NonschwError(f"marks = {int(steps.max())} steps: at most 2^53 (the kernel compares them as float64)")
+        values = steps.astype(np.float64)
+    k = values.size
+    return {"count": k, "marks": np.append(values, np.inf), "snap": np.full((n, k, max(1, width)), np.nan),
+            "snap_steps": np.zeros((n, k), np.int64), "marks_taken": np.zeros(n, np.int32),
+            "mark_next": np.full(n, values[0])}
+
+
+def _at_marks(plan, mk: dict, acc, steps, sigma, status) -> dict:
+    """Every indicator output at each mark, {name: (N, K)}: as the kernel kept it where the orbit
+    reached the mark, and its end reading where it did not (it stopped, at the threshold or the
+    step cap, or failed before it: the run stopped at that mark ends as it does)."""
+    snap, taken = mk["snap"], mk["marks_taken"]
+    out: dict = {}
+    for c in range(mk["count"]):
+        reached = taken > c
+        at = _indicator_outputs(plan, np.where(reached[:, None], snap[:, c, :acc.shape[1]], acc),
+                                np.where(reached, mk["snap_steps"][:, c], steps), sigma,
+                                reached | (status == Status.OK))
+        for name, values in at.items():
+            out.setdefault(name, np.empty((steps.size, mk["count"])))[:, c] = values
+    return out
 
 
 def _scheme(scheme) -> Scheme:

@@ -10,7 +10,7 @@
 - ``heyoka``: the heyoka peer itself (Taichi-free; ``python -m nonschw_ti.bench.heyoka``);
 - ``startup``: ``bench --startup``, the cost of fresh commands with a cold and a warm cache;
 - ``maps``: ``bench --map``, the refined against the dense ``map_Q_k0``, and the atlas;
-- ``trust``: ``bench --trust``, what checkpoints and ``extend`` cost on the quick Fig. 6a map;
+- ``trust``: ``bench --trust``, what checkpoints and ``extend`` cost on the full Fig. 6a scan;
 - ``report``: the machine, the targets and the text table of a result;
 - ``suite``: ``run_bench``, the parts above run into one result.
 

@@ -6,9 +6,9 @@ fill too few SIMD lanes and threads on an AVX-512 machine to tell 3 % from the n
 
 - **checkpoints**: the map to w = T with ``[convergence] checkpoints = 4`` against the map without;
   the cost is the ratio of the tiles' stepping seconds (``kernel_s``), target <= 1.03; and the same
-  for the map in proper time (alpha = 3/2, sigma = 0.04, tau = T), where each orbit stops at every
-  checkpoint on its own clock (the pieces after the first run their orbits sorted by rate, so that
-  the lanes of a group do not wait for a slow one);
+  for the map in proper time (alpha = 3/2, sigma = 0.04, tau = T), where each orbit passes every
+  checkpoint on its own clock (the kernel keeps the reading there without a stop:
+  ``propagate(marks=)``);
 - **extend**: ``nonschw-ti extend`` of the map from T to 2T against the map run directly to 2T;
   both take the same orbit-steps from T to 2T, so the cost is the extended run's seconds per
   extra orbit-step over the direct run's seconds per orbit-step, target <= 1.05, and the two

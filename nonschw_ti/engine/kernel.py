@@ -20,6 +20,13 @@ its own target step count, proper time or the threshold of its indicator's readi
                     lane by lane: section event, history row, a stop that ends the orbit
     at the launch's end: settling observers read the carrier's peak (the sup-FLI)
 
+With ``config.marks`` = K > 0 the kernel also keeps each orbit's readings along the way: at the
+first accepted step whose proper time (``marks_in_tau``) or step count reaches marks[c], the
+accumulators as a run ending there would hold them (a copy, refreshed and settled) and the step
+count go to snap[orbit, c] and snap_steps[orbit, c]; ``marks_taken`` counts the marks an orbit has
+passed and ``mark_next`` holds its next one. A run stopped at each mark reads the same, bit for
+bit, so readings along the way cost no second run (``api.propagate(marks=)``).
+
 Kernels only compute and write status codes; ``nonschw_ti.api`` turns codes into results and
 errors. A lane count never changes a result (tests/engine/test_lanes.py).
 
@@ -32,6 +39,7 @@ among the threads.
 
 import dataclasses
 import inspect
+import types
 
 import numpy as np
 
@@ -49,6 +57,7 @@ runtime.on_reset(_cache.clear)
 _built: set = set()  # the configs whose kernel is compiled and loaded in this process (``mark_built``)
 runtime.on_reset(_built.clear)
 
+f64nd1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 f64nd3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 i32nd1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 
@@ -62,7 +71,8 @@ LaunchOptions = ti.types.struct(
     hist_dtau=ti.f64, n_launch=ti.i32, dj_stride=ti.i32, escape_radius=ti.f64, stop_at=ti.f64, n_blocks=ti.i32)
 #: The kernel's per-orbit arrays, in the order of its arguments (the ``buf`` of ``make_orbit_runner``).
 ARRAYS = ("orbit", "state", "params", "sigma", "target", "steps", "status", "max_dj", "final_dj", "aux", "acc",
-          "sec", "sec_count", "hist", "hist_count", "tau_end")
+          "sec", "sec_count", "hist", "hist_count", "tau_end", "marks", "snap", "snap_steps", "marks_taken",
+          "mark_next")
 
 
 def launch_options(**values):
@@ -88,6 +98,8 @@ class KernelConfig:
     lanes: int = 1
     stop_at_threshold: bool = False
     system: str = DEFAULT
+    marks: int = 0  # readings kept along the way (at K marks; the module doc)
+    marks_in_tau: bool = False  # the marks are proper times (else step counts)
 
     @property
     def plan(self) -> indicators.Plan:
@@ -98,7 +110,8 @@ class KernelConfig:
     def key(self) -> tuple:
         return (self.scheme.name, self.scheme.stages, bool(self.fused), *self.plan.key,
                 bool(self.section), bool(self.history), bool(self.spread), float(self.alpha), self.generic,
-                int(self.lanes), bool(self.stop_at_threshold), str(self.system))
+                int(self.lanes), bool(self.stop_at_threshold), str(self.system), int(self.marks),
+                bool(self.marks_in_tau))
 
     @property
     def generic(self) -> bool:
@@ -115,6 +128,8 @@ def describe(config: KernelConfig) -> str:
     stop = f"stop at {carrier.reads.name.upper()}" if carrier.reads is not None else ""
     parts += [name for name, on in (("sections", config.section), ("history", config.history),
                                     (stop, config.stop_at_threshold and carrier.reads is not None)) if on]
+    if int(config.marks):
+        parts.append(f"{int(config.marks)} mark{'s' if int(config.marks) > 1 else ''}")
     parts.append(f"{int(config.lanes)} lane{'s' if int(config.lanes) > 1 else ''}")
     return ", ".join(parts)
 
@@ -160,7 +175,8 @@ def lane_types(W: int) -> dict:
     written as one vector value (``batch.group``)."""
     def nd(dtype, ndim):
         return ti.types.ndarray(dtype=dtype if W == 1 else ti.types.vector(W, dtype), ndim=ndim)
-    return {"f1": nd(ti.f64, 1), "f2": nd(ti.f64, 2), "i1": nd(ti.i32, 1), "l1": nd(ti.i64, 1)}
+    return {"f1": nd(ti.f64, 1), "f2": nd(ti.f64, 2), "f3": nd(ti.f64, 3), "i1": nd(ti.i32, 1), "l1": nd(ti.i64, 1),
+            "l2": nd(ti.i64, 2)}
 
 
 def lane_tools(W: int):
@@ -287,32 +303,151 @@ def make_restore(aux_width: int, n_acc: int):
     return restore
 
 
-def make_orbit_runner(config: KernelConfig):
-    """A ti.func advancing group g of W = config.lanes orbits through one launch (the loop of the
-    module doc, with every orbit a lane: a lane that fails, finishes or reaches its target keeps
-    its last good state by selects while the others go on)."""
-    W = int(config.lanes)
-    L = lane_tools(W)
-    step, step_tangent = composed_steps(config)
-    side = get_system(config.system).kernel_side()
-    plan = config.plan
+def make_marks(L, K: int, in_tau: bool, width: int, n_acc: int, refresh, settling: tuple, peak):
+    """The readings along the way (the module doc), two ti.funcs for K > 0. ``reached(keep, y,
+    k_new, nxt)``: the lanes that kept a step and reached their next mark ``nxt`` (held in
+    ``mark_next``; the marks are proper times with ``in_tau``, else step counts, both as float64).
+    ``take(g, hit, y, ya, a, k_new, buf)``: for those lanes, the readings of a run ending at this
+    step (a copy of the accumulators, refreshed and settled as at a launch's end) at every mark
+    reached, in order, counted in ``marks_taken``, and the next mark. ``make_orbit_runner`` calls
+    ``take`` outside its step loop: inside it, the check and the rare branch cost 15 to 30 % of the
+    step (measured)."""
+    has_refresh = refresh is not None
+
+    @ti.func
+    def clock(y: ti.template(), k_new):
+        out = y[4]
+        if ti.static(not in_tau):
+            out = ti.cast(k_new, ti.f64)
+        return out
+
+    @ti.func
+    def take(g, hit, y: ti.template(), ya: ti.template(), a: ti.template(), k_new, buf: ti.template()):
+        snap = [a[c] for c in ti.static(range(n_acc))]
+        if ti.static(has_refresh):
+            refresh(ya, snap)
+        if ti.static(len(settling) > 0):
+            top = peak(snap)
+            for j in ti.static(range(len(settling))):
+                settling[j].settle(snap, top)
+        now_clock = clock(y, k_new)
+        taken = buf["marks_taken"][g]
+        for c in ti.static(range(K)):
+            now = hit & ti.select(taken == c, 1, 0) & ti.select(now_clock >= buf["marks"][c], 1, 0)
+            for col in ti.static(range(width)):
+                buf["snap"][g, c, col] = ti.select(now != 0, snap[col], buf["snap"][g, c, col])
+            buf["snap_steps"][g, c] = ti.select(now != 0, k_new, buf["snap_steps"][g, c])
+            taken = taken + now
+        buf["marks_taken"][g] = taken
+        coming = ti.select(taken >= 0, buf["marks"][K], 0.0)  # (entry K: a mark no run reaches)
+        for c in ti.static(range(K)):
+            coming = ti.select(taken == c, buf["marks"][c], coming)
+        buf["mark_next"][g] = coming
+
+    @ti.func
+    def reached(keep, y: ti.template(), k_new, nxt):
+        return keep & ti.select(clock(y, k_new) >= nxt, 1, 0)
+
+    return dataclasses.make_dataclass("Marks", ["reached", "take"])(reached, take)
+
+
+def runner_parts(config: KernelConfig) -> types.SimpleNamespace:
+    """What the step and the launch of ``config`` are built from: the lane tools, the system's
+    kernel side, the indicators' hooks and layout, and the flags of the module doc's loop."""
+    W, plan, side = int(config.lanes), config.plan, get_system(config.system).kernel_side()
+    L, (step, step_tangent) = lane_tools(W), composed_steps(config)
     layout, width, carrier = plan.layout, plan.width, plan.carrier
     hooks = [row.make_hooks(HookContext(step, step_tangent, offset, side.classify)) for row, offset in layout]
     ch = hooks[0]
-    per_step = tuple(h for h in hooks[1:] if h.observe is not None)  # these read fli(acc) every step
-    settling = tuple(h for h in hooks[1:] if h.settle is not None)  # these read peak(acc) per launch
     current = ch.value or ch.fli  # the value of the output the carrier reads by, for the stop
     with_stop = bool(config.stop_at_threshold) and carrier.reads is not None and current is not None
     refresh = ch.refresh  # (readings brought up to date only where read: rows, the stop, the launch's end)
-    has_refresh = refresh is not None
-    refresh_each_step, refresh_at_rows = has_refresh and with_stop, has_refresh and bool(config.history)
-    above = carrier.reads is not None and carrier.reads.chaotic == "above"
     aux_width, n_acc = carrier.aux_width, max(1, width)
-    has_aux = aux_width > 0
     due, write_row = history.make_hooks(layout, hooks, history.columns(plan.rows))
-    events = make_events(L, W, n_acc, section_event.make_hooks(step, L, W, side.energy_error, get_system(config.system).section_plane), write_row, config.section, config.history)
-    rows_due, store, restore = make_due(L, W, due), make_store(aux_width, width, side.energy_error), make_restore(aux_width, n_acc)
-    with_events, with_history = config.section or config.history, config.history
+    sections = section_event.make_hooks(step, L, W, side.energy_error, get_system(config.system).section_plane)
+    return types.SimpleNamespace(
+        W=W, L=L, side=side, width=width, ch=ch, current=current, with_stop=with_stop, refresh=refresh,
+        has_refresh=refresh is not None,
+        per_step=tuple(h for h in hooks[1:] if h.observe is not None),  # these read fli(acc) every step
+        settling=tuple(h for h in hooks[1:] if h.settle is not None),  # these read peak(acc) per launch
+        refresh_each_step=refresh is not None and with_stop, refresh_at_rows=refresh is not None and bool(config.history),
+        above=carrier.reads is not None and carrier.reads.chaotic == "above", aux_width=aux_width, n_acc=n_acc,
+        events=make_events(L, W, n_acc, sections, write_row, config.section, config.history),
+        rows_due=make_due(L, W, due), store=make_store(aux_width, width, side.energy_error),
+        restore=make_restore(aux_width, n_acc))
+
+
+def make_step(config: KernelConfig, P: types.SimpleNamespace):
+    """``one_step(t, act, ...) -> keep``: step t of a launch for the lanes ``act`` (the body of the
+    module doc's loop), the group's state passed by reference; returns the lanes that kept it."""
+    L, ch, side, aux_width, n_acc = P.L, P.ch, P.side, P.aux_width, P.n_acc
+
+    @ti.func
+    def one_step(t, act, idx, y: ti.template(), p: ti.template(), ya: ti.template(), a: ti.template(), s, t_end,
+                 todo, k: ti.template(), code: ti.template(), mx: ti.template(), tgt: ti.template(),
+                 live: ti.template(), buf: ti.template(), opt: ti.template()):
+        prev, prev_aux = [y[c] for c in ti.static(range(5))], [ya[c] for c in ti.static(range(aux_width))]
+        prev_acc = [a[c] for c in ti.static(range(n_acc))]
+        code_s = ch.advance(y, ya, p, s, opt.escape_radius)
+        k_new = k + 1
+        reached = ti.select(y[4] >= t_end, 1, 0)  # the reference orbit's proper time ends the run
+        record = L.ints(0)
+        if ti.static(config.history):
+            record = P.rows_due(idx, y, k_new, reached, tgt, buf, opt)
+        need = act & ti.select(code_s == OK, 1, 0) & (record | reached | ti.select((t + 1) % opt.dj_stride == 0, 1, 0)
+                                                      | ti.select(t + 1 == todo, 1, 0))
+        dj = y[0] * 0.0 - 1.0
+        if L.anyof(need):
+            h = side.energy_error(y, p)
+            dj = ti.select(need != 0, h, dj)
+            code_s = ti.select((need != 0) & ~(h < ti.math.inf), NONFINITE, code_s)
+        code_s = ti.select(code_s == OK, ch.update(y, ya, a, k_new, opt.d0), code_s)
+        if ti.static(len(P.per_step) > 0):
+            now = ch.fli(a)
+            for j in ti.static(range(len(P.per_step))):
+                P.per_step[j].observe(a, now, k_new)
+        keep = act & ti.select(code_s == OK, 1, 0)
+        if ti.static(aux_width > 0):
+            if L.anyof(1 - keep):  # rare; measured: +4-7 % with a companion, -9 % without (plain)
+                P.restore(keep, y, ya, a, prev, prev_aux, prev_acc)
+        else:
+            P.restore(keep, y, ya, a, prev, prev_aux, prev_acc)
+        if ti.static(P.refresh_each_step):
+            P.refresh(ya, a)
+        elif ti.static(P.refresh_at_rows):
+            if L.anyof(record):
+                P.refresh(ya, a)
+        code = ti.select((act != 0) & (code_s != OK), code_s, code)
+        mx = ti.select((keep != 0) & (dj >= 0.0), ti.max(mx, dj), mx)
+        if ti.static(config.section or config.history):
+            P.events(idx, keep, record, prev, y, p, s, k, k_new, dj, a, buf, opt)
+        k = ti.select(keep != 0, k_new, k)
+        stop = reached
+        if ti.static(P.with_stop):
+            if ti.static(P.above):
+                stop = stop | ti.select(P.current(a) >= opt.stop_at, 1, 0)
+            else:
+                stop = stop | ti.select(P.current(a) <= opt.stop_at, 1, 0)
+        stop = keep & stop
+        tgt = ti.select(stop != 0, k, tgt)  # (a padding lane never keeps a step: stop is 0 there)
+        live = live & (1 - (act & ti.select(code_s != OK, 1, 0))) & (1 - stop)
+        return keep
+    return one_step
+
+
+def make_orbit_runner(config: KernelConfig):
+    """A ti.func advancing group g of W = config.lanes orbits through one launch (the loop of the
+    module doc, with every orbit a lane: a lane that fails, finishes or reaches its target keeps
+    its last good state by selects while the others go on).
+
+    With marks the step loop breaks off after a step where a lane reached its next mark, takes the
+    readings there and goes on (``make_marks``): the readings' code outside the step loop leaves
+    the step as fast as without marks (measured: a check and a rare branch inside it cost 15 to
+    30 %, by how the compiler laid the loop out); without marks the loop is the plain one."""
+    P = runner_parts(config)
+    L, width, aux_width, n_acc, K = P.L, P.width, P.aux_width, P.n_acc, int(config.marks)
+    one_step = make_step(config, P)
+    marks = make_marks(L, K, config.marks_in_tau, width, n_acc, P.refresh, P.settling, P.ch.peak)
 
     @ti.func
     def run(g: ti.i32, buf: ti.template(), opt: ti.template()):
@@ -330,62 +465,35 @@ def make_orbit_runner(config: KernelConfig):
         todo = ti.min(ti.cast(opt.n_launch, ti.i64), tgt - k)
         code = buf["status"][g]
         live = ti.select(todo > 0, 1, 0)
-        for t in range(ti.cast(L.maxof(todo), ti.i32)):
-            act = live & ti.select(t < todo, 1, 0)
-            if not L.anyof(act):
-                break
-            prev, prev_aux = [y[c] for c in ti.static(range(5))], [ya[c] for c in ti.static(range(aux_width))]
-            prev_acc = [a[c] for c in ti.static(range(n_acc))]
-            code_s = ch.advance(y, ya, p, s, opt.escape_radius)
-            k_new = k + 1
-            reached = ti.select(y[4] >= t_end, 1, 0)  # the reference orbit's proper time ends the run
-            record = L.ints(0)
-            if ti.static(with_history):
-                record = rows_due(idx, y, k_new, reached, tgt, buf, opt)
-            need = act & ti.select(code_s == OK, 1, 0) & (record | reached | ti.select((t + 1) % opt.dj_stride == 0, 1, 0)
-                                                          | ti.select(t + 1 == todo, 1, 0))
-            dj = y[0] * 0.0 - 1.0
-            if L.anyof(need):
-                h = side.energy_error(y, p)
-                dj = ti.select(need != 0, h, dj)
-                code_s = ti.select((need != 0) & ~(h < ti.math.inf), NONFINITE, code_s)
-            code_s = ti.select(code_s == OK, ch.update(y, ya, a, k_new, opt.d0), code_s)
-            if ti.static(len(per_step) > 0):
-                now = ch.fli(a)
-                for j in ti.static(range(len(per_step))):
-                    per_step[j].observe(a, now, k_new)
-            keep = act & ti.select(code_s == OK, 1, 0)
-            if ti.static(has_aux):
-                if L.anyof(1 - keep):  # rare; measured: +4-7 % with a companion, -9 % without (plain)
-                    restore(keep, y, ya, a, prev, prev_aux, prev_acc)
-            else:
-                restore(keep, y, ya, a, prev, prev_aux, prev_acc)
-            if ti.static(refresh_each_step):
-                refresh(ya, a)
-            elif ti.static(refresh_at_rows):
-                if L.anyof(record):
-                    refresh(ya, a)
-            code = ti.select((act != 0) & (code_s != OK), code_s, code)
-            mx = ti.select((keep != 0) & (dj >= 0.0), ti.max(mx, dj), mx)
-            if ti.static(with_events):
-                events(idx, keep, record, prev, y, p, s, k, k_new, dj, a, buf, opt)
-            k = ti.select(keep != 0, k_new, k)
-            stop = reached
-            if ti.static(with_stop):
-                if ti.static(above):
-                    stop = stop | ti.select(current(a) >= opt.stop_at, 1, 0)
-                else:
-                    stop = stop | ti.select(current(a) <= opt.stop_at, 1, 0)
-            stop = keep & stop
-            tgt = ti.select(stop != 0, k, tgt)  # (a padding lane never keeps a step: stop is 0 there)
-            live = live & (1 - (act & ti.select(code_s != OK, 1, 0))) & (1 - stop)
-        if ti.static(has_refresh):
-            refresh(ya, a)
-        if ti.static(len(settling) > 0):
-            top = ch.peak(a)
-            for j in ti.static(range(len(settling))):
-                settling[j].settle(a, top)
-        store(g, y, ya, a, k, code, mx, tgt, p, buf)
+        if ti.static(K == 0):
+            for t in range(ti.cast(L.maxof(todo), ti.i32)):
+                act = live & ti.select(t < todo, 1, 0)
+                if not L.anyof(act):
+                    break
+                one_step(t, act, idx, y, p, ya, a, s, t_end, todo, k, code, mx, tgt, live, buf, opt)
+        else:
+            t0, n_t = 0, ti.cast(L.maxof(todo), ti.i32)
+            while t0 < n_t:
+                t_next, hit, nxt = n_t, L.ints(0), buf["mark_next"][g]
+                for t in range(t0, n_t):
+                    act = live & ti.select(t < todo, 1, 0)
+                    if not L.anyof(act):
+                        break  # (t_next = n_t: the launch ends)
+                    keep = one_step(t, act, idx, y, p, ya, a, s, t_end, todo, k, code, mx, tgt, live, buf, opt)
+                    hit = marks.reached(keep, y, k, nxt)
+                    if L.anyof(hit):
+                        t_next = t + 1
+                        break
+                if L.anyof(hit):
+                    marks.take(g, hit, y, ya, a, k, buf)
+                t0 = t_next
+        if ti.static(P.has_refresh):
+            P.refresh(ya, a)
+        if ti.static(len(P.settling) > 0):
+            top = P.ch.peak(a)
+            for j in ti.static(range(len(P.settling))):
+                P.settling[j].settle(a, top)
+        P.store(g, y, ya, a, k, code, mx, tgt, p, buf)
     return run
 
 
@@ -400,11 +508,12 @@ def orbit_kernel(config: KernelConfig):
     run = make_orbit_runner(config)
     spread = config.spread
     nd = lane_types(int(config.lanes))
-    f1, f2, i1, l1 = nd["f1"], nd["f2"], nd["i1"], nd["l1"]
+    f1, f2, f3, i1, l1, l2 = nd["f1"], nd["f2"], nd["f3"], nd["i1"], nd["l1"], nd["l2"]
 
     def advance(n_groups: ti.i32, orbit: i1, state: f2, params: f2, sigma: f1, target: l1, steps: l1, status: i1,
                 max_dj: f1, final_dj: f1, aux: f2, acc: f2, sec: f64nd3, sec_count: i32nd1, hist: f64nd3,
-                hist_count: i32nd1, tau_end: f1, opt: LaunchOptions):
+                hist_count: i32nd1, tau_end: f1, marks: f64nd1, snap: f3, snap_steps: l2, marks_taken: i1,
+                mark_next: f1, opt: LaunchOptions):
         n_iter = n_groups
         if ti.static(spread):
             n_iter = BLOCK * opt.n_blocks
@@ -416,7 +525,8 @@ def orbit_kernel(config: KernelConfig):
                 run(g, {"orbit": orbit, "state": state, "params": params, "sigma": sigma, "target": target,
                         "steps": steps, "status": status, "max_dj": max_dj, "final_dj": final_dj, "aux": aux,
                         "acc": acc, "sec": sec, "sec_count": sec_count, "hist": hist, "hist_count": hist_count,
-                        "tau_end": tau_end}, opt)
+                        "tau_end": tau_end, "marks": marks, "snap": snap, "snap_steps": snap_steps,
+                        "marks_taken": marks_taken, "mark_next": mark_next}, opt)
 
     names = tuple(inspect.signature(advance).parameters)
     if names != ("n_groups", *ARRAYS, "opt"):  # pragma: no cover - a guard for whoever edits the signature

@@ -45,13 +45,14 @@ def distance4(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def run(propagate, state, params, sigma, n_steps, *, aux=None, section=None, stop_at=None, stop_at_fli=None,
-        carry=None, progress=None, **options):
+        carry=None, progress=None, marks=None, **options):
     """``propagate(..., indicator="rem")``: the forward run, the return with -sigma for each orbit's
     own steps, and the REM of each orbit (NaN where either run did not end ok). The result is the
     forward run's (its end state, steps, w, |H + 1/2|), with the return's time added to ``wall_s``."""
     refused = [what for what, value in (("companion (aux)", aux), ("Poincare section", section),
                                         ("stop at the threshold", stop_at), ("stop at the threshold", stop_at_fli),
-                                        ("carry from an earlier stop", carry)) if value is not None]
+                                        ("carry from an earlier stop", carry),
+                                        ("readings along the way (marks)", marks)) if value is not None]
     if refused:
         raise NonschwError(f"the REM reads once, at the end of the run and its return: it takes no {refused[0]}")
     start = np.array(state, dtype=np.float64, ndmin=2)

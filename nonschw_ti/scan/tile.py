@@ -6,7 +6,6 @@ orbit is computed independently of tiling and threads, so any tiling gives the s
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -245,91 +244,30 @@ def _twin(spec: ScanSpec, orbits, state, status, params, out: dict, **run) -> No
 
 def _segments(spec: ScanSpec, start, status, params, step: float, options: dict, out: dict, idx,
               seed_times=None, seed_readings=None):
-    """One propagate run of the orbits ``idx`` to the spec's end, or, with checkpoints
-    (``[convergence]``), one run per checkpoint, each going on from the one before (``api.Carry``:
-    bit for bit one run), the map's reading kept at each in ``out["readings"]``. Orbits seeded
-    from a shorter run (``seed_times``: its checkpoint times, the last its end) take their readings
-    up to its end from there (``seed_readings``) and run only the checkpoints after it. Returns the
-    last run's result, its stepping seconds those of every run.
+    """One propagate run of the orbits ``idx`` to the spec's end; with checkpoints
+    (``[convergence]``) the map's reading is kept at each in ``out["readings"]`` by the same run
+    (``propagate(marks=)``: each reading is, bit for bit, that of the run stopped at its time).
+    Orbits seeded from a shorter run (``seed_times``: its checkpoint times, the last its end) take
+    their readings up to its end from there (``seed_readings``); the run keeps the later ones.
 
     With ``stop_at_threshold`` an orbit whose reading has reached the threshold has stopped there
-    (the first passage), so it runs no further piece and keeps that reading at the later
-    checkpoints. In proper time each orbit reaches a checkpoint after steps of its own, and the
-    lanes of a group wait for their slowest orbit at each; so after the first piece the orbits run
-    sorted by the steps it took (lanes of like rates; a lane count or an order never changes a
-    result), and the result comes back in their own order."""
-    ends = [(steps_for(spec, step, params), spec.until_tau)]
-    if spec.checkpoints:
-        ends = [(whole_steps(t, step), None) if spec.until is not None else (ends[0][0], t)
-                for t in spec.checkpoints] + ends
+    (the first passage) and keeps that reading at the later checkpoints, as the runs to those
+    times read."""
     first = 0
     if seed_times is not None:
         first = sum(1 for t in spec.checkpoint_times if t <= seed_times[-1])
         for j, t in enumerate(spec.checkpoint_times[:first]):
             out["readings"][idx, j] = seed_readings[:, int(np.flatnonzero(seed_times == t)[0])]
-    progress, wall, build = options.pop("progress", None), 0.0, 0.0
-    whole, order, live = None, np.arange(len(idx)), None  # (the result so far, in ``order``; the orbits still running)
-    for j, (n_steps, until_tau) in enumerate(ends):
-        if j < first:
-            continue
-        if progress is not None:
-            options["progress"] = lambda done, total, j=j: progress(j * total + done, len(ends) * total)
-        if live is None or live.size:
-            pick = slice(None) if live is None else live
-            res = propagate(start[pick], params[order][pick], step,
-                            np.asarray(n_steps)[order][pick] if np.ndim(n_steps) else n_steps,
-                            status=status[pick], **{**options, "until_tau": until_tau, **_carried(whole, live)})
-            wall, build = wall + res.wall_s, build + res.build_s
-            whole = res if live is None else _put(whole, res, live)
-        if spec.checkpoints:
-            out["readings"][idx[order], j] = whole.outputs[spec.reads.name]
-        start, status = whole.state, whole.status
-        if j + 1 == len(ends):
-            break
-        if spec.until is None and live is None:  # (after the first piece in proper time: by rate)
-            by_rate = np.argsort(whole.steps, kind="stable")
-            whole, order = _in_order(whole, by_rate), order[by_rate]
-            start, status = whole.state, whole.status
-        running = np.ones(len(idx), dtype=bool)
-        if spec.stop_at_threshold:
-            score, threshold = spec.reads.oriented(whole.outputs[spec.reads.name], spec.threshold)
-            running = ~(score >= threshold)
-        live = np.flatnonzero(running)
-    res = dataclasses.replace(whole, wall_s=wall, build_s=build)
-    return _in_order(res, np.argsort(order)) if not np.array_equal(order, np.arange(len(idx))) else res
-
-
-def _carried(whole, live) -> dict:
-    """The ``propagate`` options that go on from ``whole`` for its orbits ``live`` (the first piece: none)."""
-    if whole is None:
-        return {}
-    c = whole.carry()
-    return {"aux": None if whole.aux is None else whole.aux[live],
-            "carry": Carry(acc=None if c.acc is None else c.acc[live], steps=c.steps[live], max_dj=c.max_dj[live],
-                           final_dj=c.final_dj[live])}
-
-
-_PER_ORBIT = ("params", "initial", "state", "status", "steps", "sigma", "max_dJ", "final_dJ", "aux", "acc")
-
-
-def _in_order(res, take: np.ndarray):
-    """``res`` with its per-orbit arrays taken in the order ``take``."""
-    if res.history is not None or res.section is not None:  # (checkpoints keep neither: ``_convergence_table``)
-        raise NonschwError("a run in pieces keeps no history or section points")
-    return dataclasses.replace(res, outputs={k: v[take] for k, v in res.outputs.items()},
-                               **{k: None if getattr(res, k) is None else getattr(res, k)[take] for k in _PER_ORBIT})
-
-
-def _put(whole, part, rows: np.ndarray):
-    """``whole`` with the per-orbit arrays of its orbits ``rows`` those of the later run ``part``
-    (``initial`` stays the first piece's)."""
-    def put(a, b):
-        a = a.copy()
-        a[rows] = b
-        return a
-    return dataclasses.replace(part, outputs={k: put(v, part.outputs[k]) for k, v in whole.outputs.items()},
-                               **{k: None if getattr(whole, k) is None else put(getattr(whole, k), getattr(part, k))
-                                  for k in _PER_ORBIT if k != "initial"}, initial=whole.initial)
+    later = list(spec.checkpoints)[first:] if spec.checkpoints else []
+    marks = ([whole_steps(t, step) for t in later] if spec.until is not None else later) or None
+    res = propagate(start, params, step, steps_for(spec, step, params), status=status, marks=marks, **options)
+    if spec.checkpoints:
+        name = spec.reads.name
+        cols = range(first, len(spec.checkpoint_times) - 1)
+        for j, c in zip(cols, range(len(later))):
+            out["readings"][idx, j] = res.at_marks[name][:, c]
+        out["readings"][idx, -1] = res.outputs[name]
+    return res
 
 
 def rerun_orbit(spec: ScanSpec, orbit: int, *, samples: int | None = None, capacity: int | None = None,
