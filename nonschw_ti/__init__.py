@@ -23,7 +23,8 @@ if TYPE_CHECKING:  # the same names for static tools (type checkers, the API ref
     from .errors import DeformationError, ForbiddenOrbitError, NonschwError
     from .indicators import FLI_THRESHOLD, Section, SectionPoints, classify
     from .integrators.schemes import SCHEMES, Scheme, get_scheme
-    from .system import PARAM_NAMES, STATE_NAMES, Params, Status, hamiltonian, initial_states
+    from .systems.deformed_schwarzschild import PARAM_NAMES, STATE_NAMES, Params, hamiltonian, initial_states
+    from .system import Status
 
 #: The names above, imported on first use (PEP 562): importing one submodule (e.g.
 #: ``nonschw_ti.bench.heyoka`` in a worker process) does not import Taichi.

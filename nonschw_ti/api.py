@@ -32,10 +32,11 @@ from .indicators.reading import FLI_THRESHOLD
 from .indicators.section import Section, SectionPoints
 from .indicators.two_particle import PULL_BACK
 from .integrators.schemes import SCHEMES, Scheme, get_scheme
-from .integrators.sundman import alpha_problem
+from .systems.deformed_schwarzschild.sundman import alpha_problem
 from .system.contract import DEFAULT as SYSTEM_DEFAULT
 from .system.contract import MAX_PARAMS, System, get_system
-from .system import (PARAM_NAMES, STATE_NAMES, Params, Status, initial_states, min_time_factor)
+from .systems.deformed_schwarzschild import PARAM_NAMES, STATE_NAMES, Params, initial_states, min_time_factor
+from .system import Status
 
 #: Names that ``integrate(vary=...)`` accepts besides the parameters.
 START_NAMES = ("r0", "theta0", "pr0")

@@ -13,7 +13,8 @@ os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
 # at every lane count. Subprocesses (the command-line tests) inherit the setting.
 os.environ.setdefault("NONSCHW_TI_LANES", "1")
 
-from nonschw_ti import Params, system  # noqa: E402
+from nonschw_ti import Params  # noqa: E402
+from nonschw_ti.systems import deformed_schwarzschild as metric  # noqa: E402
 from nonschw_ti.engine import runtime  # noqa: E402
 from nonschw_ti.products.recording import read_recording  # noqa: E402
 
@@ -47,7 +48,7 @@ def fig6a_batch(n: int):
     q = 5e-4 + 7e-4 * np.arange(n) / max(n - 1, 1)
     params = np.tile(FIG6A.as_row(), (n, 1))
     params[:, 2] = q
-    state, status = system.initial_states(params, 70.0)
+    state, status = metric.initial_states(params, 70.0)
     return state, params, status
 
 
@@ -76,7 +77,7 @@ def snapshot(path):
 
 def params_toml(params: Params = FIG1, **starts: float) -> str:
     """The [params] table of a spec: E, L, Q, k0..k3 of ``params`` and the starts given (r0, pr0)."""
-    values = {**{name: getattr(params, name) for name in system.PARAM_NAMES}, **starts}
+    values = {**{name: getattr(params, name) for name in metric.PARAM_NAMES}, **starts}
     return "[params]\n" + "".join(f"{k} = {v!r}\n" for k, v in values.items())
 
 

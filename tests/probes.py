@@ -5,10 +5,10 @@ tests and the test that K vectors move as K single ones."""
 from nonschw_ti._taichi import ti
 from nonschw_ti.errors import NonschwError
 from nonschw_ti.integrators.composer import FlowSet, make_step
-from nonschw_ti.integrators.flows import PAPER, vec5, vec7
+from nonschw_ti.systems.deformed_schwarzschild.flows import PAPER, vec5, vec7
 from nonschw_ti.integrators.schemes import Scheme
-from nonschw_ti.integrators.sundman import alpha_flows
-from nonschw_ti.integrators.tangent import PAPER_TANGENT
+from nonschw_ti.systems.deformed_schwarzschild.sundman import alpha_flows
+from nonschw_ti.systems.deformed_schwarzschild.tangent import PAPER_TANGENT
 from nonschw_ti.engine import runtime
 
 #: What ``probe_kernel`` can apply: the sub-flows A..G, D..G fused, or a whole step of a scheme.

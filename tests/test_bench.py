@@ -59,7 +59,7 @@ def test_heyoka_equations_are_hamiltons_of_the_time_transformed_K(spec, heyoka_b
     """dy/dw of the heyoka system at a point equals (1 + h) times our NumPy grad H, rotated
     (the (H + 1/2) h' term vanishes on H = -1/2), for orbit and neighbour alike."""
     hy, _ = heyoka_batch
-    from nonschw_ti.system import hamiltonian_gradient, h
+    from nonschw_ti.systems.deformed_schwarzschild import hamiltonian_gradient, h
 
     state, nb, params, _ = heyoka.fig06a_points(spec)
     i = CHAOTIC

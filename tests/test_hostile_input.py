@@ -197,10 +197,11 @@ def test_any_argument_list_runs_or_exits_2(args):
 def test_propagate_refuses_to_start_nan_and_invalid_orbits_instead_of_calling_them_captured():
     import numpy as np
 
-    from nonschw_ti import Status, api, system
+    from nonschw_ti import Status, api
+    from nonschw_ti.systems import deformed_schwarzschild as metric
 
     p = np.tile(FIG1.as_row(), (5, 1))
-    state, status = system.initial_states(p, 15.0)
+    state, status = metric.initial_states(p, 15.0)
     state[1, 1] = np.nan  # theta
     p[2, 0] = np.nan      # E
     p[3, 3] = -2.0        # k0: 1 + k0 < 0

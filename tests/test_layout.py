@@ -20,6 +20,7 @@ LAYERS = (
     ("errors", "_version", "_taichi", "_children", "_lazy", "files", "resources"),
     ("system",),
     ("integrators",),
+    ("systems",),  # one folder per system (its NumPy side, flows and Taichi side)
     ("indicators",),
     ("engine",),
     ("api", "xarray_io"),
@@ -120,12 +121,8 @@ def test_no_import_circle():
             visit(m, [m])
 
 
-#: The modules of one system (issue 26): its System row, its NumPy side, its flows and kernel side.
-SYSTEM_MODULES = {f"nonschw_ti.{m}" for m in (
-    "system.deformed_schwarzschild", "system.henon_heiles", "system.hamiltonian", "system.params", "system.initial",
-    "integrators.flows", "integrators.tangent", "integrators.sundman", "integrators.reference",
-    "integrators.deformed_schwarzschild", "integrators.henon_heiles", "system.reissner_nordstrom",
-    "integrators.reissner_nordstrom")}
+#: The modules of one system (issues 26, 41): its folder under nonschw_ti.systems.
+SYSTEM_MODULES = {m for m in MODULES if m == "nonschw_ti.systems" or m.startswith("nonschw_ti.systems.")}
 #: What ``nonschw_ti.system`` exports that belongs to no one system.
 SYSTEM_NEUTRAL = {"Status", "NOT_RUN", "status_counts", "contract"}
 #: The front ends that exist for the paper's metric and so read it directly (its Params, E..k3,
@@ -152,7 +149,7 @@ def _system_imports(module: str, path: pathlib.Path) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("module", sorted(m for m in MODULES if _layer(m) > _layer("nonschw_ti.integrators")
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if _layer(m) > _layer("nonschw_ti.systems")
                                           and not m.startswith(METRIC_FRONT_ENDS) and m != "nonschw_ti"))
 def test_no_module_above_the_integrators_names_a_system(module):
     named = _system_imports(module, MODULES[module])
@@ -163,9 +160,9 @@ def test_no_module_above_the_integrators_names_a_system(module):
 def test_the_system_rule_sees_a_named_system(tmp_path):
     fake = tmp_path / "nonschw_ti" / "engine" / "bad.py"
     fake.parent.mkdir(parents=True)
-    fake.write_text("from ..system import Params, Status\nfrom ..integrators.flows import hamiltonian\n")
+    fake.write_text("from ..system import Params, Status\nfrom ..systems.deformed_schwarzschild.flows import hamiltonian\n")
     assert _system_imports("nonschw_ti.engine.bad", fake) == {"nonschw_ti.system:Params",
-                                                              "nonschw_ti.integrators.flows"}
+                                                              "nonschw_ti.systems.deformed_schwarzschild.flows"}
 
 
 def test_the_checker_sees_an_upward_import_and_a_circle(tmp_path):

@@ -20,7 +20,8 @@ from nonschw_ti.api import STEP_TOLERANCE, threshold_problem, whole_steps
 from nonschw_ti.cli import main
 from nonschw_ti.errors import NonschwError
 from nonschw_ti.indicators import carrier
-from nonschw_ti.system import Status, initial_states
+from nonschw_ti.system import Status
+from nonschw_ti.systems.deformed_schwarzschild import initial_states
 
 from conftest import FIG6A, params_toml
 

@@ -15,7 +15,7 @@ from ..api import integrate, propagate
 from ..indicators import classify
 from ..integrators.schemes import SCHEMES
 from ..scan import compute_tile, find_spec, load_spec
-from ..system import Params, initial_states
+from ..systems.deformed_schwarzschild import Params, initial_states
 
 
 #: steps tried per scheme in the accuracy-vs-cost table

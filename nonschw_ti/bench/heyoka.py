@@ -5,11 +5,11 @@ The system is the one our kernels integrate: the time-transformed Hamiltonian
 
     K = (1 + h) (H + p0),    p0 = 1/2,    d tau = (1 + h) dw,    h = k0 + k1/r + k2/r^2 + k3/r^3
 
-with H of (H1) (``nonschw_ti.system.hamiltonian``), in the new time w. Hamilton's equations of
-K are built symbolically (``hy.diff``) with the seven constants (E, L, Q, k0, k1, k2, k3) as
-runtime parameters ``hy.par[0..6]``, so one compiled integrator serves every point. Each batch
-lane carries 8 variables: the orbit (r, theta, p_r, p_theta) and its neighbour; tau is not
-needed (the run ends at a fixed w).
+with H of (H1) (``nonschw_ti.systems.deformed_schwarzschild.hamiltonian``), in the new time w.
+Hamilton's equations of K are built symbolically (``hy.diff``) with the seven constants (E, L, Q,
+k0, k1, k2, k3) as runtime parameters ``hy.par[0..6]``, so one compiled integrator serves every
+point. Each batch lane carries 8 variables: the orbit (r, theta, p_r, p_theta) and its neighbour;
+tau is not needed (the run ends at a fixed w).
 
 The two-particle rule is ours (``indicators.two_particle``): d is the Euclidean distance in
 (r, theta, p_r, p_theta); once d >= 0.1, log10(d/d0) is accumulated and the neighbour is pulled
@@ -44,7 +44,8 @@ import traceback
 import numpy as np
 
 from ..errors import install_hint
-from ..system import Status, hamiltonian
+from ..system import Status
+from ..systems.deformed_schwarzschild import hamiltonian
 
 #: How to install the optional peer.
 INSTALL_HINT = install_hint("peer")
@@ -309,7 +310,7 @@ def fig06a_points(spec):
     """(state (N, 5), neighbour (N, 5), params (N, 7), ok (N,)) of a fig06a-like FLI spec: our
     initial states and two-particle neighbours (the same points our scan integrates)."""
     from ..indicators.two_particle import neighbour_states
-    from ..system import initial_states
+    from ..systems.deformed_schwarzschild import initial_states
 
     params, r0, pr0, _, _ = spec.orbit_table()
     state, status = initial_states(params, r0, pr0=pr0)

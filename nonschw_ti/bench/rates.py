@@ -19,7 +19,8 @@ from ..api import propagate
 from ..engine import runtime
 from ..indicators import carrier
 from ..scan import find_spec, load_spec, run_scan
-from ..system import Params, Status, initial_states
+from ..systems.deformed_schwarzschild import Params, initial_states
+from ..system import Status
 
 
 FIG6A = Params(E=0.9915, L=4.0, Q=8e-4, k0=1e-4, k1=1e-2, k2=0.1, k3=1.0)
@@ -75,12 +76,12 @@ def system_batch(name: str, n: int):
     Fig. 6a orbits (sigma = 4); Reissner-Nordstrom at its default parameters, r0 over [12, 60]
     (sigma = 4); Henon-Heiles on its section at E = 1/8 (y over [-0.3, 0.5], p_y = 0, step 0.05)."""
     if name == "reissner-nordstrom":
-        from ..system import reissner_nordstrom
+        from ..systems import reissner_nordstrom
         params = np.tile(np.array(reissner_nordstrom.SYSTEM.defaults), (n, 1))
         state, ok = reissner_nordstrom.initial_states(params, np.linspace(12.0, 60.0, n))
         return state, params, np.where(ok, 0, int(Status.FORBIDDEN)).astype(np.int32), SIGMA
     if name == "henon-heiles":
-        from ..system import henon_heiles
+        from ..systems import henon_heiles
         state, _ = henon_heiles.start_on_section(np.linspace(-0.3, 0.5, n), 0.0, 0.125)
         return state, np.full((n, 1), 0.125), np.zeros(n, np.int32), 0.05
     state, params, status = fig6a_batch(n)

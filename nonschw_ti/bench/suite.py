@@ -12,7 +12,7 @@ import numpy as np
 from .._taichi import TAICHI_VERSION
 from .._version import __version__
 from ..engine import runtime
-from ..integrators import reference
+from ..systems.deformed_schwarzschild import reference
 from .accuracy import accuracy_table, alpha_accuracy_table, alpha_scan_comparison, fli_cost_table
 from .baseline import c_baseline, c_ratio_table
 from .compile import compile_table

@@ -14,7 +14,8 @@ from ..engine import runtime
 from ..engine.runtime import BUILD_LOG
 from ..errors import NonschwError
 from ..integrators.schemes import SCHEMES
-from ..system import PARAM_NAMES, Params, Status, require_allowed
+from ..systems.deformed_schwarzschild import PARAM_NAMES, Params, require_allowed
+from ..system import Status
 
 def _figures_backend() -> None:
     """A command draws its figures into files with Agg (``products.plots``): an MPLBACKEND from

@@ -5,7 +5,8 @@ import json
 
 from ..errors import NonschwError
 from ..indicators import METHODS, REGISTRY, declared_outputs
-from ..system import Status, require_allowed
+from ..system import Status
+from ..systems.deformed_schwarzschild import require_allowed
 from ..system.contract import DEFAULT
 from .common import (
     add_integrator,

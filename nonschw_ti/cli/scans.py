@@ -82,7 +82,7 @@ def cmd_scan(args) -> int:
 
 
 def _scan(args, writers) -> int:
-    from ..integrators.sundman import alpha_problem
+    from ..systems.deformed_schwarzschild.sundman import alpha_problem
     from ..products.writing import check_product_paths
     from ..scan import find_spec, load_spec, run_scan
 

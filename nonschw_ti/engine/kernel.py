@@ -85,7 +85,7 @@ class KernelConfig:
     """What a kernel is compiled for (every field is a compile-time choice).
 
     ``alpha`` != 0 (or ``alpha_path``) steps with the Sundman-type flows d tau = (1 + h) r^alpha dw
-    of ``integrators.sundman``; alpha = 0 without ``alpha_path`` is the paper's scheme."""
+    of the metric's ``sundman`` module; alpha = 0 without ``alpha_path`` is the paper's scheme."""
 
     scheme: Scheme
     fused: bool = False

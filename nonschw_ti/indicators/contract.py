@@ -195,7 +195,7 @@ class Indicator:
         finish: ``finish(acc: dict[column, (N,)], steps (N,), sigma (N,), ok (N,)) -> {output: (N,)}``.
         start: carriers with a companion: ``start(state (N, 5), params (N, 7), d0) -> (aux (N, aux_width), ok (N,))``.
         aux_width: carriers: the floats of the companion state (5: a neighbour orbit; 4K: K
-            deviation vectors, which the tangent maps carry, ``integrators.tangent``; 0: none).
+            deviation vectors, which the system's tangent maps carry; 0: none).
         requires: observers: the carrier outputs they read (e.g. ("fli",)).
         steps_per_step: carriers: scheme steps per orbit step (2: the orbit and a neighbour orbit).
         lanes: carriers: the most orbits a CPU thread carries as SIMD lanes by default (an

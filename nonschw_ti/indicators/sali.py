@@ -4,7 +4,7 @@
     SALI(w) = min(|u1 + u2|, |u1 - u2|),    u_i = v_i / |v_i|
 
 Both vectors start tangent to the energy surface H = -1/2 and orthogonal to each other, are
-carried by the same Jacobians (``integrators.tangent``: one Jacobian per sub-flow for both) and
+carried by the same Jacobians (the system's tangent maps: one Jacobian per sub-flow for both) and
 are renormalised every step. On a regular orbit they stay apart in the torus' tangent space and
 SALI fluctuates around a positive value; on a chaotic one both align with the most unstable
 direction and SALI falls exponentially, as exp(-(lambda_1 - lambda_2) w), to the rounding floor.

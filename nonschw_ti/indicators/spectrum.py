@@ -2,7 +2,7 @@
 Galgani, Giorgilli & Strelcyn, Meccanica 15 (1980) 9).
 
 Four deviation vectors start as the unit vectors of (r, theta, p_r, p_theta), are carried by the
-same Jacobians (``integrators.tangent``: one per sub-flow for all four) and after every step are
+same Jacobians (the system's tangent maps: one per sub-flow for all four) and after every step are
 orthonormalised by modified Gram-Schmidt, in order; the logarithms of the four norms before
 normalisation accumulate, and
 

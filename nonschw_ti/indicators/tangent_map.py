@@ -1,7 +1,7 @@
 """FLI, Lyapunov exponent and MEGNO from the exact tangent map of the splitting scheme.
 
 A unit deviation vector tangent to H = -1/2 is carried by the exact Jacobians of the sub-flows
-(``integrators.tangent``), composed in the order of the scheme, renormalised every step with the
+(the system's tangent maps), composed in the order of the scheme, renormalised every step with the
 growth ln|v| accumulated (Froeschle, Lega & Gonczi, Celest. Mech. 67 (1997) 41):
 
     FLI(w) = sum_j log10 |v_j|,     lambda = (sum_j ln |v_j|) / w

@@ -1,8 +1,7 @@
-"""The integrators: the exact sub-flows of the split Hamiltonian (``flows``), their tangent maps
-(``tangent``), the alpha-flows of the Sundman-type transformation (``sundman``), the one
-composer of S2 stages (``composer``), the scheme table (``schemes``) and the NumPy reference
-(``reference``). This ``__init__`` exports the scheme table only; the Taichi parts are
-imported by the engine."""
+"""What every system's step is built from: the one composer of S2 stages (``composer``), the
+scheme table (``schemes``) and the lane math (``lanemath``). A system's exact flows and its
+Taichi side live in its folder (``nonschw_ti.systems``). This ``__init__`` exports the scheme
+table only; the Taichi parts are imported by the engine and the systems' kernels."""
 from .schemes import SCHEMES, Scheme, get_scheme
 
 __all__ = ["SCHEMES", "Scheme", "get_scheme"]

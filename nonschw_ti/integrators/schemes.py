@@ -3,7 +3,7 @@
     S(sigma) = S2(c_1 sigma) S2(c_2 sigma) ... S2(c_m sigma),   sum c_i = 1,  c_i = c_{m+1-i}
 
 where S2 is the seven-operator leapfrog of the time-transformed Hamiltonian
-(``integrators.flows``). Adding a scheme is adding a row; the kernels unroll the stage list
+(the metric's ``flows``). Adding a scheme is adding a row; the kernels unroll the stage list
 with ``ti.static`` and every "all schemes" test iterates ``SCHEMES``.
 """
 from __future__ import annotations

@@ -26,7 +26,8 @@ import numpy as np
 from ..products import plots
 from ..scan import load_spec, read_dataset, run_scan
 from ..scan.spec_toml import derive
-from ..system import Status, initial_states
+from ..system import Status
+from ..systems.deformed_schwarzschild import initial_states
 from .claims import judge
 
 #: The starting radii of the paper's FLI figures (Zhang, Zhou, Liu & Wu, Universe 8 (2022)).

@@ -31,7 +31,8 @@ import numpy as np
 from ..errors import NonschwError
 from ..scan.spec import ScanSpec
 from ..scan.spec_toml import derive
-from ..system import Params, Status, p_theta_squared
+from ..systems.deformed_schwarzschild import Params, p_theta_squared
+from ..system import Status
 
 #: Cells per axis of a panel's map, by the claims' preset.
 GRID = {"quick": 32, "full": 128}

@@ -61,7 +61,7 @@ class System:
     start_status: Callable
     neighbour: Callable
     kernel: "str | Callable[[], KernelSide]"
-    #: whether the time transformation alpha (``integrators.sundman``) applies (the paper's metric only)
+    #: whether the time transformation alpha applies (the paper's metric only: its ``sundman``)
     has_alpha: bool = False
     #: the Poincare section: the coordinate (0 or 1) whose value ``section_at`` defines the plane,
     #: crossed with its momentum positive (``Section.direction`` = +1)
@@ -216,9 +216,9 @@ def get_system(system: "str | System | None" = None) -> System:
 
 
 #: The modules of the shipped systems (each defines SYSTEM).
-SHIPPED = {"deformed-schwarzschild": "nonschw_ti.system.deformed_schwarzschild",
-           "henon-heiles": "nonschw_ti.system.henon_heiles",
-           "reissner-nordstrom": "nonschw_ti.system.reissner_nordstrom"}
+SHIPPED = {"deformed-schwarzschild": "nonschw_ti.systems.deformed_schwarzschild",
+           "henon-heiles": "nonschw_ti.systems.henon_heiles",
+           "reissner-nordstrom": "nonschw_ti.systems.reissner_nordstrom"}
 
 
 def _load_shipped() -> None:

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from nonschw_ti import integrate, propagate, system
-from nonschw_ti.integrators import reference
+from nonschw_ti import integrate, propagate
+from nonschw_ti.systems import deformed_schwarzschild as metric
+from nonschw_ti.systems.deformed_schwarzschild import reference
 
 from conftest import FIG1, FIG6A, FIG12, rel_err
 
@@ -15,7 +16,7 @@ CASES = [(FIG1, 15.0), (FIG1, 50.0), (FIG6A, 70.0), (FIG6A, 30.0), (FIG12, 15.0)
 
 def _batch():
     params = np.stack([p.as_row() for p, _ in CASES])
-    y, status = system.initial_states(params, [r for _, r in CASES])
+    y, status = metric.initial_states(params, [r for _, r in CASES])
     assert (status == 0).all()
     return y, params
 
@@ -70,7 +71,7 @@ def test_history_is_strided_and_ends_at_the_last_step():
     np.testing.assert_array_equal(res.history["r"][:, 10], res.state[:, 0])
     # recorded dJ is |H + 1/2| of the recorded state
     hs = np.stack([res.history[k][0, :11] for k in ("r", "theta", "p_r", "p_theta")], axis=-1)
-    np.testing.assert_allclose(res.history["dJ"][0, :11], system.constraint_error(hs, FIG1.as_row()), atol=1e-16)
+    np.testing.assert_allclose(res.history["dJ"][0, :11], metric.constraint_error(hs, FIG1.as_row()), atol=1e-16)
     assert np.isnan(res.history["r"][0, 11:]).all()
     odd = integrate(FIG1, r0=15.0, step=1.0, until=1000.0, samples=3)
     assert odd.history_count[0] == 4

@@ -17,7 +17,8 @@ from nonschw_ti.engine import batch, runtime
 from nonschw_ti.errors import NonschwError
 from nonschw_ti.indicators.section import Section
 from nonschw_ti.integrators.schemes import SCHEMES
-from nonschw_ti.system import Params, Status, initial_states
+from nonschw_ti.systems.deformed_schwarzschild import Params, initial_states
+from nonschw_ti.system import Status
 
 FIG6A = Params(E=0.9915, L=4.0, Q=8e-4, k0=1e-4, k1=1e-2, k2=0.1, k3=1.0)
 

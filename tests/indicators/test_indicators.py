@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from nonschw_ti import Status, integrate, propagate, system
+from nonschw_ti import Status, integrate, propagate
+from nonschw_ti.systems import deformed_schwarzschild as metric
 from nonschw_ti import Section, classify, fast_lyapunov_indicator, poincare_section
 
 from conftest import FIG1, log_w_slope
@@ -100,7 +101,7 @@ def test_integrable_section_lies_on_the_analytic_curve():
         assert pts["r"].size >= 10
         on_curve = np.stack([pts["r"], np.full_like(pts["r"], math.pi / 2), pts["p_r"],
                              np.full_like(pts["r"], math.sqrt(K - Q0.L**2))], axis=-1)
-        assert np.max(np.abs(system.hamiltonian(on_curve, Q0.as_row()) + 0.5)) <= 1e-8
+        assert np.max(np.abs(metric.hamiltonian(on_curve, Q0.as_row()) + 0.5)) <= 1e-8
 
 
 def test_refined_crossings_lie_on_the_plane_at_the_orbit_dJ_level():

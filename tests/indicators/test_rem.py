@@ -18,7 +18,7 @@ from nonschw_ti.scan import parse_spec, read_dataset, run_scan
 from nonschw_ti.scan.extend import extended_spec
 from nonschw_ti.scan.run import ScanError
 from nonschw_ti.scan.spec import SpecError
-from nonschw_ti.system import Params, initial_states
+from nonschw_ti.systems.deformed_schwarzschild import Params, initial_states
 
 from conftest import fig6a_spec
 

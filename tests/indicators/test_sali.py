@@ -5,7 +5,7 @@ import numpy as np
 from nonschw_ti import integrate
 from nonschw_ti.indicators import REGISTRY
 from nonschw_ti.indicators.sali import start
-from nonschw_ti.system import hamiltonian_gradient, initial_states
+from nonschw_ti.systems.deformed_schwarzschild import hamiltonian_gradient, initial_states
 
 from conftest import FIG1
 

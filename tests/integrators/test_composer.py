@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from nonschw_ti import SCHEMES, initial_states, propagate
-from nonschw_ti.integrators import reference
+from nonschw_ti.systems.deformed_schwarzschild import reference
 from nonschw_ti.integrators.composer import schedule
 
 from conftest import FIG1

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from nonschw_ti import propagate, system
+from nonschw_ti import propagate
+from nonschw_ti.systems import deformed_schwarzschild as metric
 
 from conftest import FIG1, FIG6A
 
@@ -42,14 +43,14 @@ def test_gradient_is_that_of_the_hamiltonian():
     for i in range(4):
         e = np.zeros(4)
         e[i] = 1e-6 * max(1.0, abs(y[i]))
-        fd = (system.hamiltonian(y + e, p) - system.hamiltonian(y - e, p)) / (2 * e[i])
+        fd = (metric.hamiltonian(y + e, p) - metric.hamiltonian(y - e, p)) / (2 * e[i])
         assert fd == pytest.approx(grad[i], rel=1e-7, abs=1e-12)
 
 
 @pytest.mark.parametrize("params,r0", [(FIG1, 15.0), (FIG1, 50.0), (FIG6A, 70.0)])
 def test_s4_agrees_with_dop853(params, r0):
     p = params.as_row()
-    y0, status = system.initial_states(p[None], r0)
+    y0, status = metric.initial_states(p[None], r0)
     assert status[0] == 0
     w_end, sigma = 200.0, 0.05
     sol = solve_ivp(rhs, (0.0, w_end), y0[0], method="DOP853", rtol=1e-13, atol=1e-13, args=(p,))
@@ -66,7 +67,7 @@ def test_s4_agrees_with_dop853(params, r0):
 @pytest.mark.parametrize("fused", [False, True])
 def test_time_reversibility(fused):
     p = FIG1.as_row()
-    y0, _ = system.initial_states(np.tile(p, (2, 1)), [15.0, 50.0])
+    y0, _ = metric.initial_states(np.tile(p, (2, 1)), [15.0, 50.0])
     fwd = propagate(y0, p, 1.0, 2000, fused=fused)
     back = propagate(fwd.state, p, -1.0, 2000, fused=fused)
     scale = np.maximum(np.abs(y0[:, :4]), 1.0)
@@ -93,7 +94,7 @@ def _step_jacobian(y, p, sigma, h=1e-6):
 @pytest.mark.parametrize("r0,sigma", [(15.0, 1.0), (50.0, 4.0)])
 def test_one_s4_step_is_symplectic(r0, sigma):
     p = FIG1.as_row()
-    y0, _ = system.initial_states(p[None], r0)
+    y0, _ = metric.initial_states(p[None], r0)
     y = propagate(y0, p, 1.0, 37).state[0]  # a generic point with p_r != 0
     assert abs(y[2]) > 1e-3
     m = _step_jacobian(y, p, sigma)

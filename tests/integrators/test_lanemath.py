@@ -14,7 +14,7 @@ import pytest
 
 from nonschw_ti._taichi import ti
 from nonschw_ti.integrators import lanemath as lm
-from nonschw_ti.integrators import reference
+from nonschw_ti.systems.deformed_schwarzschild import reference
 
 LD = np.longdouble
 #: the bounds this module asserts (and lanemath's header reports): max ulp error < 1 everywhere

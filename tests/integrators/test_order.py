@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from nonschw_ti import SCHEMES, Scheme, propagate, system
+from nonschw_ti import SCHEMES, Scheme, propagate
+from nonschw_ti.systems import deformed_schwarzschild as metric
 
 from conftest import FIG1
 
@@ -14,7 +15,7 @@ SPAN = 240.0
 def _errors(scheme, ladder, w=1000.0):
     """|r(w) - r_ref(w)| on Fig. 1's orbit r0 = 15, reference S4 at sigma = 0.01."""
     p = FIG1.as_row()
-    y, _ = system.initial_states(np.tile(p, (len(ladder), 1)), 15.0)
+    y, _ = metric.initial_states(np.tile(p, (len(ladder), 1)), 15.0)
     res = propagate(y, p, ladder, np.round(w / ladder).astype(np.int64), scheme=scheme)
     ref = propagate(y[:1], p, 0.01, int(round(w / 0.01)), scheme="S4")
     assert (res.status == 0).all() and ref.status[0] == 0
@@ -26,7 +27,7 @@ def reference_state():
     """Fig. 1's orbit r0 = 15 at w = SPAN with the eighth-order scheme at sigma = 0.01 (its own
     error is below 1e-13 relative; the S6-KahanLi run at sigma = 0.02 agrees to 4e-13)."""
     p = FIG1.as_row()
-    y0, _ = system.initial_states(p[None], 15.0)
+    y0, _ = metric.initial_states(p[None], 15.0)
     return y0, propagate(y0, p, 0.01, int(SPAN / 0.01), scheme="S8-KahanLi").state[0]
 
 

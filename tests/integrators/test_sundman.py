@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from nonschw_ti import SCHEMES, Status, integrate, propagate, system
+from nonschw_ti import SCHEMES, Status, integrate, propagate
+from nonschw_ti.systems import deformed_schwarzschild as metric
 from nonschw_ti.engine import runtime
 from nonschw_ti import Section, classify, fast_lyapunov_indicator
 
@@ -53,7 +54,7 @@ def test_alpha_flow_jacobians_equal_finite_differences(name, alpha):
 
 def test_alpha_zero_path_reproduces_the_paper_scheme():
     p = FIG1.as_row()
-    y0, _ = system.initial_states(np.tile(p, (2, 1)), [15.0, 50.0])
+    y0, _ = metric.initial_states(np.tile(p, (2, 1)), [15.0, 50.0])
     for scheme in ("S2", "S4"):
         for fused in (False, True):
             paper = propagate(y0, p, 1.0, 1000, scheme=scheme, fused=fused)
@@ -67,7 +68,7 @@ def alpha_reference(request):
     a = request.param
     span = 240.0 / SCALE**a
     p = FIG1.as_row()
-    y0, _ = system.initial_states(p[None], 15.0)
+    y0, _ = metric.initial_states(p[None], 15.0)
     ref = propagate(y0, p, 0.01 / SCALE**a, int(round(span / (0.01 / SCALE**a))), scheme="S8-KahanLi", alpha=a)
     return a, span, y0, ref.state[0]
 
@@ -104,7 +105,7 @@ def test_until_tau_stops_every_orbit_at_its_proper_time():
     assert [Status(s) for s in res.status] == [Status.OK, Status.OK, Status.FORBIDDEN]
     tau = res.state[:2, 4]
     r = res.state[:2, 0]
-    one_step = 0.04 * (1.0 + system.h(r, *FIG1.as_row()[3:])) * r**1.5 * 1.5  # d tau of a step, with margin
+    one_step = 0.04 * (1.0 + metric.h(r, *FIG1.as_row()[3:])) * r**1.5 * 1.5  # d tau of a step, with margin
     assert np.all(tau >= 2e5) and np.all(tau - 2e5 < one_step), (tau, one_step)
     # the samples come at every 2e5/50 of proper time, ending at the last step
     m = res.history_count[0]
@@ -126,7 +127,7 @@ def test_alpha_three_halves_section_lies_on_the_integrable_curve():
         assert np.max(np.abs(pts["theta"] - math.pi / 2)) <= 1e-10
         curve = np.stack([pts["r"], np.full_like(pts["r"], math.pi / 2), pts["p_r"],
                           np.full_like(pts["r"], math.sqrt(K - q0.L**2))], axis=-1)
-        assert np.max(np.abs(system.hamiltonian(curve, q0.as_row()) + 0.5)) <= 1e-8
+        assert np.max(np.abs(metric.hamiltonian(curve, q0.as_row()) + 0.5)) <= 1e-8
 
 
 @pytest.mark.parametrize("method", ["two-particle", "tangent"])

@@ -3,7 +3,8 @@ symplecticity of the tangent map of a whole S4 step."""
 import numpy as np
 import pytest
 
-from nonschw_ti import SCHEMES, propagate, system
+from nonschw_ti import SCHEMES, propagate
+from nonschw_ti.systems import deformed_schwarzschild as metric
 from nonschw_ti.engine import runtime
 from nonschw_ti.indicators.tangent_map import tangent_start
 
@@ -28,7 +29,7 @@ def _points():
     out = []
     for params, r0 in ((FIG1, 15.0), (FIG1, 50.0), (FIG12, 20.0)):
         p = params.as_row()
-        y0, _ = system.initial_states(p[None], r0)
+        y0, _ = metric.initial_states(p[None], r0)
         out.append((propagate(y0, p, 1.0, 53).state[0], p))
     return out
 
@@ -82,16 +83,16 @@ def test_step_tangent_map_is_symplectic_and_matches_differences(scheme, fused):
 
 def test_tangent_start_is_on_the_energy_surface():
     p = FIG1.as_row()
-    y, _ = system.initial_states(np.tile(p, (3, 1)), [15.0, 30.0, 50.0])
+    y, _ = metric.initial_states(np.tile(p, (3, 1)), [15.0, 30.0, 50.0])
     v = tangent_start(y, p)
-    grad = system.hamiltonian_gradient(y, p)
+    grad = metric.hamiltonian_gradient(y, p)
     np.testing.assert_allclose(np.linalg.norm(v, axis=1), 1.0, rtol=1e-15)
     assert np.max(np.abs(np.sum(v * grad, axis=1))) < 1e-14
     # the gradient itself, against finite differences of H
     for i in range(4):
         e = np.zeros(5)
         e[i] = 1e-6
-        fd = (system.hamiltonian(y + e, p) - system.hamiltonian(y - e, p)) / 2e-6
+        fd = (metric.hamiltonian(y + e, p) - metric.hamiltonian(y - e, p)) / 2e-6
         np.testing.assert_allclose(grad[:, i], fd, rtol=1e-6, atol=1e-10)
 
 

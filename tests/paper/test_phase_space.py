@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nonschw_ti.paper import phase_space
-from nonschw_ti.system import Params, p_theta_squared
+from nonschw_ti.systems.deformed_schwarzschild import Params, p_theta_squared
 
 FIG1 = Params()
 ROW = np.array([FIG1.E, FIG1.L, FIG1.Q, FIG1.k0, FIG1.k1, FIG1.k2, FIG1.k3])

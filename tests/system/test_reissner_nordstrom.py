@@ -8,8 +8,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from nonschw_ti import api
-from nonschw_ti.system import Params, initial_states
-from nonschw_ti.system import reissner_nordstrom as rn
+from nonschw_ti.systems.deformed_schwarzschild import Params, initial_states
+from nonschw_ti.systems import reissner_nordstrom as rn
 
 from tangent_check import tangent_vs_differences
 

@@ -4,8 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from nonschw_ti import Status, integrate, propagate, system
-from nonschw_ti.integrators import reference
+from nonschw_ti import Status, integrate, propagate
+from nonschw_ti.systems import deformed_schwarzschild as metric
+from nonschw_ti.systems.deformed_schwarzschild import reference
 
 from conftest import FIG1
 
@@ -47,7 +48,7 @@ def test_non_finite_values_are_reported():
 
 def test_reference_reports_the_same_codes():
     p = FIG1.as_row()
-    y0, _ = system.initial_states(np.tile(p, (2, 1)), [3.0, 15.0])
+    y0, _ = metric.initial_states(np.tile(p, (2, 1)), [3.0, 15.0])
     y = np.vstack([y0, [[15.0, math.pi / 2, 0.0, 1e200, 0.0]]])
     params = np.tile(p, (3, 1))
     ref_state, ref_status, ref_steps, _ = reference.propagate(y, params, 1.0, 300, escape_radius=50.0)

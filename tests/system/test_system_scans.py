@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 from nonschw_ti import Status
 from nonschw_ti.scan import parse_spec, read_dataset, run_scan
 from nonschw_ti.scan.spec_toml import find_spec, load_spec
-from nonschw_ti.system import henon_heiles as hh
+from nonschw_ti.systems import henon_heiles as hh
 
 E = 0.125
 SECTION = f"""
@@ -244,6 +244,6 @@ def test_the_journals_slots_are_the_kernels_columns():
     from nonschw_ti.engine.history import ORBIT_COLS
     from nonschw_ti.indicators.section import POINT_COLS
     from nonschw_ti.scan.spec import POINT_SLOTS, STATE_SLOTS
-    from nonschw_ti.system import STATE_NAMES
+    from nonschw_ti.systems.deformed_schwarzschild import STATE_NAMES
 
     assert POINT_SLOTS == POINT_COLS and STATE_SLOTS == STATE_NAMES and set(STATE_SLOTS) < set(ORBIT_COLS)

@@ -11,7 +11,7 @@ from nonschw_ti import api
 from nonschw_ti.errors import NonschwError
 from nonschw_ti.integrators.schemes import SCHEMES
 from nonschw_ti.system import contract
-from nonschw_ti.system import henon_heiles as hh
+from nonschw_ti.systems import henon_heiles as hh
 
 from tangent_check import tangent_vs_differences
 

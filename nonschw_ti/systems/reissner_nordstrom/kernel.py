@@ -1,4 +1,4 @@
-"""The Reissner-Nordstrom system's five exact parts (``system.reissner_nordstrom``) as Taichi
+"""The Reissner-Nordstrom system's five exact parts (``systems.reissner_nordstrom``) as Taichi
 functions, with their Jacobians on deviation vectors; p = (E, L, Q, C, Qe, 0, 0).
 
     H1 (kick, r and theta fixed), with N = E - C/r, f = 1 - 2/r + Qe^2/r^2, G = -N^2/(2f),
@@ -19,12 +19,12 @@ functions, with their Jacobians on deviation vectors; p = (E, L, Q, C, Qe, 0, 0)
 Composed outside in as H5 H4 H3 H2 H1 H2 H3 H4 H5 (``composer.make_split_step``): with Qe = C = 0
 the same sequence as the paper's G..D C B A B C D..G at k0..k3 = 0.
 """
-from .._taichi import ti
-from ..system.contract import KernelSide
-from .composer import make_split_step
-from .flows import flow_B, flow_C, flow_n
-from .lanemath import sin_cos
-from .tangent import flow_B_tan, flow_C_tan, flow_n_tan
+from ..._taichi import ti
+from ...system.contract import KernelSide
+from ...integrators.composer import make_split_step
+from ..deformed_schwarzschild.flows import flow_B, flow_C, flow_n
+from ...integrators.lanemath import sin_cos
+from ..deformed_schwarzschild.tangent import flow_B_tan, flow_C_tan, flow_n_tan
 
 
 @ti.func

@@ -12,13 +12,13 @@ printed operators corrected; see docs/physics.md):
 
 A state ``y`` is a local ``ti.Vector`` of 5 (r, theta, p_r, p_theta, tau), updated in place;
 ``p`` is a ``ti.Vector`` of 7 (E, L, Q, k0, k1, k2, k3). The NumPy twins live in
-``nonschw_ti.integrators.reference`` with the same operation order; ``PAPER`` bundles the
-flows for the one composer (``composer.make_step``).
+``reference`` with the same operation order; ``PAPER`` bundles the flows for the one composer
+(``integrators.composer.make_step``).
 """
 
-from .._taichi import ti
-from .composer import FlowSet
-from .lanemath import cbrt_guess, cbrt_near, sin_cos
+from ..._taichi import ti
+from ...integrators.composer import FlowSet
+from ...integrators.lanemath import cbrt_guess, cbrt_near, sin_cos
 
 vec5 = ti.types.vector(5, ti.f64)
 vec7 = ti.types.vector(7, ti.f64)

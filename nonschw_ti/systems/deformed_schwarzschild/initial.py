@@ -5,10 +5,10 @@ import math
 
 import numpy as np
 
-from ..errors import ForbiddenOrbitError
+from ...errors import ForbiddenOrbitError
 from .hamiltonian import p_theta_squared
 from .params import HORIZON, Params, deformation_valid
-from .status import Status
+from ...system.status import Status
 
 
 def initial_states(params, r0, *, theta0=math.pi / 2, pr0=0.0):

@@ -11,7 +11,7 @@ are E, L, Q = qB (as in the paper's metric), C = q Qe (the Coulomb coupling) and
 
 No time transformation is needed (w is the proper time). With Qe = C = 0 it is the paper's
 system at k0..k3 = 0, split differently (docs/systems.md). The Taichi side is
-``integrators.reissner_nordstrom``.
+``systems.reissner_nordstrom.kernel``.
 """
 from __future__ import annotations
 
@@ -19,8 +19,8 @@ import math
 
 import numpy as np
 
-from .contract import System
-from .status import Status
+from ...system.contract import System
+from ...system.status import Status
 
 PARAM_NAMES = ("E", "L", "Q", "C", "Qe")
 
@@ -139,6 +139,6 @@ SYSTEM = System(
     state_names=("r", "theta", "p_r", "p_theta", "tau"), param_names=PARAM_NAMES,
     defaults=(0.995, 4.6, 1e-3, 0.0, 0.2),
     hamiltonian=hamiltonian, gradient=gradient, energy=energy, start_status=start_status,
-    neighbour=neighbour_states, kernel="nonschw_ti.integrators.reissner_nordstrom:KERNEL",
+    neighbour=neighbour_states, kernel="nonschw_ti.systems.reissner_nordstrom.kernel:KERNEL",
     section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), start=scan_start,
     quantities=QUANTITIES, labels=LABELS)

@@ -3,16 +3,17 @@
 The oracle for the Taichi kernels (same formulas, same operation order) and the NumPy
 baseline of the benchmark. States are arrays (N, 5) = (r, theta, p_r, p_theta, tau), updated
 in place; params are arrays (N, 7) = (E, L, Q, k0, k1, k2, k3); sigma is a scalar or (N,).
-The formulas are documented in ``integrators.flows``; the composition is ``composer.schedule``.
+The formulas are documented in ``flows``; the composition is ``integrators.composer.schedule``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..system import Status, constraint_error
-from .composer import schedule
-from .lanemath import cbrt_guess_np, cbrt_near_np, sin_cos_np
-from .schemes import Scheme, get_scheme
+from ...system import Status
+from .hamiltonian import constraint_error
+from ...integrators.composer import schedule
+from ...integrators.lanemath import cbrt_guess_np, cbrt_near_np, sin_cos_np
+from ...integrators.schemes import Scheme, get_scheme
 
 
 def cbrt_pos(x):

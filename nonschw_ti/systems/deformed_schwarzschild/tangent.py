@@ -1,12 +1,12 @@
 """Tangent maps: the exact Jacobians of the sub-flows, applied to a deviation vector.
 
-Each ``*_tan`` function advances the state ``y`` exactly as its twin in ``integrators.flows``
-(same operations, so a tangent run follows the same orbit bit for bit) and the deviation
-``v`` = (dr, dtheta, dp_r, dp_theta) by the Jacobian of that flow at the old state; ``v`` may hold
-K such vectors one after the other (4K values), each advanced by the same Jacobian, computed
-once (a vector's operations do not depend on K: K = 1 is the single vector). Composed in
-the order of the scheme, they give the exact tangent map of the splitting scheme, which is
-symplectic like the scheme itself.
+Each ``*_tan`` function advances the state ``y`` exactly as its twin in ``flows`` (same
+operations, so a tangent run follows the same orbit bit for bit) and the deviation ``v`` = (dr,
+dtheta, dp_r, dp_theta) by the Jacobian of that flow at the old state; ``v`` may hold K such
+vectors one after the other (4K values), each advanced by the same Jacobian, computed once (a
+vector's operations do not depend on K: K = 1 is the single vector). Composed in the order of the
+scheme, they give the exact tangent map of the splitting scheme, which is symplectic like the
+scheme itself.
 
 Jacobians (derived by differentiating the closed-form flows of ``flows.py``):
 
@@ -31,10 +31,10 @@ D..G fused, with G1 = (1+h)/r^2 and G2 = [(1+k0) + 3k1/(2r) + 2k2/r^2 + 5k3/(2r^
       G1' = -2 G2,   G2' = -[3(1+k0) + 6 k1/r + 10 k2/r^2 + 15 k3/r^3]/r^4
       dth += s (G1 dp_th + p_th G1' dr),   dp_r += s (2 p_th G2 dp_th + p_th^2 G2' dr)
 """
-from .._taichi import ti
-from .composer import FlowSet
+from ..._taichi import ti
+from ...integrators.composer import FlowSet
 from .flows import cbrt_pos, flow_A, flow_B, flow_DG, flow_n
-from .lanemath import sin_cos
+from ...integrators.lanemath import sin_cos
 
 vec4 = ti.types.vector(4, ti.f64)
 

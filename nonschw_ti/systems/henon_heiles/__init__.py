@@ -7,14 +7,14 @@ split into its kinetic part T = (p_x^2 + p_y^2)/2 (a drift) and its potential V 
 solved exactly; state (x, y, p_x, p_y, t), one parameter: E, the energy the orbit keeps. Bounded
 orbits need E < 1/6 (the saddle energy); E = 1/8 is the classic mixed phase space. The section
 is x = 0 with p_x > 0 (``start_on_section`` solves p_x from E). The Taichi side is
-``integrators.henon_heiles``.
+``systems.henon_heiles.kernel``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .contract import System
-from .status import Status
+from ...system.contract import System
+from ...system.status import Status
 
 #: The energy of the saddle points: orbits below it are bounded.
 ESCAPE_ENERGY = 1.0 / 6.0
@@ -123,6 +123,6 @@ SYSTEM = System(
     citation="Henon & Heiles, Astron. J. 69, 73 (1964)",
     state_names=("x", "y", "p_x", "p_y", "t"), param_names=("E",), defaults=(0.125,),
     hamiltonian=hamiltonian, gradient=gradient, energy=energy, start_status=start_status,
-    neighbour=neighbour_states, kernel="nonschw_ti.integrators.henon_heiles:KERNEL", section_plane=0, section_at=0.0,
+    neighbour=neighbour_states, kernel="nonschw_ti.systems.henon_heiles.kernel:KERNEL", section_plane=0, section_at=0.0,
     fill_params=fill_params, default_step=0.05, default_span=1e4, start_names=("y0", "py0"), start=scan_start,
     quantities=QUANTITIES, labels=LABELS, problem=problem)

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from ..errors import DeformationError, NonschwError
+from ...errors import DeformationError, NonschwError
 
 #: Column order of a parameter array of shape (N, 7).
 PARAM_NAMES: tuple[str, ...] = ("E", "L", "Q", "k0", "k1", "k2", "k3")

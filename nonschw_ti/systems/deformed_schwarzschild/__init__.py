@@ -2,9 +2,12 @@
 uniform magnetic field (Zhang, Zhou, Liu & Wu 2022; docs/physics.md), in units G = c = M = 1.
 
 State (r, theta, p_r, p_theta, tau), parameters (E, L, Q, k0, k1, k2, k3); orbits lie on
-H = -1/2. The NumPy side is ``system.hamiltonian``, ``system.initial`` and ``system.params``; the
-seven exactly solvable parts and their tangent maps are ``integrators.flows``/``tangent`` (and
-the alpha-flows of ``integrators.sundman``), composed by ``integrators.composer.make_step``.
+H = -1/2. Its folder: the NumPy side in ``params`` (``Params``, the deformation h),
+``hamiltonian`` (H, its gradient, the constraint) and ``initial`` (starts on H = -1/2), the
+``System`` row here; the seven exactly solvable parts in ``flows``, their tangent maps in
+``tangent``, the alpha-flows of the time transformation in ``sundman``, the Taichi side in
+``kernel`` (composed by ``integrators.composer.make_step``) and the NumPy reference step in
+``reference``.
 """
 from __future__ import annotations
 
@@ -13,12 +16,13 @@ import math
 
 import numpy as np
 
-from ..errors import NonschwError
-from .contract import System
-from .hamiltonian import hamiltonian, hamiltonian_gradient, min_time_factor, p_theta_squared
-from .initial import initial_states
-from .params import PARAM_NAMES, STATE_NAMES, Params, deformation_valid, h
-from .status import Status
+from ...errors import NonschwError
+from ...system.contract import System
+from .hamiltonian import constraint_error, hamiltonian, hamiltonian_gradient, min_time_factor, p_theta_squared
+from .initial import initial_states, require_allowed
+from .params import (HORIZON, PARAM_NAMES, STATE_NAMES, Params, deformation_problem, deformation_roots,
+                     deformation_valid, dh_dr, h)
+from ...system.status import Status
 
 
 def energy(params) -> np.ndarray:
@@ -58,7 +62,7 @@ def scan_start(params, r0, pr0):
 
 
 #: The exponents alpha of the time transformation d tau = (1 + h) r^alpha dw
-#: (``integrators.sundman``) the flows are tested over (every scheme, order and conservation).
+#: (``sundman``) the flows are tested over (every scheme, order and conservation).
 ALPHA_RANGE = (-4.0, 4.0)
 
 
@@ -119,7 +123,10 @@ SYSTEM = System(
     state_names=STATE_NAMES, param_names=PARAM_NAMES,
     defaults=tuple(float(getattr(_DEFAULTS, k)) for k in PARAM_NAMES),
     hamiltonian=hamiltonian, gradient=hamiltonian_gradient, energy=energy, start_status=start_status,
-    neighbour=neighbour_states, kernel="nonschw_ti.integrators.deformed_schwarzschild:KERNEL", has_alpha=True,
+    neighbour=neighbour_states, kernel="nonschw_ti.systems.deformed_schwarzschild.kernel:KERNEL", has_alpha=True,
     section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), start=scan_start, time_factor=time_factor,
     quantities=QUANTITIES, labels=LABELS, problem=problem, alpha_problem=alpha_problem)
 
+__all__ = ["ALPHA_RANGE", "HORIZON", "PARAM_NAMES", "STATE_NAMES", "SYSTEM", "Params", "constraint_error",
+           "deformation_problem", "deformation_roots", "deformation_valid", "dh_dr", "h", "hamiltonian",
+           "hamiltonian_gradient", "initial_states", "min_time_factor", "p_theta_squared", "require_allowed"]

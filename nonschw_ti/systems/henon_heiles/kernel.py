@@ -1,4 +1,4 @@
-"""The Henon-Heiles system's exact parts as Taichi functions (``system.henon_heiles``):
+"""The Henon-Heiles system's exact parts as Taichi functions (``systems.henon_heiles``):
 
     V (kick):   p_x -= s (x + 2 x y),   p_y -= s (y + x^2 - y^2)
     T (drift):  x += s p_x,  y += s p_y,  t += s
@@ -10,9 +10,9 @@ with their Jacobians on deviation vectors v = (dx, dy, dp_x, dp_y) (K of them, o
 
 composed by ``composer.make_split_step`` with V outside: S2(s) = V(s/2) T(s) V(s/2).
 """
-from .._taichi import ti
-from ..system.contract import KernelSide
-from .composer import make_split_step
+from ..._taichi import ti
+from ...system.contract import KernelSide
+from ...integrators.composer import make_split_step
 
 
 def _parts(tangent: bool) -> tuple:

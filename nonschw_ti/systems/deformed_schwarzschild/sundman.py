@@ -25,11 +25,11 @@ fall back to ``ti.pow``. The tangent maps (exact Jacobians) follow each flow.
 import functools
 from fractions import Fraction
 
-from .._taichi import ti
-from ..system.deformed_schwarzschild import ALPHA_RANGE, alpha_problem  # noqa: F401 (defined with the system)
-from .composer import FlowSet
+from ..._taichi import ti
+from . import ALPHA_RANGE, alpha_problem  # noqa: F401 (defined with the system)
+from ...integrators.composer import FlowSet
 from .flows import cbrt_pos
-from .lanemath import full_like
+from ...integrators.lanemath import full_like
 from .tangent import h1_derivatives
 
 _ROOTS = (1, 2, 3, 4, 6, 12)
