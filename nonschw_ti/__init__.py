@@ -1,14 +1,15 @@
 """nonschw-ti: charged-particle orbits around a deformed (non-Schwarzschild) black hole in a
 uniform magnetic field, integrated with the explicit symplectic time-transformed splitting
-schemes of Zhang, Zhou, Liu & Wu (Universe 8, 2022) in Taichi kernels.
+schemes of Zhang, Zhou, Liu & Wu (Universe 7, 488, 2021) in Taichi kernels.
 
 Importing the package is cheap: the public names are imported on first use, Taichi (quietly,
 not initialised) with the first that needs it; the first integration initialises it
 (``engine.runtime.ensure``).
 
-Layout, following the data: ``system`` (parameters, Hamiltonian, initial conditions, status
-codes) -> ``integrators`` (exact sub-flows, tangent maps, alpha-flows, the one composer, the
-scheme table, the NumPy reference) -> ``indicators`` (the contract and one module per indicator)
+Layout, following the data: ``system`` (the system contract, the registry, status codes) ->
+``integrators`` (the one composer, the scheme table, lane math) -> ``systems`` (one folder per
+system: the paper's metric with its exact sub-flows, tangent maps, alpha-flows and NumPy
+reference; Henon-Heiles; Reissner-Nordstrom) -> ``indicators`` (the contract and one module per indicator)
 -> ``engine`` (Taichi runtime, kernel assembly, history, launches) -> ``api`` ->
 ``scan`` (specs, tiles, journals, datasets, Dask) -> ``products`` (plots, recordings, compare,
 exports) -> ``paper`` (the paper's claims, statements, report, reproduce) -> ``cli``, ``bench``.

@@ -559,9 +559,9 @@ def propagate(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fus
     sec = section_event.allocate(section, n, at)
     mk = _mark_arrays(marks, until_tau, n, plan.width)
     config = KernelConfig(scheme=scheme, fused=bool(fused), indicator=indicator, section=section is not None,
-                          history=samples is not None, spread=desc["arch"] == "cpu", alpha=alpha,
-                          alpha_path=bool(alpha_path), lanes=lanes,
-                          stop_at_threshold=math.isfinite(stop_value), system=system.name, marks=mk["count"],
+                          history=samples is not None, spread=desc["arch"] == "cpu", lanes=lanes,
+                          stop_at_threshold=math.isfinite(stop_value),
+                          system=system.kernel_for(alpha=alpha, alpha_path=bool(alpha_path)), marks=mk["count"],
                           marks_in_tau=until_tau is not None)
     kernel = orbit_kernel(config)
 

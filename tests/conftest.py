@@ -18,7 +18,7 @@ from nonschw_ti.systems import deformed_schwarzschild as metric  # noqa: E402
 from nonschw_ti.engine import runtime  # noqa: E402
 from nonschw_ti.products.recording import read_recording  # noqa: E402
 
-#: Fig. 1 of Zhang et al. (2022): E = 0.9965, L = 4, Q = 6e-4, k0 = 1e-3, k1 = 1e-2, k2 = 0.1, k3 = 1.
+#: Fig. 1 of Zhang et al. (2021): E = 0.9965, L = 4, Q = 6e-4, k0 = 1e-3, k1 = 1e-2, k2 = 0.1, k3 = 1.
 FIG1 = Params()
 #: Fig. 6a base point (Q is scanned there): E = 0.9915, L = 4, Q = 8e-4, k0 = 1e-4.
 FIG6A = Params(E=0.9915, L=4.0, Q=8e-4, k0=1e-4, k1=1e-2, k2=0.1, k3=1.0)

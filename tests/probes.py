@@ -4,7 +4,7 @@ tests and the test that K vectors move as K single ones."""
 
 from nonschw_ti._taichi import ti
 from nonschw_ti.errors import NonschwError
-from nonschw_ti.integrators.composer import FlowSet, make_step
+from nonschw_ti.systems.deformed_schwarzschild.splitting import FlowSet, make_step
 from nonschw_ti.systems.deformed_schwarzschild.flows import PAPER, vec5, vec7
 from nonschw_ti.integrators.schemes import Scheme
 from nonschw_ti.systems.deformed_schwarzschild.sundman import alpha_flows

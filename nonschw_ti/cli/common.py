@@ -106,7 +106,7 @@ def given(args, *names: str) -> list[str]:
 
 
 def add_params(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("parameters (defaults: Fig. 1 of Zhang et al. 2022)")
+    g = p.add_argument_group("parameters (defaults: Fig. 1 of Zhang et al. 2021)")
     defaults = Params()
     for name in PARAM_NAMES:
         g.add_argument(f"--{name}", type=finite, default=getattr(defaults, name), metavar="X", action=_Given,

@@ -1,15 +1,16 @@
 """Kernel assembly: W orbits per thread as SIMD lanes, many steps per launch, indicators as hooks.
 
 ``orbit_kernel(config)`` builds (once, then cached) the kernel for a ``KernelConfig``: the
-scheme's step from the one composer (``integrators.composer``) over the paper's flows or the
-alpha-flows, an indicator carrier and its observers (``indicators``), and optionally the
-Poincare section event and the history. Each thread carries a group of ``config.lanes`` = W
-orbits: every state component, parameter, sigma, step count and status is a ti.Vector of W lanes
-(W = 1: plain f64, the scalar kernel), and the flows and hooks are branch-free, so LLVM packs the
-lanes into SIMD instructions. The kernel's orbit arrays hold the launch's live orbits by groups of
-W (``lane_types``; packed and unpacked by ``batch.group`` / ``batch.unpack`` around each launch of
-``batch.run_launches``), and it advances each by up to ``n_launch`` steps of its own sigma, until
-its own target step count, proper time or the threshold of its indicator's reading:
+scheme's step from the system's Taichi side (``config.system``: the paper's flows or the
+alpha-flows, another system's parts, each through ``integrators.composer``), an indicator carrier
+and its observers (``indicators``), and optionally the Poincare section event and the history.
+Each thread carries a group of ``config.lanes`` = W orbits: every state component, parameter,
+sigma, step count and status is a ti.Vector of W lanes (W = 1: plain f64, the scalar kernel), and
+the flows and hooks are branch-free, so LLVM packs the lanes into SIMD instructions. The kernel's
+orbit arrays hold the launch's live orbits by groups of W (``lane_types``; packed and unpacked by
+``batch.group`` / ``batch.unpack`` around each launch of ``batch.run_launches``), and it advances
+each by up to ``n_launch`` steps of its own sigma, until its own target step count, proper time or
+the threshold of its indicator's reading:
 
     for each step:  code = carrier.advance        (step every lane's orbit and companion; classify)
                     |H + 1/2| every dj_stride steps, at recorded rows and at the launch's end
@@ -48,7 +49,7 @@ from .._taichi import ti
 from ..indicators import section as section_event
 from ..indicators.contract import NONFINITE, OK, HookContext
 from ..integrators.schemes import Scheme
-from ..system.contract import DEFAULT, get_system
+from ..system.contract import SystemKernel, get_system
 from . import history, runtime
 from .batch import BLOCK
 
@@ -84,8 +85,9 @@ def launch_options(**values):
 class KernelConfig:
     """What a kernel is compiled for (every field is a compile-time choice).
 
-    ``alpha`` != 0 (or ``alpha_path``) steps with the Sundman-type flows d tau = (1 + h) r^alpha dw
-    of the metric's ``sundman`` module; alpha = 0 without ``alpha_path`` is the paper's scheme."""
+    ``system``: the system and the values of its kernel options (``System.kernel_for``; the
+    metric's alpha != 0, or ``alpha_path``, steps with the Sundman-type flows d tau = (1 + h)
+    r^alpha dw of its ``sundman`` module); the default is the paper's metric, alpha = 0."""
 
     scheme: Scheme
     fused: bool = False
@@ -93,11 +95,9 @@ class KernelConfig:
     section: bool = False
     history: bool = False
     spread: bool = True
-    alpha: float = 0.0
-    alpha_path: bool = False
     lanes: int = 1
     stop_at_threshold: bool = False
-    system: str = DEFAULT
+    system: SystemKernel = dataclasses.field(default_factory=lambda: get_system().kernel_for())
     marks: int = 0  # readings kept along the way (at K marks; the module doc)
     marks_in_tau: bool = False  # the marks are proper times (else step counts)
 
@@ -109,13 +109,8 @@ class KernelConfig:
     @property
     def key(self) -> tuple:
         return (self.scheme.name, self.scheme.stages, bool(self.fused), *self.plan.key,
-                bool(self.section), bool(self.history), bool(self.spread), float(self.alpha), self.generic,
-                int(self.lanes), bool(self.stop_at_threshold), str(self.system), int(self.marks),
-                bool(self.marks_in_tau))
-
-    @property
-    def generic(self) -> bool:
-        return bool(self.alpha_path) or float(self.alpha) != 0.0
+                bool(self.section), bool(self.history), bool(self.spread), int(self.lanes),
+                bool(self.stop_at_threshold), self.system, int(self.marks), bool(self.marks_in_tau))
 
 
 def describe(config: KernelConfig) -> str:
@@ -123,8 +118,7 @@ def describe(config: KernelConfig) -> str:
     carrier = config.plan.carrier
     parts = [f"{carrier.name} FLI" if carrier.has_fli else carrier.name if carrier.outputs else "orbits",
              config.scheme.name + (" fused" if config.fused else "")]
-    if config.generic:
-        parts.append(f"alpha {float(config.alpha):g}")
+    parts += config.system.describe()
     stop = f"stop at {carrier.reads.name.upper()}" if carrier.reads is not None else ""
     parts += [name for name, on in (("sections", config.section), ("history", config.history),
                                     (stop, config.stop_at_threshold and carrier.reads is not None)) if on]
@@ -145,14 +139,10 @@ def mark_built(config: KernelConfig) -> None:
 
 def composed_steps(config: KernelConfig):
     """(step, step_tangent): one step of the scheme without and with the tangent map, from the
-    system's ``KernelSide.make_step`` (with the time transformation where the system has one)."""
-    system = get_system(config.system)
-    make = system.kernel_side().make_step
+    system's ``KernelSide.make_step`` with its options (``SystemKernel``)."""
     unroll = config.plan.carrier.steps_per_step == 1
-    extra = {"alpha": float(config.alpha), "alpha_path": bool(config.alpha_path)} if system.has_alpha else {}
-    if config.generic and not system.has_alpha:
-        raise ValueError(f"the system {system.name!r} has no time transformation alpha")
-    return tuple(make(config.scheme.stages, config.fused, unroll, tangent, **extra) for tangent in (False, True))
+    return tuple(config.system.make_step(config.scheme.stages, config.fused, unroll, tangent)
+                 for tangent in (False, True))
 
 
 def accumulator_layout(indicator: str | None) -> tuple[tuple, int]:
@@ -354,7 +344,7 @@ def make_marks(L, K: int, in_tau: bool, width: int, n_acc: int, refresh, settlin
 def runner_parts(config: KernelConfig) -> types.SimpleNamespace:
     """What the step and the launch of ``config`` are built from: the lane tools, the system's
     kernel side, the indicators' hooks and layout, and the flags of the module doc's loop."""
-    W, plan, side = int(config.lanes), config.plan, get_system(config.system).kernel_side()
+    W, plan, side = int(config.lanes), config.plan, config.system.side()
     L, (step, step_tangent) = lane_tools(W), composed_steps(config)
     layout, width, carrier = plan.layout, plan.width, plan.carrier
     hooks = [row.make_hooks(HookContext(step, step_tangent, offset, side.classify)) for row, offset in layout]
@@ -364,7 +354,7 @@ def runner_parts(config: KernelConfig) -> types.SimpleNamespace:
     refresh = ch.refresh  # (readings brought up to date only where read: rows, the stop, the launch's end)
     aux_width, n_acc = carrier.aux_width, max(1, width)
     due, write_row = history.make_hooks(layout, hooks, history.columns(plan.rows))
-    sections = section_event.make_hooks(step, L, W, side.energy_error, get_system(config.system).section_plane)
+    sections = section_event.make_hooks(step, L, W, side.energy_error, config.system.system.section_plane)
     return types.SimpleNamespace(
         W=W, L=L, side=side, width=width, ch=ch, current=current, with_stop=with_stop, refresh=refresh,
         has_refresh=refresh is not None,

@@ -2,7 +2,7 @@
 the classification changes (plain NumPy, on stored or fresh results).
 
 The paper reads an orbit as chaotic when FLI >= 6 at w = 2e6 (S4, sigma = 4; Zhang, Zhou, Liu
-& Wu, Universe 8 (2022)).
+& Wu, Universe 7, 488 (2021)).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The two-particle FLI of Zhang, Zhou, Liu & Wu, Universe 8 (2022) (the paper's method).
+"""The two-particle FLI of Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021) (the paper's method).
 
 A neighbour orbit starts at r0 + d0 with its p_theta re-solved on H = -1/2 and is stepped with
 the same scheme; d is the Euclidean distance in (r, theta, p_r, p_theta). Whenever d >= 0.1 the
@@ -16,7 +16,7 @@ import numpy as np
 from ..system.contract import get_system
 from .contract import FLI, LYAPUNOV, NONFINITE, OK, HookContext, Hooks, Indicator, masked
 
-#: The neighbour is pulled back once its distance reaches this (Zhang et al. 2022).
+#: The neighbour is pulled back once its distance reaches this (Zhang et al. 2021).
 PULL_BACK = 0.1
 LN10 = math.log(10.0)
 
@@ -106,4 +106,4 @@ INDICATOR = Indicator(
     steps_per_step=2,
     make_hooks=make_hooks, finish=finish, start=neighbour_states, aux_width=5,
     summary="FLI from a neighbour orbit at distance d0, pulled back at d >= 0.1 (the paper's method)",
-    citation="Zhang, Zhou, Liu & Wu, Universe 8 (2022)")
+    citation="Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021)")

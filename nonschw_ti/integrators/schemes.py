@@ -50,7 +50,7 @@ SCHEMES: dict[str, Scheme] = {
     s.name: s
     for s in (
         Scheme("S2", 2, (1.0,),
-               "Strang/leapfrog splitting; the seven-operator S2 of Zhang et al., Universe 8 (2022)"),
+               "Strang/leapfrog splitting; the seven-operator S2 of Zhang et al., Universe 7, 488 (2021)"),
         # FIX of the paper: gamma = 1/(2 - 2^(1/3)), not 1/(1 - 2^(1/3)).
         Scheme("S4", 4, (_GAMMA, 1.0 - 2.0 * _GAMMA, _GAMMA),
                "Yoshida, Phys. Lett. A 150 (1990) 262; Forest & Ruth, Physica D 43 (1990) 105"),

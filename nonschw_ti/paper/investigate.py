@@ -30,7 +30,7 @@ from ..system import Status
 from ..systems.deformed_schwarzschild import initial_states
 from .claims import judge
 
-#: The starting radii of the paper's FLI figures (Zhang, Zhou, Liu & Wu, Universe 8 (2022)).
+#: The starting radii of the paper's FLI figures (Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021)).
 PAPER_R0 = (10.0, 15.0, 30.0, 50.0, 70.0)
 POINTS = {"quick": 11, "full": 21}
 CONVERGENCE = ("shipped", "sigma-half", "S6", "alpha-1.5", "tangent", "w-1e7", "rem", "sali")

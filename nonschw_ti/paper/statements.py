@@ -30,7 +30,7 @@ from . import phase_space
 STATEMENT_RULE = ("consistent when, along the panels in the order listed, the fraction of chaotic orbits (robust "
                   "reading, two-particle FLI at w = 2e6, S4, sigma = 4) never moves against the stated trend and the "
                   "mean FLI of the last panel differs from the first in the stated direction; otherwise not consistent")
-#: The paper's reading of the FLI (Zhang, Zhou, Liu & Wu, Universe 8 (2022)).
+#: The paper's reading of the FLI (Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021)).
 READING = {"until": 2e6, "scheme": "S4", "step": 4.0, "d0": 1e-8, "threshold": FLI_THRESHOLD}
 
 

@@ -7,34 +7,73 @@ read-only folder. A Zarr store is a folder: an existing one is replaced only if 
 ours (its ``producer`` attribute), or, with ``overwrite``, another Zarr store; a folder that
 is not a Zarr store, a store holding anything that is not part of one (a user's notes) or
 holding an input, is never replaced.
+
+Each format is one row, ``Exporter`` (``register_exporter``): its name (``--format``), the suffix
+of its default output, where it may go and how a dataset is written there. ``FORMATS`` maps the
+registered names to their suffixes.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import pathlib
+from typing import Callable
 
 from .. import files, xarray_io
+from ..errors import NonschwError
 
-#: {format: the suffix of its default output, beside the journal}.
-FORMATS = {"netcdf": ".nc", "zarr": ".zarr", "rrd": ".rrd"}
+
+@dataclasses.dataclass(frozen=True)
+class Exporter:
+    """One export format (module doc)."""
+
+    name: str
+    suffix: str  # of its default output, beside the journal
+    summary: str
+    #: ``check(path, inputs, overwrite) -> path`` where it may be written, else ``files.OutputError``
+    check: Callable
+    #: ``write(dataset, path) -> path`` (``scan.dataset.Dataset``)
+    write: Callable
+
+
+#: The registered formats by name, in the order ``--format`` lists them.
+EXPORTERS: dict[str, Exporter] = {}
+#: {format: the suffix of its default output}, kept in step with ``EXPORTERS``.
+FORMATS: dict[str, str] = {}
+
+
+def register_exporter(row: Exporter) -> Exporter:
+    """Make a format known by its name (a second row of one name is refused)."""
+    if row.name in EXPORTERS and EXPORTERS[row.name] != row:
+        raise NonschwError(f"an export format named {row.name!r} is registered already")
+    EXPORTERS[row.name] = row
+    FORMATS[row.name] = row.suffix
+    return row
 
 
 def format_for(fmt: str | None, out) -> str:
     """The format asked for, or the one ``out``'s suffix names (``OutputError`` if neither)."""
     if fmt is not None:
-        if fmt not in FORMATS:
-            raise files.OutputError(f"--format {fmt!r} is not one of {', '.join(FORMATS)}")
+        if fmt not in EXPORTERS:
+            raise files.OutputError(f"--format {fmt!r} is not one of {', '.join(EXPORTERS)}")
         return fmt
     suffix = pathlib.Path(out).suffix.lower() if out is not None else ""
-    for name, known in FORMATS.items():
-        if suffix == known:
+    for name, row in EXPORTERS.items():
+        if suffix == row.suffix:
             return name
-    raise files.OutputError("give --format netcdf, zarr or rrd (or an --out ending in .nc, .zarr or .rrd)")
+    raise files.OutputError(f"give --format {_either(EXPORTERS)} (or an --out ending in "
+                            f"{_either(row.suffix for row in EXPORTERS.values())})")
+
+
+def _either(names) -> str:
+    """"a, b or c"."""
+    names = list(names)
+    return names[0] if len(names) == 1 else f"{', '.join(names[:-1])} or {names[-1]}"
 
 
 def default_out(journal, fmt: str) -> pathlib.Path:
     """Beside the journal, with the format's suffix."""
-    return pathlib.Path(journal).with_suffix(FORMATS[fmt])
+    return pathlib.Path(journal).with_suffix(EXPORTERS[fmt].suffix)
 
 
 def check_store(path, *, inputs=(), overwrite: bool = False) -> pathlib.Path:
@@ -65,22 +104,36 @@ def check_store(path, *, inputs=(), overwrite: bool = False) -> pathlib.Path:
 def check_destination(journal, fmt: str, out, overwrite: bool) -> pathlib.Path:
     """Where ``fmt`` of ``journal`` goes (``out`` or the default), checked before anything is written."""
     path = pathlib.Path(out) if out is not None else default_out(journal, fmt)
-    if fmt == "zarr":
-        return check_store(path, inputs=[journal], overwrite=overwrite)
-    ours = xarray_io.is_our_netcdf if fmt == "netcdf" else files.is_our_recording
-    return files.check_output(path, inputs=[journal], overwrite=overwrite, ours=ours)
+    return EXPORTERS[fmt].check(path, [journal], overwrite)
 
 
 def export_journal(journal, fmt: str | None = None, out=None, *, overwrite: bool = False) -> pathlib.Path:
-    """Write ``journal`` (a finished scan's MCAP) as netCDF, Zarr or a rerun recording; returns
-    the path written. Refusals and unreadable journals raise one-line ``NonschwError`` s."""
+    """Write ``journal`` (a finished scan's MCAP) in a registered format (netCDF, Zarr, a rerun
+    recording); returns the path written. Refusals and unreadable journals raise one-line
+    ``NonschwError`` s."""
     from ..scan.dataset import read_dataset  # (here: the command line reads FORMATS without the readers)
-    from . import recording
 
     fmt = format_for(fmt, out)
     path = check_destination(journal, fmt, out, overwrite)
-    ds = read_dataset(journal, tolerate_truncation=False)
-    if fmt == "rrd":
-        return recording.build_recording(ds, path)
-    data = ds.to_xarray()
-    return xarray_io.write_netcdf(data, path) if fmt == "netcdf" else xarray_io.write_zarr(data, path)
+    return EXPORTERS[fmt].write(read_dataset(journal, tolerate_truncation=False), path)
+
+
+def _recording(ds, path):
+    from .recording import build_recording  # (rerun is imported only for a recording)
+    return build_recording(ds, path)
+
+
+register_exporter(Exporter(
+    "netcdf", ".nc", "netCDF-4, for xarray.open_dataset",
+    check=lambda path, inputs, overwrite: files.check_output(path, inputs=inputs, overwrite=overwrite,
+                                                             ours=xarray_io.is_our_netcdf),
+    write=lambda ds, path: xarray_io.write_netcdf(ds.to_xarray(), path)))
+register_exporter(Exporter(
+    "zarr", ".zarr", "a Zarr store, for xarray.open_zarr",
+    check=lambda path, inputs, overwrite: check_store(path, inputs=inputs, overwrite=overwrite),
+    write=lambda ds, path: xarray_io.write_zarr(ds.to_xarray(), path)))
+register_exporter(Exporter(
+    "rrd", ".rrd", "a rerun recording, for the viewer",
+    check=lambda path, inputs, overwrite: files.check_output(path, inputs=inputs, overwrite=overwrite,
+                                                             ours=files.is_our_recording),
+    write=_recording))

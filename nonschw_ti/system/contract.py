@@ -87,6 +87,10 @@ class System:
     problem: "Callable | None" = None
     #: what is wrong with a time transformation's alpha (systems with ``has_alpha``), None if nothing
     alpha_problem: "Callable | None" = None
+    #: the keyword options of its ``KernelSide.make_step``, with their defaults: ((name, default),
+    #: ...) (the metric: its time transformation, alpha and alpha_path); a kernel is built for
+    #: the values a run gives them (``kernel_for``)
+    kernel_options: tuple = ()
 
     def __post_init__(self) -> None:
         if len(self.state_names) != 5:
@@ -100,6 +104,11 @@ class System:
             raise ValueError(f"system {self.name!r}: start_names must be two names apart from the parameters'")
         if not callable(self.kernel) and ":" not in str(self.kernel):
             raise ValueError(f"system {self.name!r}: kernel = {self.kernel!r} must read 'module:attribute'")
+
+    def __hash__(self) -> int:
+        # (a kernel is built per system: by its name and its Taichi side; the rows' dicts of
+        # names and labels do not make them two systems)
+        return hash((self.name, self.kernel))
 
     def params_array(self, params, n: int | None = None) -> np.ndarray:
         """Parameters as the kernels' (N, MAX_PARAMS) array: a row or rows of this system's
@@ -153,6 +162,18 @@ class System:
         """|H - energy|: the conservation error the kernels track (the metric: |H + 1/2|)."""
         return np.abs(self.hamiltonian(state, params) - self.energy(params))
 
+    def kernel_for(self, **given) -> "SystemKernel":
+        """This system's kernel with the options ``given`` (the others at their defaults), as
+        ``engine.kernel.KernelConfig`` holds it. An option the system does not have is ignored
+        where it is given as 0, False or None and refused otherwise."""
+        defaults = dict(self.kernel_options)
+        unknown = sorted(k for k, v in given.items() if k not in defaults and v not in (None, 0, False))
+        if unknown:
+            raise NonschwError(f"the system {self.name} has no kernel option {unknown[0]!r}"
+                               f"{' (it has ' + ', '.join(defaults) + ')' if defaults else ''}")
+        return SystemKernel(self, tuple((k, type(d)(given[k]) if given.get(k) is not None else d)
+                                        for k, d in self.kernel_options))
+
     def kernel_side(self) -> "KernelSide":
         """The Taichi side (imports Taichi)."""
         if callable(self.kernel):
@@ -172,6 +193,29 @@ class KernelSide:
     make_step: Callable
     energy_error: Callable
     classify: Callable
+
+
+@dataclasses.dataclass(frozen=True)
+class SystemKernel:
+    """A system as a kernel is built from it: the ``System`` and the values of its kernel options
+    (``System.kernel_for``); one hashable value of ``engine.kernel.KernelConfig``."""
+
+    system: System
+    options: tuple = ()
+
+    def side(self) -> KernelSide:
+        """The system's Taichi side (imports Taichi)."""
+        return self.system.kernel_side()
+
+    def make_step(self, stages, fused: bool, unroll: bool, tangent: bool):
+        """One step of the scheme with S2 weights ``stages`` (``KernelSide.make_step`` with the options)."""
+        return self.side().make_step(stages, fused, unroll, tangent, **dict(self.options))
+
+    def describe(self) -> list[str]:
+        """The options that differ from their defaults, in words ("alpha 1.5"; a flag by its name)."""
+        defaults = dict(self.system.kernel_options)
+        return [name if isinstance(value, bool) else f"{name} {value:g}"
+                for name, value in self.options if value != defaults[name]]
 
 
 _registry: dict[str, System] = {}

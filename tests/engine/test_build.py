@@ -15,6 +15,7 @@ from nonschw_ti.api import BUILD_LOG, propagate
 from nonschw_ti.engine import kernel as engine_kernel
 from nonschw_ti.engine.kernel import KernelConfig, describe, is_built
 from nonschw_ti.integrators.schemes import SCHEMES
+from nonschw_ti.system.contract import get_system
 from nonschw_ti.scan import parse_spec, read_dataset, run_scan
 
 from conftest import fig6a_batch, fig6a_spec
@@ -69,8 +70,9 @@ def test_a_run_of_no_steps_builds_and_changes_nothing():
 def test_describe_names_what_a_kernel_computes():
     s4, s8 = SCHEMES["S4"], SCHEMES["S8-KahanLi"]
     assert describe(KernelConfig(scheme=s4, lanes=8)) == "orbits, S4, 8 lanes"
-    assert describe(KernelConfig(scheme=s8, fused=True, indicator="tangent", section=True, alpha=1.5, lanes=1,
-                                 stop_at_threshold=True)) == "tangent FLI, S8-KahanLi fused, alpha 1.5, sections, stop at FLI, 1 lane"
+    assert describe(KernelConfig(scheme=s8, fused=True, indicator="tangent", section=True, lanes=1,
+                                 stop_at_threshold=True, system=get_system().kernel_for(alpha=1.5))
+                    ) == "tangent FLI, S8-KahanLi fused, alpha 1.5, sections, stop at FLI, 1 lane"
 
 
 def test_a_scan_builds_one_kernel_for_all_its_tiles(tmp_path, build_records):
@@ -120,7 +122,7 @@ def _ast_nodes(config) -> int:
         engine_kernel._cache.pop(config.key, None)
         engine_kernel._built.discard(config.key)
         propagate(state, params, 4.0, 0, status=status, indicator=config.indicator, lanes=config.lanes,
-                  alpha=config.alpha)
+                  **dict(config.system.options))
     finally:
         utils.Builder.__call__ = original
     return count[0]

@@ -1,4 +1,4 @@
-"""The one composer: the schedule of every scheme is the composition it claims to be."""
+"""The composer: the metric's schedule of every scheme is the composition it claims to be."""
 import math
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 from nonschw_ti import SCHEMES, initial_states, propagate
 from nonschw_ti.systems.deformed_schwarzschild import reference
-from nonschw_ti.integrators.composer import schedule
+from nonschw_ti.systems.deformed_schwarzschild.splitting import schedule
 
 from conftest import FIG1
 

@@ -60,7 +60,7 @@ def test_printed_gamma_is_not_fourth_order():
     # The paper prints gamma = 1/(1 - 2^(1/3)); with delta = 1 - 2 gamma that composition is
     # still symmetric and consistent, but only second order: the order test must see it.
     g = 1.0 / (1.0 - 2.0 ** (1.0 / 3.0))
-    wrong = Scheme("S4-misprint", 4, (g, 1.0 - 2.0 * g, g), "misprint of Zhang et al. (2022)")
+    wrong = Scheme("S4-misprint", 4, (g, 1.0 - 2.0 * g, g), "misprint of Zhang et al. (2021)")
     ladder = np.array([0.5, 0.25, 0.125, 0.0625])
     err = _errors(wrong, ladder)
     slope = np.polyfit(np.log(ladder), np.log(err), 1)[0]

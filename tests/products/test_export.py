@@ -1,6 +1,7 @@
 """xarray, netCDF and Zarr: stored scans and orbit results convert with named dimensions and
 bit-identical float64 values; ``nonschw-ti export`` refuses what it must and replaces only its
 own products; the map colour scale is one, shared by the figure and the recording."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -321,3 +322,30 @@ def test_a_zarr_replacement_that_fails_keeps_the_old_store(journals, tmp_path, m
     monkeypatch.setattr(xarray_io.os, "replace", real)
     assert sorted(p.relative_to(store) for p in store.rglob("*")) == before and is_our_zarr(store)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_a_format_is_one_registered_row(journals, tmp_path):
+    # a format of this test alone: the map's FLI as text, one value per cell, through the same
+    # entry point, suffix detection and destination checks as the shipped ones
+    from nonschw_ti import files
+    from nonschw_ti.products import export
+
+    row = export.Exporter(
+        "fli-text", ".flitxt", "the FLI as text",
+        check=lambda path, inputs, overwrite: files.check_output(path, inputs=inputs, overwrite=overwrite,
+                                                                 ours=lambda p: False),
+        write=lambda ds, path: (np.savetxt(path, ds.fli), path)[1])
+    export.register_exporter(row)
+    try:
+        assert export.FORMATS["fli-text"] == ".flitxt"
+        written = export_journal(journals["map"], None, tmp_path / "map.flitxt")
+        np.testing.assert_array_equal(np.loadtxt(written), read_dataset(journals["map"]).fli)
+        with pytest.raises(files.OutputError):  # (not ours: never replaced without --overwrite)
+            export_journal(journals["map"], "fli-text", written)
+        with pytest.raises(NonschwError, match="registered already"):
+            export.register_exporter(dataclasses.replace(row, suffix=".other"))
+    finally:
+        export.EXPORTERS.pop("fli-text", None)
+        export.FORMATS.pop("fli-text", None)
+    with pytest.raises(files.OutputError, match="netcdf, zarr or rrd"):
+        export_journal(journals["map"], None, tmp_path / "map.flitxt")

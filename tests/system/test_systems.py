@@ -1,6 +1,7 @@
 """The system contract (issue 26): the Henon-Heiles benchmark through the kernels and every
 indicator, checked against its physics and its published behaviour, and a system defined in this
 file alone running with every scheme."""
+import dataclasses
 import math
 
 import numpy as np
@@ -211,6 +212,26 @@ def test_a_system_defined_in_a_test_alone_runs_with_every_scheme(oscillator, nam
     fli = api.integrate(params, system="test-oscillator", state=start, step=0.05, until=10.0, scheme=name,
                         indicator="tangent", threads=1)
     assert fli.outputs["fli"][0] < 2  # (an oscillator is regular: no exponential growth)
+
+
+def test_the_kernel_steps_the_system_it_is_given_not_the_one_registered_by_its_name():
+    # an unregistered System runs; one that borrows a registered name (Henon-Heiles') runs its
+    # own kernel: the exact oscillator solution, which Henon-Heiles' flows would not give
+    w, t_end = 1.5, 10.0
+    start = np.array([[1.0, 0.5, 0.0, 0.2, 0.0]])
+    params = np.array([[w, float(_oscillator_h(start, [[w]])[0])]])
+    exact = [math.cos(t_end), 0.5 * math.cos(w * t_end) + 0.2 / w * math.sin(w * t_end)]
+    for row in (dataclasses.replace(OSCILLATOR, name="test-oscillator-unregistered"),
+                dataclasses.replace(OSCILLATOR, name=hh.SYSTEM.name)):
+        assert row.name not in contract.systems() or contract.get_system(row.name) is not row
+        res = api.propagate(start, params, 0.01, 1000, system=row, threads=1)
+        assert res.status[0] == 0 and res.state[0, 4] == pytest.approx(t_end, abs=1e-9)
+        assert abs(res.state[0, 0] - exact[0]) < 1e-5 and abs(res.state[0, 1] - exact[1]) < 1e-5
+    shipped = api.propagate(REGULAR[None], np.array([[0.125]]), 0.01, 1000, system=hh.SYSTEM.name, threads=1)
+    assert shipped.status[0] == 0 and hh.SYSTEM.energy_error(shipped.state, [[0.125]])[0] < 1e-7  # (its own flows)
+    assert hh.SYSTEM.kernel_for(alpha=0.0).options == ()  # (an option it lacks, given as 0: no option)
+    with pytest.raises(NonschwError, match="no kernel option 'alpha'"):
+        hh.SYSTEM.kernel_for(alpha=1.5)
 
 
 def test_the_section_x_0_agrees_with_dop853_events():

@@ -1,12 +1,12 @@
 """The paper's system: a charged particle around a deformed Schwarzschild black hole in a
-uniform magnetic field (Zhang, Zhou, Liu & Wu 2022; docs/physics.md), in units G = c = M = 1.
+uniform magnetic field (Zhang, Zhou, Liu & Wu 2021; docs/physics.md), in units G = c = M = 1.
 
 State (r, theta, p_r, p_theta, tau), parameters (E, L, Q, k0, k1, k2, k3); orbits lie on
 H = -1/2. Its folder: the NumPy side in ``params`` (``Params``, the deformation h),
 ``hamiltonian`` (H, its gradient, the constraint) and ``initial`` (starts on H = -1/2), the
 ``System`` row here; the seven exactly solvable parts in ``flows``, their tangent maps in
 ``tangent``, the alpha-flows of the time transformation in ``sundman``, the Taichi side in
-``kernel`` (composed by ``integrators.composer.make_step``) and the NumPy reference step in
+``kernel`` (composed by ``splitting.make_step``) and the NumPy reference step in
 ``reference``.
 """
 from __future__ import annotations
@@ -119,13 +119,14 @@ SYSTEM = System(
     name="deformed-schwarzschild",
     summary="a charged particle around a deformed Schwarzschild black hole in a uniform magnetic field, "
             "seven exactly solvable parts",
-    citation="Zhang, Zhou, Liu & Wu, Universe 8 (2022)",
+    citation="Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021)",
     state_names=STATE_NAMES, param_names=PARAM_NAMES,
     defaults=tuple(float(getattr(_DEFAULTS, k)) for k in PARAM_NAMES),
     hamiltonian=hamiltonian, gradient=hamiltonian_gradient, energy=energy, start_status=start_status,
     neighbour=neighbour_states, kernel="nonschw_ti.systems.deformed_schwarzschild.kernel:KERNEL", has_alpha=True,
     section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), start=scan_start, time_factor=time_factor,
-    quantities=QUANTITIES, labels=LABELS, problem=problem, alpha_problem=alpha_problem)
+    quantities=QUANTITIES, labels=LABELS, problem=problem, alpha_problem=alpha_problem,
+    kernel_options=(("alpha", 0.0), ("alpha_path", False)))
 
 __all__ = ["ALPHA_RANGE", "HORIZON", "PARAM_NAMES", "STATE_NAMES", "SYSTEM", "Params", "constraint_error",
            "deformation_problem", "deformation_roots", "deformation_valid", "dh_dr", "h", "hamiltonian",

@@ -2,7 +2,7 @@
 
 Extended phase space (r, theta, p_r, p_theta; q0 = tau, p0 = 1/2); new time w with
 d tau = (1 + h) dw. The Hamiltonian (1 + h) (H + p0) splits into seven parts, each solved
-exactly over a step s (Zhang, Zhou, Liu & Wu, Universe 8 (2022), with the typos of the
+exactly over a step s (Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021), with the typos of the
 printed operators corrected; see docs/physics.md):
 
     H1 = -E^2/(2f) + (1+h) u^2/(2 r^2 sin^2) + p0 (1+h)     -> flow_A (kick)
@@ -13,11 +13,11 @@ printed operators corrected; see docs/physics.md):
 A state ``y`` is a local ``ti.Vector`` of 5 (r, theta, p_r, p_theta, tau), updated in place;
 ``p`` is a ``ti.Vector`` of 7 (E, L, Q, k0, k1, k2, k3). The NumPy twins live in
 ``reference`` with the same operation order; ``PAPER`` bundles the flows for the one composer
-(``integrators.composer.make_step``).
+(``splitting.make_step``).
 """
 
 from ..._taichi import ti
-from ...integrators.composer import FlowSet
+from .splitting import FlowSet
 from ...integrators.lanemath import cbrt_guess, cbrt_near, sin_cos
 
 vec5 = ti.types.vector(5, ti.f64)
@@ -185,6 +185,6 @@ def _angular_all(y: ti.template(), v: ti.template(), p: ti.template(), s):
     flow_DG(y, p, s)
 
 
-#: The paper's seven flows (alpha = 0) for ``composer.make_step``.
+#: The paper's seven flows (alpha = 0) for ``splitting.make_step``.
 PAPER = FlowSet(name="paper", kick=_kick, drift=_drift, radial=_radial,
                 angular=tuple(_angular(j) for j in range(4)), angular_all=_angular_all, drift_bracket=False)

@@ -5,7 +5,7 @@ constraint H = -1/2, vectorised over orbits (plain NumPy).
     H = -E^2 / (2 f (1+h)) + u^2 / (2 r^2 sin^2 theta) + f p_r^2 / (2 (1+h)) + p_theta^2 / (2 r^2)
 
 Physical orbits lie on H = -1/2 (the rest-mass constraint); Delta J = |H + 1/2| is the error
-measure of Zhang, Zhou, Liu & Wu, Universe 8 (2022).
+measure of Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021).
 """
 from __future__ import annotations
 

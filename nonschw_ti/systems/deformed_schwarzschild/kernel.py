@@ -1,10 +1,10 @@
 """The Taichi side of the paper's system (``systems.deformed_schwarzschild``): its seven flows
 (``flows.PAPER``), their tangent maps (``tangent.PAPER_TANGENT``) or the alpha-flows
-(``sundman.alpha_flows``), composed by ``composer.make_step``; the error |H + 1/2|; the status
+(``sundman.alpha_flows``), composed by ``splitting.make_step``; the error |H + 1/2|; the status
 rules of ``flows.classify_step``."""
 from ..._taichi import ti
 from ...system.contract import KernelSide
-from ...integrators.composer import make_step as compose_paper
+from .splitting import make_step as compose_paper
 from .flows import PAPER, classify_step, hamiltonian
 from .sundman import alpha_flows
 from .tangent import PAPER_TANGENT

@@ -7,7 +7,7 @@ Units G = c = M = m = 1; Schwarzschild-like coordinates (t, r, theta, phi):
     ds^2 = -f (1+h) dt^2 + (1+h)/f dr^2 + r^2 dtheta^2 + r^2 sin^2(theta) dphi^2
 
 E = -p_t and L = p_phi are conserved, Q = qB (charge x field). A deformation is valid when
-1 + h(r) > 0 for every r >= 2 (Zhang, Zhou, Liu & Wu, Universe 8 (2022)).
+1 + h(r) > 0 for every r >= 2 (Zhang, Zhou, Liu & Wu, Universe 7, 488 (2021)).
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ HORIZON = 2.0
 class Params:
     """Constants of one orbit family: energy, angular momentum, field and deformation.
 
-    Defaults are the parameters of Fig. 1 of Zhang et al. (2022):
+    Defaults are the parameters of Fig. 1 of Zhang et al. (2021):
     E = 0.9965, L = 4, Q = 6e-4, k0 = 1e-3, k1 = 1e-2, k2 = 0.1, k3 = 1.
 
     Raises ``NonschwError`` for a non-finite value or E <= 0, and ``DeformationError`` when

@@ -3,7 +3,7 @@
 The oracle for the Taichi kernels (same formulas, same operation order) and the NumPy
 baseline of the benchmark. States are arrays (N, 5) = (r, theta, p_r, p_theta, tau), updated
 in place; params are arrays (N, 7) = (E, L, Q, k0, k1, k2, k3); sigma is a scalar or (N,).
-The formulas are documented in ``flows``; the composition is ``integrators.composer.schedule``.
+The formulas are documented in ``flows``; the composition is ``splitting.schedule``.
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 
 from ...system import Status
 from .hamiltonian import constraint_error
-from ...integrators.composer import schedule
+from .splitting import schedule
 from ...integrators.lanemath import cbrt_guess_np, cbrt_near_np, sin_cos_np
 from ...integrators.schemes import Scheme, get_scheme
 
@@ -98,7 +98,7 @@ def core(y, p, s):
 
 
 def step(y, p, s, scheme: Scheme, fused: bool = False):
-    """One step of ``scheme``: the schedule of ``composer.schedule`` walked with the NumPy flows
+    """One step of ``scheme``: the schedule of ``splitting.schedule`` walked with the NumPy flows
     (literal seven-operator S2 stages, or D..G fused with merged half-steps)."""
     bmin = np.full(y.shape[0], np.inf)
     for op in (op for stage in schedule(scheme.stages, fused) for op in stage):

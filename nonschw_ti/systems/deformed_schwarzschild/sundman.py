@@ -27,7 +27,7 @@ from fractions import Fraction
 
 from ..._taichi import ti
 from . import ALPHA_RANGE, alpha_problem  # noqa: F401 (defined with the system)
-from ...integrators.composer import FlowSet
+from .splitting import FlowSet
 from .flows import cbrt_pos
 from ...integrators.lanemath import full_like
 from .tangent import h1_derivatives
@@ -222,7 +222,7 @@ def make_flows(alpha: float):
 
 @functools.lru_cache(maxsize=None)
 def alpha_flows(alpha: float, tangent: bool) -> FlowSet:
-    """The alpha-flows (with their tangent maps if ``tangent``) for ``composer.make_step``."""
+    """The alpha-flows (with their tangent maps if ``tangent``) for ``splitting.make_step``."""
     kick, drift, radial, single, fused_dg = make_flows(alpha)
 
     @ti.func

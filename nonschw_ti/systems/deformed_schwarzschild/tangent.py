@@ -32,7 +32,7 @@ D..G fused, with G1 = (1+h)/r^2 and G2 = [(1+k0) + 3k1/(2r) + 2k2/r^2 + 5k3/(2r^
       dth += s (G1 dp_th + p_th G1' dr),   dp_r += s (2 p_th G2 dp_th + p_th^2 G2' dr)
 """
 from ..._taichi import ti
-from ...integrators.composer import FlowSet
+from .splitting import FlowSet
 from .flows import cbrt_pos, flow_A, flow_B, flow_DG, flow_n
 from ...integrators.lanemath import sin_cos
 
@@ -170,7 +170,7 @@ def _angular_tan(j: int):
     return angular
 
 
-#: The paper's flows with their tangent maps, for ``composer.make_step``.
+#: The paper's flows with their tangent maps, for ``splitting.make_step``.
 PAPER_TANGENT = FlowSet(name="paper-tangent", kick=flow_A_tan, drift=_drift_tan, radial=_radial_tan,
                         angular=tuple(_angular_tan(j) for j in range(4)), angular_all=flow_DG_tan,
                         drift_bracket=False)
