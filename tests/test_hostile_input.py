@@ -349,7 +349,7 @@ def test_our_figures_are_known_by_their_field_not_by_a_mention(tmp_path):
 
 def test_our_recordings_are_known_by_their_application_id(tmp_path):
     from nonschw_ti.files import is_our_recording
-    from nonschw_ti.products.recording import export_rrd
+    from nonschw_ti.products.export import export_rrd
 
     ours = export_rrd(pathlib.Path(__file__).parent / "data" / "fig06a.mcap", tmp_path / "ours.rrd")
     assert is_our_recording(ours)
@@ -410,7 +410,7 @@ def test_a_fifo_or_device_as_journal_spec_or_output_folder_never_blocks(tmp_path
     _refused(_cli("scan", spec, "--out", fifo, timeout=120), "not a folder")
     run = tmp_path / "run"  # a FIFO named like a recording in a run folder, beside a good one
     run.mkdir()
-    from nonschw_ti.products.recording import export_rrd
+    from nonschw_ti.products.export import export_rrd
 
     export_rrd(pathlib.Path(__file__).parent / "data" / "fig06a.mcap", run / "good.rrd")
     os.mkfifo(run / "other.rrd")

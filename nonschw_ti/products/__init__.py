@@ -8,7 +8,8 @@ from .._lazy import lazy_names
 
 if TYPE_CHECKING:  # imported on first use (``_lazy``): a helper writing one product imports only its writers
     from .compare import Comparison, compare_datasets, compare_files
-    from .recording import build_recording, export_rrd, read_recording
+    from .export import export_rrd
+    from .recording import build_recording, read_recording
     from .writing import write_products
 
 __getattr__, __dir__, __all__ = lazy_names(__name__, __file__)

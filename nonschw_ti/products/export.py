@@ -118,6 +118,12 @@ def export_journal(journal, fmt: str | None = None, out=None, *, overwrite: bool
     return EXPORTERS[fmt].write(read_dataset(journal, tolerate_truncation=False), path)
 
 
+def export_rrd(mcap_path, rrd_path=None, *, overwrite: bool = False) -> pathlib.Path:
+    """The rerun recording of a stored run (default: beside it, same name): ``export_journal``
+    with the format rrd, the one route to a recording of a journal."""
+    return export_journal(mcap_path, "rrd", rrd_path, overwrite=overwrite)
+
+
 def _recording(ds, path):
     from .recording import build_recording  # (rerun is imported only for a recording)
     return build_recording(ds, path)

@@ -8,7 +8,7 @@ rerun's 2-D views draw both axes on one scale and without ticks, so every 2-D pl
 shows r and p_r) and a frame with tick labels logged beside the data (``axes.log_frame``).
 
 Everything is logged with ``send_columns`` or as static data, so a recording holds no
-wall-clock timeline and the same dataset always gives the same recording (``export_rrd`` of a
+wall-clock timeline and the same dataset always gives the same recording (``export.export_rrd`` of a
 stored MCAP equals what ``scan`` wrote). Timelines: ``grid`` (index along a 1-D scan) and
 ``w`` (the paper's time, as an integer sequence: round(w)).
 """
@@ -23,9 +23,9 @@ import numpy as np
 
 from .. import files
 from ..errors import NonschwError
-from ..files import check_output, is_our_recording, replaced_atomically
+from ..files import replaced_atomically
 from ..indicators import transitions
-from ..scan.dataset import Dataset, read_dataset
+from ..scan.dataset import Dataset
 from ..system import status_counts
 from .axes import INK, Frame, _rr, fmt, limits, log_frame, log_legend, nice
 from .colors import FILLED, fli_scale, status_grey_name
@@ -532,15 +532,6 @@ def _column(rrb, views: list):
     """One view, or several stacked; None for none."""
     return None if not views else views[0] if len(views) == 1 else rrb.Vertical(*views)
 
-
-def export_rrd(mcap_path, rrd_path=None, *, overwrite: bool = False) -> pathlib.Path:
-    """Make the .rrd of a stored run (default: beside it, same name). Refused (``OutputError``):
-    onto the journal itself, over a file that is not one of our recordings (unless
-    ``overwrite``; never over a journal), into a missing or read-only folder."""
-    rrd_path = pathlib.Path(rrd_path) if rrd_path else pathlib.Path(mcap_path).with_suffix(".rrd")
-    check_output(rrd_path, inputs=[mcap_path], overwrite=overwrite, ours=is_our_recording)
-    ds = read_dataset(mcap_path, tolerate_truncation=False)
-    return build_recording(ds, rrd_path)
 
 
 def read_recording(path) -> dict:

@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 
 from nonschw_ti.indicators import transitions
-from nonschw_ti.products.recording import PALETTE, build_recording, export_rrd
+from nonschw_ti.products.export import export_rrd
+from nonschw_ti.products.recording import PALETTE, build_recording
 from nonschw_ti.products.viewer import WebViewer
 from nonschw_ti.scan import find_spec, load_spec, parse_spec, read_dataset, run_scan
 

@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from nonschw_ti.products.recording import export_rrd, read_recording
+from nonschw_ti.products.export import export_rrd
+from nonschw_ti.products.recording import read_recording
 from nonschw_ti.scan import parse_spec, read_dataset, run_scan
 
 from conftest import FIG1, params_toml, recording_fingerprint

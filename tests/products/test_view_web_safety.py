@@ -21,7 +21,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nonschw_ti.products.recording import export_rrd
+from nonschw_ti.products.export import export_rrd
 from nonschw_ti.products.viewer import WebViewer
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
