@@ -677,7 +677,7 @@ def _settings(d0, sec: dict, hist: dict, dj_stride, escape_radius, stop_value) -
 
 def _named_by(system: System, rows: dict | None) -> dict | None:
     """History columns with the system's state names (the kernels' are the paper's, STATE_NAMES)."""
-    if rows is None or system.name == SYSTEM_DEFAULT:
+    if rows is None:
         return rows
     rename = dict(zip(STATE_NAMES, system.state_names))
     return {rename.get(name, name): v for name, v in rows.items()}

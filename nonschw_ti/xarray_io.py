@@ -41,7 +41,7 @@ from .errors import NonschwError, install_hint
 from .files import naming_errors, replaced_atomically
 from .indicators import declared_outputs
 from .system import NOT_RUN, Status
-from .system.contract import DEFAULT, get_system
+from .system.contract import get_system
 
 #: The ``producer`` global attribute of every file written here (how our files are recognised).
 PRODUCER = "nonschw-ti"
@@ -74,24 +74,19 @@ POINT_VARIABLES = {
     "fli": ("fast Lyapunov indicator", "1"),
     "megno": ("MEGNO", "1"),
 }
-#: The section point columns (``indicators.POINT_COLS``) and the sample columns (history rows)
-#: of the paper's metric; another system's have its own names in the same places.
-SECTION_COLUMNS = ("r", "p_r", "w", "tau", "dJ", "theta", "p_theta")
-SAMPLE_COLUMNS = ("w", "tau", "dJ", "r", "theta", "p_r", "p_theta", "fli", "megno")
-
-
 def section_columns(system) -> tuple[str, ...]:
-    """SECTION_COLUMNS as ``system`` names them (``System.section_names``)."""
+    """A section point's columns as ``system`` names them (``System.section_names``; the metric:
+    r, p_r, w, tau, dJ, theta, p_theta)."""
     return get_system(system).section_names
 
 
 def sample_columns(rows, system=None) -> tuple[str, ...]:
-    """The sample columns of ``rows`` (one dict or None per orbit): SAMPLE_COLUMNS (in the
+    """The sample columns of ``rows`` (one dict or None per orbit): those every history has (w,
+    the clock, dJ, the phase coordinates, fli, megno: ``engine.history.HISTORY_COLS`` in the
     system's names), then the newer indicator outputs with a history column that some row holds
     (their values so far)."""
-    system = get_system(system)
-    rename = dict(zip(("r", "theta", "p_r", "p_theta", "tau"), system.state_names))
-    base = tuple(rename.get(c, c) for c in SAMPLE_COLUMNS)
+    names = get_system(system).state_names
+    base = ("w", names[-1], "dJ", *names[:-1], "fli", "megno")
     held = {key for r in rows if r is not None for key in r}
     return base + tuple(name for name, out in declared_outputs().items()
                         if out.history and name not in base and name in held)
@@ -121,7 +116,7 @@ def _attrs(name: str, prefix: str = "", table: dict = VARIABLES, own: dict | Non
     default: the paper's metric's)."""
     output = declared_outputs().get(name)
     described = (output.long_name, output.units) if output is not None else None
-    own = get_system(DEFAULT).quantities if own is None else own
+    own = {} if own is None else own
     long_name, units = (own.get(name) or table.get(name) or described
                         or VARIABLES.get(name, (name, None)))
     out = {"long_name": f"{prefix}{long_name}"}
@@ -296,9 +291,9 @@ def _orbit_variables(xr, ds) -> tuple[dict, dict]:
 
 
 def result_to_xarray(res):
-    """An ``api.OrbitResult`` as an ``xarray.Dataset`` on an ``orbit`` dimension: the parameters
-    E L Q k0..k3, the start (r0 theta0 pr0 p_theta0 tau0), the final state (r theta p_r p_theta
-    tau) (another system: its own names, the start as the state's names with a 0), status, steps, sigma, w, max_dj, final_dj, every indicator output, the samples
+    """An ``api.OrbitResult`` as an ``xarray.Dataset`` on an ``orbit`` dimension: the system's
+    parameters (the metric: E L Q k0..k3), the start (``System.initial_state_names``: the metric's
+    r0 theta0 pr0 p_theta0 tau0), the final state (r theta p_r p_theta tau), status, steps, sigma, w, max_dj, final_dj, every indicator output, the samples
     (``sample_*``, from ``history``) and the section points (``section_*``), NaN-padded."""
     xr = _xr()
     dims = ("orbit",)
@@ -306,9 +301,7 @@ def result_to_xarray(res):
     system = get_system(res.system)
     own = system.quantities
     variables = {name: _variable(xr, dims, res.params[:, j], name, own=own) for j, name in enumerate(system.param_names)}
-    starts = (("r0", "theta0", "pr0", "p_theta0", "tau0") if system.name == DEFAULT  # (as 0.1 named them)
-              else tuple(f"{name}0" for name in system.state_names))
-    for j, name in enumerate(starts):
+    for j, name in enumerate(system.initial_state_names):
         variables[name] = _variable(xr, dims, res.initial[:, j], name, own=own)
     for j, name in enumerate(system.state_names):
         variables[name] = _variable(xr, dims, res.state[:, j], name, prefix="final ", table=POINT_VARIABLES, own=own)

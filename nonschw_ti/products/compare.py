@@ -109,9 +109,9 @@ def compare_datasets(a: Dataset, b: Dataset, rtol: float = 0.0, *, readings_diff
         filled = {"a": int(a.filled.sum()), "b": int(b.filled.sum()),
                   "class_changed": _class_rows(a, b, (a.filled & b.computed) | (b.filled & a.computed))}
     points_differ = []
-    sec, smp = a.named("sections"), a.named("samples")
-    for store_a, store_b, cols in ((a.sections, b.sections, (sec["r"], sec["p_r"], "w")),
-                                   (a.samples, b.samples, ("w", smp["tau"], "dJ", smp["r"], "fli"))):
+    sec, state = a.system.section_names, a.system.state_names
+    for store_a, store_b, cols in ((a.sections, b.sections, (sec[0], sec[1], "w")),
+                                   (a.samples, b.samples, ("w", a.clock, "dJ", state[0], "fli"))):
         for o in sorted(set(store_a) | set(store_b)):
             pa, pb = store_a.get(o), store_b.get(o)
             if pa is None or pb is None or any(_arrays_differ(pa[c], pb[c], rtol) for c in cols):

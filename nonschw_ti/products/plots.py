@@ -458,7 +458,7 @@ def curves_plot(ds):
                 ax.set_ylabel("Delta J = |H + 1/2|")
                 ax.set_xlabel("w")
             elif kind == "tau":
-                clock = ds.named("samples")["tau"]
+                clock = ds.clock
                 ax.plot(w, s[clock], lw=0.8, label=label)
                 ax.set_ylabel("tau (proper time)" if clock == "tau" else clock)
                 ax.set_xlabel("w")

@@ -384,7 +384,7 @@ def _log_curves(rec, ds: Dataset) -> list:
         label = _label(ds, o, ds.samples)
         panel = int(smp["panel"])
         title = titles[panel] if panel < len(titles) else f"panel {panel}"
-        first, clock = ds.system.start_names[0], ds.named("samples")["tau"]
+        first, clock = ds.system.start_names[0], ds.clock
         name = _legend_text(ds, smp) if ds.kind == "orbit" else \
             title if f"{first} =" in title else f"{title}, {first} = {smp[first]:g}"
         seq = [rr.TimeColumn("w", sequence=_sequence(smp["w"]))]

@@ -14,17 +14,18 @@ from ..errors import NonschwError
 from ..indicators import REGISTRY, declared_outputs, legacy_outputs, reading
 from . import journal
 from ..system import Status
-from ..system.contract import DEFAULT, System, get_system
+from ..system.contract import System, get_system
 from .refine import Refine, fill
-from .spec import MAX_ORBITS, PARAM_SLOTS, POINT_SLOTS, SLOTS, STATE_SLOTS, slots
+from .spec import MAX_ORBITS, system_name
 
-#: The per-orbit fields of a tile besides the indicator outputs (``orbit_fields``).
-RUN_FIELDS = ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings", "r0", "pr0", "E", "L", "Q", "k0",
-              "k1", "k2", "k3", "panel", "member")
+#: The per-orbit fields of a tile besides the indicator outputs and the system's parameters and
+#: starts (``orbit_fields``).
+RUN_FIELDS = ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings", "panel", "member")
 
 
 def orbit_fields() -> tuple[str, ...]:
-    """The per-orbit arrays of a dataset: every declared indicator output, then RUN_FIELDS."""
+    """The per-orbit fields of a tile: every declared indicator output, then RUN_FIELDS (the
+    parameters and starts, in blocks, come under the system's names)."""
     return tuple(declared_outputs()) + RUN_FIELDS
 
 
@@ -40,11 +41,13 @@ class Dataset:
     Attributes:
         path, meta (the last /scan/meta as a dict), spec (the resolved spec as a dict),
         n_orbits, present (N,) bool: orbits whose tile is in the file;
-        per-orbit arrays (N,) named as in ``orbit_fields()`` (NaN / -1 where not present);
-        sections: {orbit: {r, p_r, w, tau, dJ, theta, p_theta, crossings}};
-        samples: {orbit: {w, tau, dJ, r, theta, p_r, p_theta, fli, megno, scheme, step}};
-        (another system's parameters, starts and state columns have its own names: Henon-Heiles'
-        E, y0, py0 and y, p_y, w, t, dJ, x, p_x; ``system``, ``named``)
+        per-orbit arrays (N,) named as in ``orbit_fields()`` and by the system's parameter and
+        start names (NaN / -1 where not present; ``params``, ``starts``, or ``ds.Q``);
+        sections: {orbit: {the system's section columns (the metric: r, p_r, w, tau, dJ, theta,
+        p_theta), its first start name, panel, member, status, crossings}};
+        samples: {orbit: {the history's columns (the metric: w, tau, dJ, r, theta, p_r, p_theta,
+        fli, megno, newer outputs), its first start name, panel, member, status, scheme, step}}
+        (Henon-Heiles: E, y0, py0; sections y, p_y, w, t, dJ, x, p_x);
         tiles: sorted tile indices present; truncated: the file was cut short;
         digest: SHA-256 of the data messages (equal digests = bit-identical data);
         computed (N,) bool: the orbits the journal holds (a refined map's other cells show the
@@ -88,13 +91,31 @@ class Dataset:
     @property
     def system(self) -> System:
         """The system the orbits belong to (``system.contract``)."""
-        return get_system(self.spec.get("system", DEFAULT))
+        return get_system(system_name(self.spec))
 
-    def named(self, part: str) -> dict[str, str]:
-        """{the journal's name (the paper's metric's): this dataset's name for it} in ``part``
-        ("arrays": r0 -> Henon-Heiles' y0; "sections": r, p_r -> y, p_y; "samples": r, tau -> x, t),
-        so that readers written for any system find a column."""
-        return _names(self.system)[part]
+    @property
+    def params(self) -> dict[str, np.ndarray]:
+        """{parameter name: (N,) values} in the system's names and order (the metric: E, L, Q, k0-k3)."""
+        return {k: self.arrays[k] for k in self.system.param_names}
+
+    @property
+    def starts(self) -> dict[str, np.ndarray]:
+        """{start name: (N,) values}: the two numbers each orbit started from (the metric: r0, pr0)."""
+        return {k: self.arrays[k] for k in self.system.start_names}
+
+    @property
+    def clock(self) -> str:
+        """The name of the system's clock, a column of the samples and section points (the
+        metric's tau, Henon-Heiles' t)."""
+        return self.system.state_names[-1]
+
+    def __getattr__(self, name: str):
+        # a parameter or start by its name: ds.Q, ds.r0 (Henon-Heiles: ds.y0), ``params``/``starts``
+        if name.startswith("_") or "spec" not in self.__dict__ or "arrays" not in self.__dict__:
+            raise AttributeError(name)
+        if name in self.system.axis_names and name in self.arrays:
+            return self.arrays[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def refine(self) -> Refine | None:
@@ -172,51 +193,6 @@ class Dataset:
     def crossings(self) -> np.ndarray:
         """section crossings found (N,)."""
         return self.arrays["crossings"]
-
-    @property
-    def r0(self) -> np.ndarray:
-        """initial radius (N,)."""
-        return self.arrays["r0"]
-
-    @property
-    def pr0(self) -> np.ndarray:
-        """initial p_r (N,)."""
-        return self.arrays["pr0"]
-
-    @property
-    def E(self) -> np.ndarray:
-        """energy (N,)."""
-        return self.arrays["E"]
-
-    @property
-    def L(self) -> np.ndarray:
-        """angular momentum (N,)."""
-        return self.arrays["L"]
-
-    @property
-    def Q(self) -> np.ndarray:
-        """Q = qB (N,)."""
-        return self.arrays["Q"]
-
-    @property
-    def k0(self) -> np.ndarray:
-        """deformation k0 (N,)."""
-        return self.arrays["k0"]
-
-    @property
-    def k1(self) -> np.ndarray:
-        """deformation k1 (N,)."""
-        return self.arrays["k1"]
-
-    @property
-    def k2(self) -> np.ndarray:
-        """deformation k2 (N,)."""
-        return self.arrays["k2"]
-
-    @property
-    def k3(self) -> np.ndarray:
-        """deformation k3 (N,)."""
-        return self.arrays["k3"]
 
     @property
     def panel(self) -> np.ndarray:
@@ -385,8 +361,9 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
         raise journal.JournalError(f"{path}: holds no /scan/meta; not a scan journal")
     meta = journal.message_arrays(metas[-1])
     spec, n = _checked_meta(path, meta)
+    system = _system_of(path, spec)
     fields, optional = orbit_fields(), optional_fields()
-    arrays = {k: np.full(n, np.nan) for k in fields}
+    arrays = {k: np.full(n, np.nan) for k in fields + system.param_names + system.start_names}
     held: set = set()  # (the outputs some tile holds: a newer indicator's absent from the whole journal is left out)
     for k in ("status", "steps", "crossings", "panel", "member"):
         arrays[k] = np.full(n, -1, dtype=np.int64)
@@ -394,30 +371,31 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
     computed_level = np.full(n, -1, dtype=np.int64)
     sections, samples, tiles, timing = {}, {}, set(), {}
     times, readings, twins, twin_step, twin_cells = None, None, {}, None, np.zeros(n, dtype=bool)
-    sample_fields = journal.sample_fields()
+    first = system.start_names[0]
     for topic, msg, _ in contents.messages:
         if topic == "/scan/tile":
             d = journal.message_arrays(msg)
             o = d["orbit"]
-            _check_tile(path, d, n, present, spec, fields, optional)
+            named = _check_tile(path, d, n, present, spec, system, fields, optional)
             for k in fields:
                 if d[k].size or o.size == 0 or k not in optional:
                     arrays[k][o] = d[k]  # (a field added later is empty in older journals: it stays NaN)
                     held.add(k)
+            for k, values in named.items():
+                arrays[k][o] = values
             present[o] = True
             computed_level[o] = int(d["level"] or 0)
             tiles.add(int(d["tile"]))
         elif topic == "/section/points":
             d = journal.message_arrays(msg)
-            _check_points(path, d, n, journal.SECTION_FIELDS, "section points")
-            sections[int(d["orbit"])] = {**{c: d[f] for c, f in journal.SECTION_FIELDS.items()},
-                                         **{k: d[k] for k in journal.ORBIT_KEYS}, "crossings": d["crossings"]}
+            points = _points(path, d, n, "section points", system.section_names)
+            sections[int(d["orbit"])] = {**points, first: d["start"], "panel": d["panel"], "member": d["member"],
+                                         "status": d["status"], "crossings": d["crossings"]}
         elif topic == "/orbit/samples":
             d = journal.message_arrays(msg)
-            _check_points(path, d, n, sample_fields, "samples")
-            samples[int(d["orbit"])] = {**{c: d[f] for c, f in sample_fields.items()
-                                           if c in journal.SAMPLE_FIELDS or d[f].size},  # (newer: where held)
-                                        **{k: d[k] for k in journal.ORBIT_KEYS}, "scheme": d["scheme"], "step": d["step"]}
+            points = _points(path, d, n, "samples")
+            samples[int(d["orbit"])] = {**points, first: d["start"], "panel": d["panel"], "member": d["member"],
+                                        "status": d["status"], "scheme": d["scheme"], "step": d["step"]}
         elif topic == "/scan/readings":
             d = journal.message_arrays(msg)
             if times is None:
@@ -445,7 +423,6 @@ def read_dataset(path, *, tolerate_truncation: bool = True) -> Dataset:
             arrays["readings"] = readings
         arrays, present, level = _filled(spec, n, arrays, present, computed_level, path)
         readings = arrays.pop("readings", None)
-    arrays, sections, samples = _renamed(spec, arrays, sections, samples)
     return Dataset(path=path, meta=meta, spec=spec, n_orbits=n, present=present, arrays=arrays, sections=sections,
                    samples=samples, tiles=sorted(tiles), truncated=contents.truncated,
                    digest=journal.data_digest(contents.messages), timing=timing, computed=computed, level=level,
@@ -471,32 +448,6 @@ KINDS = ("fli", "section", "orbit")
 
 def _corrupt(path, what: str):
     raise journal.JournalError(f"{path}: corrupted journal: {what}")
-
-
-def _names(system: System) -> dict[str, dict[str, str]]:
-    """{part: {journal name: the system's name}}: the parameters and starts of the per-orbit
-    arrays (the run's own columns, tau included, keep their names), the section points' columns
-    (``System.section_names``) and the samples' state columns."""
-    own = {k: k for k in SLOTS}
-    return {"arrays": {**own, **{v: k for k, v in slots(system).items()}},
-            "sections": {**dict(zip(POINT_SLOTS, system.section_names)), "r0": system.start_names[0]},
-            "samples": {**dict(zip(STATE_SLOTS, system.state_names)), "r0": system.start_names[0]}}
-
-
-def _renamed(spec: dict, arrays: dict, sections: dict, samples: dict) -> tuple[dict, dict, dict]:
-    """The arrays, section points and samples under the system's names; the parameter fields a
-    system does not use are left out. The paper's metric keeps the journal's names."""
-    system = get_system(spec.get("system", DEFAULT))
-    if system.name == DEFAULT:
-        return arrays, sections, samples
-    names = _names(system)
-    unused = set(PARAM_SLOTS[len(system.param_names):])
-    arrays = {names["arrays"].get(k, k): v for k, v in arrays.items() if k not in unused}
-
-    def rename(rows: dict, part: str) -> dict:
-        return {o: {names[part].get(k, k): v for k, v in row.items()} for o, row in rows.items()}
-
-    return arrays, rename(sections, "sections"), rename(samples, "samples")
 
 
 def _real(value) -> bool:
@@ -543,12 +494,14 @@ def _checked_meta(path, meta: dict) -> tuple[dict, int]:
            "section": len((spec.get("section", {}).get("r0") or [[1]])[0])}[kind]
     if not 1 <= n <= MAX_ORBITS or n != panels * per:
         _corrupt(path, f"{n} orbits, but its spec makes {panels * per}")
+    if meta.get("system") != system_name(spec):
+        _corrupt(path, f"made for the system {meta.get('system')!r}, but its spec is of {system_name(spec)!r}")
     return spec, n
 
 
 def _system_of(path, spec: dict) -> System:
-    """The registered system a stored spec names (default: the paper's metric)."""
-    name = spec.get("system", DEFAULT)
+    """The registered system a stored spec names (``spec.system_name``)."""
+    name = system_name(spec)
     try:
         return get_system(name)
     except NonschwError:
@@ -566,9 +519,11 @@ def _reads(spec: dict):
     return row.reads if row is not None else declared_outputs()["fli"]
 
 
-def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict, fields, optional) -> None:
+def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict, system: System, fields, optional) -> dict:
     """A /scan/tile message is consistent: its orbits in range and new, every column as long as
-    them (a field added later may be empty), statuses known, a refined map's level in range."""
+    them (a field added later may be empty), the blocks of the system's widths, statuses known,
+    a refined map's level in range, every orbit at its grid point with the spec's parameters.
+    Returns {parameter or start name: (n,) values} from the blocks."""
     o = d["orbit"]
     if o.size and (o.min() < 0 or o.max() >= n):
         _corrupt(path, f"tile {d['tile']} names orbits outside 0..{n - 1}")
@@ -577,6 +532,19 @@ def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict, fields, 
     for k in fields:
         if d[k].size != o.size and not (k in optional and d[k].size == 0):
             _corrupt(path, f"tile {d['tile']}: {d[k].size} values of {k} for {o.size} orbits")
+    named = {}
+    for block, width, names in (("params", "param_width", system.param_names),
+                                ("starts", "start_width", system.start_names),
+                                ("axes", "axis_width", tuple(a["name"] for a in spec["axes"]))):
+        if int(d[width] or 0) != len(names) or d[block].size != o.size * len(names):
+            _corrupt(path, f"tile {d['tile']}: {d[block].size} values of {block} ({int(d[width] or 0)} per orbit) "
+                           f"for {o.size} orbits of {len(names)}")
+        rows = d[block].reshape(o.size, len(names))
+        if block == "axes":
+            if not all(np.array_equal(rows[:, j], named[k]) for j, k in enumerate(names)):
+                _corrupt(path, f"tile {d['tile']}: its axes' values differ from its orbits' {', '.join(names)}")
+        else:
+            named.update(zip(names, rows.T))
     if not set(np.unique(d["status"]).tolist()) <= KNOWN_STATUS:
         _corrupt(path, f"tile {d['tile']} holds an unknown status code")
     levels = spec["refine"]["levels"] if "refine" in spec else 0
@@ -587,23 +555,27 @@ def _check_tile(path, d: dict, n: int, present: np.ndarray, spec: dict, fields, 
     if not (np.array_equal(d["panel"], o // per) and np.array_equal(d["member"], o % per)):
         _corrupt(path, f"tile {d['tile']}: its orbits' panels disagree with the spec's grid")
     at = np.unravel_index(o // per, shape) if shape else ()
-    slot = slots(spec.get("system", DEFAULT))
     for axis, index in zip(spec["axes"], at):  # every orbit sits at its panel's grid point, exactly
-        if not np.array_equal(d[slot[axis["name"]]], np.asarray(axis["values"], dtype=np.float64)[index]):
+        if not np.array_equal(named[axis["name"]], np.asarray(axis["values"], dtype=np.float64)[index]):
             _corrupt(path, f"tile {d['tile']}: its orbits' {axis['name']} differ from the spec's axis values")
     scanned = {a["name"] for a in spec["axes"]}
-    for name in get_system(spec.get("system", DEFAULT)).param_names:  # and has the spec's parameters elsewhere
-        if name not in scanned and not np.all(d[slot[name]] == float(spec["params"][name])):
+    for name in system.param_names:  # and has the spec's parameters elsewhere
+        if name not in scanned and not np.all(named[name] == float(spec["params"][name])):
             _corrupt(path, f"tile {d['tile']}: its orbits' {name} differ from the spec's {name}")
+    return named
 
 
-def _check_points(path, d: dict, n: int, fields: dict, what: str) -> None:
-    """Section points or samples: of an orbit in range, every column as long as the first."""
+def _points(path, d: dict, n: int, what: str, names: tuple | None = None) -> dict:
+    """Section points or samples: of an orbit in range, one block of rows of its columns (the
+    system's section columns where ``names`` are given). Returns {column: (rows,) values}."""
     if not 0 <= int(d["orbit"]) < n:
         _corrupt(path, f"{what} of orbit {d['orbit']}, outside 0..{n - 1}")
-    sizes = {np.asarray(d[f]).size for f in fields.values() if np.asarray(d[f]).size}
-    if len(sizes) > 1:
-        _corrupt(path, f"{what} of orbit {d['orbit']} with columns of different lengths {sorted(sizes)}")
+    columns = list(d["columns"])
+    if (not columns or len(set(columns)) != len(columns) or d["values"].size % len(columns)
+            or (names is not None and columns != list(names))):
+        _corrupt(path, f"{what} of orbit {d['orbit']}: {d['values'].size} values of the columns {columns}")
+    rows = d["values"].reshape(-1, len(columns))
+    return {c: rows[:, j].copy() for j, c in enumerate(columns)}
 
 
 def _filled(spec: dict, n: int, arrays: dict, present: np.ndarray, computed_level: np.ndarray, path):
@@ -614,7 +586,6 @@ def _filled(spec: dict, n: int, arrays: dict, present: np.ndarray, computed_leve
     if shape != refine.fine_shape or int(np.prod(shape)) != n:
         raise journal.JournalError(f"{path}: a refined map of {refine.fine_shape} cells whose axes hold {shape}")
     mesh = np.meshgrid(*[np.asarray(a["values"], dtype=np.float64) for a in spec["axes"]], indexing="ij")
-    slot = slots(spec.get("system", DEFAULT))
-    own = {slot[a["name"]]: m.ravel() for a, m in zip(spec["axes"], mesh)}
+    own = {a["name"]: m.ravel() for a, m in zip(spec["axes"], mesh)}
     own.update(panel=np.arange(n, dtype=np.int64), member=np.zeros(n, dtype=np.int64))
     return fill(refine, arrays, present, computed_level, own)

@@ -58,4 +58,4 @@ def meta_message(spec: ScanSpec, *, tile_size: int, arch: str, threads: int, sta
         n_orbits=spec.n_orbits, tile_size=tile_size, n_tiles=n_tiles, git_commit=git_commit(),
         arch=arch, threads=threads, started=started, finished=finished, complete=complete, state=state,
         resumed=resumed, extended_from=extended_from, lanes=runtime.default_lanes(arch, None, carrier(spec.method).lanes if spec.kind == "fli" else None),
-        **versions())
+        **versions(), **journal.system_fields(spec.model, spec.kernel_options()))

@@ -3,8 +3,7 @@ integrator, indicator, axes, section orbits, refinement, claims and statements),
 its orbit table. Reading, checking and writing the TOML form is ``spec_toml``.
 
 A spec names its quantities as its system does (``System.axis_names``: the paper's E L Q k0..k3
-r0 pr0; Henon-Heiles' E y0 py0). The journal stores them in fixed slots (``SLOTS``): the
-parameters in order in the seven parameter fields, the two start numbers in r0 and pr0.
+r0 pr0; Henon-Heiles' E y0 py0); the journal stores them under those names (``scan.journal``).
 """
 from __future__ import annotations
 
@@ -20,22 +19,11 @@ from ..indicators import carrier
 from ..system.contract import DEFAULT, MAX_PARAMS, System, get_system
 from .refine import Refine
 
-#: The journal's fields for a system's parameters (in order) and its two start numbers: the
-#: names the paper's metric gave them in 0.1, kept for every system.
-PARAM_SLOTS = ("E", "L", "Q", "k0", "k1", "k2", "k3")
-START_SLOTS = ("r0", "pr0")
-SLOTS = PARAM_SLOTS + START_SLOTS
-#: The journal's names of the state's columns (section points and samples) for every system.
-STATE_SLOTS = ("r", "theta", "p_r", "p_theta", "tau")
-#: The journal's names of a section point's columns (``indicators.section.POINT_COLS``, whose
-#: module needs Taichi; the products read journals without it).
-POINT_SLOTS = ("r", "p_r", "w", "tau", "dJ", "theta", "p_theta")
 
-
-def slots(system: "System | str | None") -> dict[str, str]:
-    """{a system's axis name: the journal field that stores it}."""
-    system = get_system(system)
-    return {**dict(zip(system.param_names, PARAM_SLOTS)), **dict(zip(system.start_names, START_SLOTS))}
+def system_name(resolved: dict) -> str:
+    """The system a resolved spec (``ScanSpec.resolved``) is of: a spec of the paper's metric
+    names none (its digests predate systems)."""
+    return resolved.get("system", DEFAULT)
 
 
 #: The most orbits one scan may hold (a 10^4 x 10^4 map).
@@ -146,6 +134,11 @@ class ScanSpec:
     def model(self) -> System:
         """The ``System`` the orbits belong to."""
         return get_system(self.system)
+
+    def kernel_options(self) -> dict:
+        """{option: value} of the system's kernel options in this spec's runs (the metric's alpha
+        and alpha_path; ``System.kernel_for``)."""
+        return dict(self.model.kernel_for(alpha=self.alpha).options)
 
     @property
     def grid_shape(self) -> tuple[int, ...]:

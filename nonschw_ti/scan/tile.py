@@ -14,9 +14,8 @@ from ..api import MAX_STEPS, Carry, check_buffers, propagate, whole_steps
 from ..engine import runtime
 from ..errors import NonschwError
 from ..indicators import Section, carrier, declared_outputs, legacy_outputs, outputs_of
-from ..indicators.section import POINT_COLS
 from . import journal
-from .spec import PARAM_SLOTS, START_SLOTS, STATE_SLOTS, ScanSpec, slots
+from .spec import ScanSpec
 
 #: Default orbit-steps of work per tile and thread (about ten seconds). Each tile ends as its
 #: slowest thread does, and orbits that start nowhere or end early leave lanes idle, so short
@@ -124,11 +123,9 @@ def _store_end(out: dict, idx: np.ndarray, res) -> None:
     end["max_dj"][idx], end["final_dj"][idx] = res.max_dJ, res.final_dJ
 
 
-def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float, state_names: tuple) -> None:
+def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float) -> None:
     """Copy one propagate result (orbits ``idx`` of the tile) into the tile's arrays, its section
-    points and samples under the journal's names (``POINT_COLS``, ``STATE_SLOTS``: a system's
-    columns in the same places)."""
-    slot = dict(zip(state_names, STATE_SLOTS))
+    points and samples (under the system's names)."""
     out["kernel_s"] += res.wall_s
     out["build_s"] += res.build_s
     out["status"][idx] = res.status
@@ -142,11 +139,11 @@ def _store(out: dict, idx: np.ndarray, res, scheme: str, step: float, state_name
     if res.section is not None:
         out["crossings"][idx] = res.section.crossings
         for k, i in enumerate(idx):
-            out["sections"][i] = dict(zip(POINT_COLS, res.section.points(k).values()))
+            out["sections"][i] = res.section.points(k)
     if res.history is not None:
         for k, i in enumerate(idx):
             m = int(res.history_count[k])
-            out["samples"][i] = {slot.get(name, name): res.history[name][k, :m].copy() for name in res.history}
+            out["samples"][i] = {name: res.history[name][k, :m].copy() for name in res.history}
             out["samples"][i]["scheme"], out["samples"][i]["step"] = scheme, float(step)
 
 
@@ -213,7 +210,7 @@ def compute_tile(spec: ScanSpec, orbits: np.ndarray, *, arch: str = "cpu", threa
             res = _segments(spec, start, start_status, params[idx], step, options, out, idx,
                             seeds["times"] if seeded[idx[0]] and "times" in seeds else None,
                             seeds["readings"][k] if seeded[idx[0]] and "times" in seeds else None)
-            _store(out, idx, res, scheme, step, spec.model.state_names)
+            _store(out, idx, res, scheme, step)
             if keeps_end_states(spec):
                 _store_end(out, idx, res)
     if spec.half_step:
@@ -314,16 +311,18 @@ def prepare_kernels(spec: ScanSpec, *, arch: str = "cpu", threads: int | None = 
 
 
 def _tile_record(spec: ScanSpec, tile: int, result: dict):
-    """The /scan/tile message: per orbit, grid indices, parameters, indicators, status, steps, ..."""
-    p = result["params"]
-    cols = {**{k: p[:, j] for j, k in enumerate(PARAM_SLOTS)}, START_SLOTS[0]: result["r0"], START_SLOTS[1]: result["pr0"]}
-    slot = slots(spec.model)
-    names = [slot[a.name] for a in spec.axes]
-    axis_vals = {f"axis{j}": cols[names[j]] if j < len(names) else [] for j in range(2)}
+    """The /scan/tile message: per orbit, grid indices, the parameters, starts and axes (row-major
+    blocks), indicators, status, steps, ..."""
+    model = spec.model
+    params = result["params"][:, :len(model.param_names)]
+    starts = np.stack([result["r0"], result["pr0"]], axis=1)
+    named = {**dict(zip(model.param_names, params.T)), **dict(zip(model.start_names, starts.T))}
+    axes = np.stack([named[a.name] for a in spec.axes], axis=1) if spec.axes else np.zeros((params.shape[0], 0))
     per_orbit = stored_outputs(spec) + ("status", "steps", "w", "tau", "max_dj", "final_dj", "crossings")
     return journal.new_message("ScanTile", tile=tile, orbit=result["orbit"], panel=result["panel"],
-                               member=result["member"], **cols, **axis_vals, **{k: result[k] for k in per_orbit},
-                               level=result.get("level"))
+                               member=result["member"], params=params.ravel(), param_width=params.shape[1],
+                               starts=starts.ravel(), start_width=starts.shape[1], axes=axes.ravel(),
+                               axis_width=axes.shape[1], **{k: result[k] for k in per_orbit}, level=result.get("level"))
 
 
 def tile_messages(spec: ScanSpec, tile: int, result: dict) -> list:
@@ -350,17 +349,24 @@ def tile_messages(spec: ScanSpec, tile: int, result: dict) -> list:
 
     def common(k: int) -> dict:
         return dict(tile=tile, orbit=int(result["orbit"][k]), panel=int(result["panel"][k]),
-                    member=int(result["member"][k]), r0=float(result["r0"][k]), status=int(result["status"][k]))
+                    member=int(result["member"][k]), start=float(result["r0"][k]), status=int(result["status"][k]))
 
+    section_names = list(spec.model.section_names)
     for k, pts in enumerate(result["sections"] or ()):
-        pts = pts or {c: np.zeros(0) for c in POINT_COLS}
+        pts = pts or {c: np.zeros(0) for c in section_names}
         msgs.append(("/section/points", journal.new_message(
-            "SectionPoints", **common(k), crossings=int(result["crossings"][k]),
-            **{f: pts[c] for c, f in journal.SECTION_FIELDS.items()})))
+            "SectionPoints", **common(k), crossings=int(result["crossings"][k]), columns=section_names,
+            values=_rows(pts, section_names))))
     for k, smp in enumerate(result["samples"] or ()):
         if smp is None:
             continue
+        columns = journal.history_order([c for c in smp if c not in ("scheme", "step")])
         msgs.append(("/orbit/samples", journal.new_message(
-            "OrbitSamples", **common(k), scheme=smp["scheme"], step=smp["step"],
-            **{f: smp[c] for c, f in journal.sample_fields().items() if c in smp})))
+            "OrbitSamples", **common(k), scheme=smp["scheme"], step=smp["step"], columns=columns,
+            values=_rows(smp, columns))))
     return msgs
+
+
+def _rows(columns: dict, names: list) -> np.ndarray:
+    """Columns of equal length as one row-major (rows x len(names)) block, flattened."""
+    return np.stack([np.asarray(columns[c], dtype=np.float64) for c in names], axis=1).ravel()

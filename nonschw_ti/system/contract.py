@@ -17,7 +17,7 @@ The NumPy side, plain functions of arrays (state (N, 5), params (N, n_params)):
     start(params, a, b) -> (state, status)    a scan's start from two numbers (``start_names``:
                                               the metric's r0 and p_r0; Henon-Heiles' y0 and p_y0)
     time_factor(params, alpha, a) -> (N,)     d(clock)/dw at a start, and with a = None a lower
-                                              bound over the orbit (systems with ``has_alpha``)
+                                              bound over the orbit (systems with an ``alpha`` kernel option)
 
 and the Taichi side, named by ``kernel`` ("module:attribute", imported only when a kernel is
 built, so that this package stays free of Taichi; or a function returning it): a ``KernelSide`` with
@@ -61,8 +61,6 @@ class System:
     start_status: Callable
     neighbour: Callable
     kernel: "str | Callable[[], KernelSide]"
-    #: whether the time transformation alpha applies (the paper's metric only: its ``sundman``)
-    has_alpha: bool = False
     #: the Poincare section: the coordinate (0 or 1) whose value ``section_at`` defines the plane,
     #: crossed with its momentum positive (``Section.direction`` = +1)
     section_plane: int = 1
@@ -91,6 +89,9 @@ class System:
     #: ...) (the metric: its time transformation, alpha and alpha_path); a kernel is built for
     #: the values a run gives them (``kernel_for``)
     kernel_options: tuple = ()
+    #: the names of a start state's columns in files (None: the state's names with a 0; the
+    #: metric's are r0 theta0 pr0 p_theta0 tau0, as 0.1 named them)
+    initial_names: "tuple[str, ...] | None" = None
 
     def __post_init__(self) -> None:
         if len(self.state_names) != 5:
@@ -102,6 +103,8 @@ class System:
             raise ValueError(f"system {self.name!r}: section_plane = {self.section_plane!r} must be 0 or 1")
         if len(self.start_names) != 2 or set(self.start_names) & set(self.param_names):
             raise ValueError(f"system {self.name!r}: start_names must be two names apart from the parameters'")
+        if self.initial_names is not None and len(self.initial_names) != len(self.state_names):
+            raise ValueError(f"system {self.name!r}: initial_names must name every state column")
         if not callable(self.kernel) and ":" not in str(self.kernel):
             raise ValueError(f"system {self.name!r}: kernel = {self.kernel!r} must read 'module:attribute'")
 
@@ -133,6 +136,17 @@ class System:
         else:
             row = np.array([[given.get(k, d) for k, d in zip(self.param_names, self.defaults)]])
         return self.params_array(row, state.shape[0])
+
+    @property
+    def has_alpha(self) -> bool:
+        """Whether the time transformation alpha applies: a kernel option ``alpha`` (the paper's
+        metric only: its ``sundman``)."""
+        return "alpha" in dict(self.kernel_options)
+
+    @property
+    def initial_state_names(self) -> tuple[str, ...]:
+        """The names of a start state's columns (``initial_names``, else each state name with a 0)."""
+        return tuple(self.initial_names or (f"{name}0" for name in self.state_names))
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -240,23 +254,57 @@ def unregister(name: str) -> None:
 
 
 def systems() -> dict[str, System]:
-    """The registered systems by name (the shipped ones first)."""
+    """The registered systems by name (the shipped ones first, then those of installed plugins)."""
     _load_shipped()
+    load_plugins()
     return dict(_registry)
 
 
 def get_system(system: "str | System | None" = None) -> System:
-    """A system by name (None: ``DEFAULT``), or the ``System`` given."""
+    """A system by name (None: ``DEFAULT``), or the ``System`` given. A name not registered is
+    looked for among the installed plugins (``ENTRY_POINTS``) before it is refused."""
     if isinstance(system, System):
         return system
     _load_shipped()
     name = DEFAULT if system is None else system
+    if isinstance(name, str) and name not in _registry:
+        load_plugins()
     try:
         return _registry[name]
     except (KeyError, TypeError):
         from ..errors import did_you_mean
+        broken = "".join(f"; the plugin {ep!r} did not load ({why})" for ep, why in _broken.items())
         raise NonschwError(f"unknown system {name!r}{did_you_mean(str(name), _registry)}; "
-                           f"registered: {', '.join(_registry)}") from None
+                           f"registered: {', '.join(_registry)}{broken}") from None
+
+
+#: The entry-point group through which an installed package adds systems: each entry point names
+#: a ``System``, or a module that defines ``SYSTEM`` (pyproject.toml:
+#: ``[project.entry-points."nonschw_ti.systems"]`` ``my-system = "my_package.my_system"``), so that
+#: the command line, specs and journals know it as they know the shipped ones.
+ENTRY_POINTS = "nonschw_ti.systems"
+_plugins: dict = {"loaded": False}
+_broken: dict[str, str] = {}
+
+
+def load_plugins() -> None:
+    """Register the systems of the installed plugins (``ENTRY_POINTS``), once per process. A
+    plugin that fails to load is skipped and named where its system is asked for."""
+    if _plugins["loaded"]:
+        return
+    _plugins["loaded"] = True
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINTS):
+        try:
+            found = ep.load()
+            system = getattr(found, "SYSTEM", found)
+            if not isinstance(system, System):
+                raise TypeError(f"{ep.value} is not a System (nor a module defining SYSTEM)")
+            if _registry.get(system.name) is not system:
+                register(system)
+        except Exception as exc:  # noqa: BLE001 - a third party's import may raise anything
+            _broken[ep.name] = f"{type(exc).__name__}: {exc}"
 
 
 #: The modules of the shipped systems (each defines SYSTEM).

@@ -250,6 +250,14 @@ def _kind(msg):
     msg.kind = "bogus"
 
 
+def _system(msg):
+    msg.system = "henon-heiles"
+
+
+def _width(msg):
+    msg.param_width = 6
+
+
 def _orbits(msg):
     msg.n_orbits = 10**9
 
@@ -300,6 +308,8 @@ def _nan_threshold(spec):
     (_first_tile(_dup), "names an orbit twice"),
     (_first_tile(_short), "values of fli for 2 orbits"),
     (_first_tile(_status), "unknown status code"),
+    (_first_tile(_width), "14 values of params \\(6 per orbit\\) for 2 orbits of 7"),
+    (_meta(_system), "made for the system 'henon-heiles', but its spec is of 'deformed-schwarzschild'"),
     (_meta(_kind), "kind 'bogus'"),
     (_meta(_orbits), "1000000000 orbits, but its spec makes 8"),
     (_meta(_shape), "grid shape [7] but its spec's axes hold [8]"),

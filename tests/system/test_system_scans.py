@@ -240,10 +240,12 @@ def test_an_orbit_result_of_another_system_converts_under_its_names():
     assert np.array_equal(x.section_y.values[0, :int(x.section_count[0])], res.section.points(0)["y"])
 
 
-def test_the_journals_slots_are_the_kernels_columns():
-    from nonschw_ti.engine.history import ORBIT_COLS
+def test_the_v1_slots_are_the_kernels_columns():
+    # the v1 journals' slot table (read only) names the columns as the kernels and the metric do
+    from nonschw_ti.engine.history import HISTORY_COLS
     from nonschw_ti.indicators.section import POINT_COLS
-    from nonschw_ti.scan.spec import POINT_SLOTS, STATE_SLOTS
-    from nonschw_ti.systems.deformed_schwarzschild import STATE_NAMES
+    from nonschw_ti.scan.journal_v1 import PARAM_SLOTS, SAMPLE_FIELDS, SECTION_FIELDS, START_SLOTS, STATE_SLOTS
+    from nonschw_ti.systems.deformed_schwarzschild import PARAM_NAMES, STATE_NAMES, SYSTEM
 
-    assert POINT_SLOTS == POINT_COLS and STATE_SLOTS == STATE_NAMES and set(STATE_SLOTS) < set(ORBIT_COLS)
+    assert tuple(SECTION_FIELDS) == POINT_COLS == SYSTEM.section_names and STATE_SLOTS == STATE_NAMES
+    assert tuple(SAMPLE_FIELDS) == HISTORY_COLS and PARAM_SLOTS == PARAM_NAMES and START_SLOTS == SYSTEM.start_names

@@ -123,10 +123,10 @@ SYSTEM = System(
     state_names=STATE_NAMES, param_names=PARAM_NAMES,
     defaults=tuple(float(getattr(_DEFAULTS, k)) for k in PARAM_NAMES),
     hamiltonian=hamiltonian, gradient=hamiltonian_gradient, energy=energy, start_status=start_status,
-    neighbour=neighbour_states, kernel="nonschw_ti.systems.deformed_schwarzschild.kernel:KERNEL", has_alpha=True,
+    neighbour=neighbour_states, kernel="nonschw_ti.systems.deformed_schwarzschild.kernel:KERNEL",
     section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), start=scan_start, time_factor=time_factor,
     quantities=QUANTITIES, labels=LABELS, problem=problem, alpha_problem=alpha_problem,
-    kernel_options=(("alpha", 0.0), ("alpha_path", False)))
+    kernel_options=(("alpha", 0.0), ("alpha_path", False)), initial_names=("r0", "theta0", "pr0", "p_theta0", "tau0"))
 
 __all__ = ["ALPHA_RANGE", "HORIZON", "PARAM_NAMES", "STATE_NAMES", "SYSTEM", "Params", "constraint_error",
            "deformation_problem", "deformation_roots", "deformation_valid", "dh_dr", "h", "hamiltonian",
