@@ -166,6 +166,11 @@ OPTIONS = {"orbit": ["--r0", "--step", "--samples", "--theta0", "--pr0", "--E", 
            "section": ["--r0", "--capacity", "--downward", "--theta0", "--json", "--step"]}
 VALUES = ["0", "-1", "1", "15", "50", "1e-9", "nan", "inf", "abc", "S4", "S2", "tangent", "two-particle", "1e300", "0.5",
           "2147483648", ""]
+#: The values of the options that set how much work a run is, bounded so that no drawn run is long
+#: (a drawn --until-tau 2147483648 once ran for 20 minutes): w = 20 in steps of at least 0.002, a
+#: proper time of 20 (about 10^4 to 10^5 steps; a start beyond the escape radius ends at once).
+WORK_VALUES = {"--step": [v for v in VALUES if v != "1e-9"] + ["0.002"],
+               "--until-tau": ["0", "-1", "20", "nan", "inf", "abc", "1e300", ""]}
 
 
 @st.composite
@@ -173,9 +178,10 @@ def argument_lists(draw):
     command = draw(st.sampled_from(sorted(OPTIONS)))
     args = [command]
     for _ in range(draw(st.integers(0, 4))):
-        args.append(draw(st.sampled_from(OPTIONS[command])))
+        option = draw(st.sampled_from(OPTIONS[command]))
+        args.append(option)
         if draw(st.booleans()):
-            args.append(draw(st.sampled_from(VALUES)))
+            args.append(draw(st.sampled_from(WORK_VALUES.get(option, VALUES))))
     return args + ["--until", "20"] if "--until-tau" not in args else args
 
 

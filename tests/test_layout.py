@@ -17,13 +17,13 @@ PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "nonschw_ti"
 
 #: Lowest first. Each entry names the top-level modules / subpackages of ``nonschw_ti`` in a layer.
 LAYERS = (
-    ("errors", "_version", "_taichi", "_children", "_lazy", "files", "resources"),
+    ("errors", "_version", "_taichi", "_children", "_lazy", "files", "resources", "compat"),
     ("system",),
     ("integrators",),
     ("systems",),  # one folder per system (its NumPy side, flows and Taichi side)
     ("indicators",),
-    ("engine",),
-    ("api", "xarray_io"),
+    ("engine", "xarray_io"),  # the kernel driver and its results; xarray_io turns them (and datasets) into xarray
+    ("api",),  # the facade: the metric's front ends and the public names
     ("scan",),
     ("products",),
     ("paper",),  # the paper's own products: its claims, statements, reports and reproduction

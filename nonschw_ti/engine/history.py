@@ -12,6 +12,9 @@ from ..system import Status
 
 #: The columns of the orbit itself, first in every row.
 ORBIT_COLS = ("w", "tau", "dJ", "r", "theta", "p_r", "p_theta")
+#: The state's columns in a row, in the state's order, by the names the kernels give them (the
+#: paper's metric's; another system's columns in the same places: ``engine.driver._named_by``).
+STATE_COLS = ("r", "theta", "p_r", "p_theta", "tau")
 #: Columns every history has (those of 0.1 and 0.2; ``OrbitResult.history``): NaN where the run
 #: has no such output.
 HISTORY_COLS = ORBIT_COLS + ("fli", "megno")

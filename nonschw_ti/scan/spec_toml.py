@@ -219,7 +219,7 @@ def _preset_table(path, raw: dict, preset: str | None, system: System) -> tuple[
 def _params_table(path, params: dict, system: System) -> dict:
     """[params]: the base point (every key may be scanned): every parameter of the system, and
     its start numbers (the first may be left to the axes or sections, the second is 0 if absent)."""
-    if system.name != DEFAULT and isinstance(params, dict):
+    if isinstance(params, dict):
         for key in params:
             if key not in system.axis_names:
                 _fail(path, f"unknown key 'params.{key}'{did_you_mean(key, system.axis_names)}: {system.name}'s "
@@ -693,7 +693,7 @@ def derive(spec: ScanSpec, name: str, description: str, **changes) -> ScanSpec:
     axes = changes.get("axes", [(a.name, a.values) for a in spec.axes])
     section_r0 = changes.get("section_r0", spec.section_r0)
     lines = [f"name = {_toml_value(name)}", f"description = {_toml_value(description)}"]
-    if spec.system != DEFAULT:
+    if "system" in spec.resolved():  # (a spec of the paper's metric names none)
         lines.append(f"system = {_toml_value(spec.system)}")
     lines += ["", "[params]"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in params.items()]

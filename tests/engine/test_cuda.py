@@ -46,18 +46,18 @@ def test_the_cuda_layout_runs_on_the_cpu_bit_for_bit(monkeypatch, indicator):
     # what --arch cuda compiles (one orbit per thread, lanes = 1, range(n) without the CPU's block
     # spreading), built and run on the CPU here, where no GPU is lent: the same bits as the CPU
     # layout at 8 lanes. It checks the kernel logic of the CUDA path, not the CUDA backend itself.
-    from nonschw_ti import api
+    from nonschw_ti.engine import driver
 
     y, p, st = fig6a_batch(20)
     cpu = propagate(y, p, SIGMA, 300, status=st, indicator=indicator, lanes=8)
     built = []
-    real = api.KernelConfig
+    real = driver.KernelConfig
 
     def cuda_layout(**kw):
         built.append(kw)
         return real(**{**kw, "spread": False})
 
-    monkeypatch.setattr(api, "KernelConfig", cuda_layout)
+    monkeypatch.setattr(driver, "KernelConfig", cuda_layout)
     flat = propagate(y, p, SIGMA, 300, status=st, indicator=indicator, lanes=1)
     assert built and built[-1]["lanes"] == 1
     np.testing.assert_array_equal(flat.status, cpu.status)
