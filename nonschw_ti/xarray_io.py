@@ -113,7 +113,7 @@ def _attrs(name: str, prefix: str = "", table: dict = VARIABLES, own: dict | Non
     the hole's mass M: ``M``, ``1/M``, ``M2``, ...) is dimensionless to UDUNITS, so its ``units``
     are ``1`` and its scale is in ``geometric_units`` and the long_name (CF checkers accept it).
     ``own``: the system's descriptions of its parameters, starts and state (``System.quantities``;
-    default: the paper's metric's)."""
+    default: none)."""
     output = declared_outputs().get(name)
     described = (output.long_name, output.units) if output is not None else None
     own = {} if own is None else own
@@ -121,7 +121,8 @@ def _attrs(name: str, prefix: str = "", table: dict = VARIABLES, own: dict | Non
                         or VARIABLES.get(name, (name, None)))
     out = {"long_name": f"{prefix}{long_name}"}
     if units is not None and "M" in units:
-        out.update(long_name=f"{prefix}{long_name} [{units}, G = c = 1]", units="1", geometric_units=units)
+        # (xarray's plots label a variable "long_name [units]": the scale is said in words, once)
+        out.update(long_name=f"{prefix}{long_name} in {units} (G = c = 1)", units="1", geometric_units=units)
     elif units is not None:
         out["units"] = units
     return out
@@ -260,7 +261,7 @@ def _checkpoint_variables(xr, ds, dims, shape, coords, variables, own) -> None:
     clock = "w" if ds.spec["integrator"].get("until") is not None else "tau"
     words = "the evolution parameter w" if clock == "w" else "proper time tau"
     coords["checkpoint"] = xr.Variable(("checkpoint",), np.asarray(ds.checkpoint_times, dtype=np.float64),
-                                       attrs={"long_name": f"checkpoint time, {words} [M, G = c = 1]", "units": "1",
+                                       attrs={"long_name": f"checkpoint time, {words}, in M (G = c = 1)", "units": "1",
                                               "geometric_units": "M"})
     name = ds.reads.name
     variables[f"{name}_at"] = xr.Variable((*dims, "checkpoint"), ds.readings.reshape(*shape, -1),

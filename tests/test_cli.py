@@ -66,6 +66,8 @@ def test_captured_orbit_is_a_result_not_an_error():
     (["--threads", "0"], "--threads: 0 must be >= 1"),
     (["--arch", "tpu"], "unknown arch 'tpu'"),
     (["--bogus"], "unrecognized arguments: --bogus"),
+    (["--thread", "1"], "nonschw-ti orbit: error: unrecognized arguments: --thread 1 (did you mean '--threads'?)"),
+    (["--sampl", "3"], "unrecognized arguments: --sampl 3 (did you mean '--samples'?)"),  # (no abbreviations)
 ])
 def test_bad_input_exits_2_with_one_line(args, needle):
     out = run("orbit", "--until", "10", *args)
@@ -131,7 +133,9 @@ def test_fli_cli_samples_plot_and_errors(tmp_path):
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert data["samples"]["w"][-1] == 1e5 and len(data["samples"]["fli"]) == 11
-    assert png.stat().st_size > 1000
+    assert png.stat().st_size > 1000 and data["plot"] == str(png)  # (it says what it wrote)
+    words = run("fli", "--r0", "50", "--until", "1e4", "--samples", "10", "--plot", str(png))
+    assert words.returncode == 0 and f"  plot written to {png}" in words.stdout.splitlines(), words.stdout
     for args, needle in ((["--method", "foo"], "invalid choice: 'foo'"), (["--d0", "0.5"], "d0 = 0.5"),
                          (["--r0", "1000"], "forbidden"), (["--plot", str(png)], "--plot needs --samples")):
         out = run("fli", "--until", "100", *args)
@@ -148,7 +152,7 @@ def test_section_cli(tmp_path):
     assert orbits[0]["n_points"] > 10 and orbits[0]["overflow"] == 0 and orbits[2]["n_points"] == 0
     assert set(orbits[0]["points"]) == {"r", "p_r", "w", "tau", "dJ"}
     assert len(orbits[0]["points"]["r"]) == orbits[0]["n_points"]
-    assert png.stat().st_size > 1000
+    assert png.stat().st_size > 1000 and json.loads(out.stdout)["plot"] == str(png)
     out = run("section", "--r0", "50", "--until", "2e5", "--capacity", "5", "--json")
     o = json.loads(out.stdout)["orbits"][0]
     assert o["n_points"] == 5 and o["overflow"] > 0

@@ -3,7 +3,7 @@
 Bad input exits with code 2 and one line naming the bad value (no traceback).
 
 Each command is a pair of functions in one module, its parser beside it: ``orbits`` (orbit, fli,
-section), ``scans`` (scan, compare), ``stored`` (export, export-rrd, view), ``paper`` (claims,
+section), ``scans`` (scan, compare), ``stored`` (export, export-rrd, plot, view, explore), ``paper`` (claims,
 reproduce) and ``bench``; what they share is in ``common``. What a command needs beyond parsing
 is imported when it runs (a fresh ``orbit`` does not import the scans, the products or the
 benchmarks): ``from ..x import y`` inside each command.
@@ -23,9 +23,9 @@ from .common import Parser, build_lines
 
 #: Each command's parser function, in the order ``--help`` lists the commands.
 COMMANDS = (orbits.orbit_parser, orbits.fli_parser, orbits.section_parser, scans.scan_parser, scans.extend_parser,
-            stored.export_parser,
-            stored.export_rrd_parser, stored.view_parser, stored.explore_parser, paper.reproduce_parser, paper.claims_parser,
-            scans.compare_parser, scans.agree_parser, bench.bench_parser)
+            stored.export_parser, stored.export_rrd_parser, stored.plot_parser, stored.view_parser,
+            stored.explore_parser, paper.reproduce_parser, paper.claims_parser, scans.compare_parser,
+            scans.agree_parser, bench.bench_parser)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for add in COMMANDS:
         add(sub)
+    for command in sub.choices.values():
+        command.command = True
     return parser
 
 

@@ -12,7 +12,7 @@ import sys
 
 from ..engine import runtime
 from ..engine.runtime import BUILD_LOG
-from ..errors import NonschwError
+from ..errors import NonschwError, did_you_mean
 from ..integrators.schemes import SCHEMES
 from ..systems.deformed_schwarzschild import PARAM_NAMES, Params, require_allowed
 from ..system import Status
@@ -78,9 +78,23 @@ NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infini
 
 
 class Parser(argparse.ArgumentParser):
+    """argparse's parser, with one-line errors (exit 2), no abbreviated options (``--thread`` is
+    not taken for ``--threads``) and, for a command, its unknown options refused by itself with
+    the nearest of its own named."""
+
     def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_NUMBER  # (argparse's hook for this; no option looks like one)
+        self.command = False  # (a command's parser: ``cli.build_parser`` marks them)
+
+    def parse_known_args(self, args=None, namespace=None):
+        namespace, extras = super().parse_known_args(args, namespace)
+        if self.command and extras:
+            options = [o for o in self._option_string_actions if o.startswith("--")]
+            near = next((did_you_mean(e.split("=")[0], options) for e in extras if e.startswith("--")), "")
+            self.error(f"unrecognized arguments: {' '.join(extras)}{near}")
+        return namespace, extras
 
     def error(self, message: str):  # one line, exit 2
         self.exit(2, f"{self.prog}: error: {message}\n")

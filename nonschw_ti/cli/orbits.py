@@ -140,8 +140,10 @@ def cmd_fli(args) -> int:
         m = int(res.history_count[0])
         shown = ("w", "fli", "megno") + tuple(o.name for o in row.history_outputs if o.name not in ("fli", "megno"))
         out["samples"] = {k: [json_float(x) for x in res.history[k][0, :m]] for k in shown}
-    if args.plot:
-        plots.save_figure(plots.fli_curve_figure(res, threshold=threshold), args.plot)
+    if args.plot:  # (every command that writes a file says so)
+        out["plot"] = str(plots.save_figure(plots.fli_curve_figure(res, threshold=threshold), args.plot))
+        if not args.json:
+            print(f"  plot written to {out['plot']}")
     if args.json:
         print(json.dumps(out))
         return 0
@@ -211,8 +213,10 @@ def _fli_of_system(args, row, threshold: float, stop: dict) -> int:
         m = int(res.history_count[0])
         out["samples"] = {k: [json_float(x) for x in v[0, :m]] for k, v in res.history.items()
                           if k in ("w", "tau", "dJ") or k in row.output_names}
-    if args.plot:
-        plots.save_figure(plots.fli_curve_figure(res, threshold=threshold), args.plot)
+    if args.plot:  # (every command that writes a file says so)
+        out["plot"] = str(plots.save_figure(plots.fli_curve_figure(res, threshold=threshold), args.plot))
+        if not args.json:
+            print(f"  plot written to {out['plot']}")
     if args.json:
         print(json.dumps(out))
         return 0
@@ -272,11 +276,12 @@ def cmd_section(args) -> int:
         if args.points:
             row["points"] = {k: v.tolist() for k, v in pts.points(i).items() if k in POINT_COLS[:5]}
         orbits.append(row)
-    if args.plot:
-        plots.save_figure(plots.section_figure(res, labels=[f"r0 = {r:g}" for r in args.r0]), args.plot)
+    plot = None
+    if args.plot:  # (every command that writes a file says so)
+        plot = str(plots.save_figure(plots.section_figure(res, labels=[f"r0 = {r:g}" for r in args.r0]), args.plot))
     if args.json:
         print(json.dumps({"orbits": orbits, "steps": [int(s) for s in res.steps], "wall_s": res.wall_s,
-                          "build_s": res.build_s}))
+                          "build_s": res.build_s, **({"plot": plot} if plot else {})}))
         return 0
     print(f"Poincare section theta = pi/2, {'downward' if args.downward else 'upward'} "
           f"({res.scheme}, step {args.step:g}, alpha {args.alpha:g})")

@@ -36,6 +36,61 @@ def cmd_export(args) -> int:
     return 0
 
 
+def _pair(text: str) -> tuple[float, float]:
+    """'A,B' as two finite numbers (argparse type of --range and --size)."""
+    import argparse
+    import math
+
+    parts = text.split(",")
+    try:
+        pair = tuple(float(v) for v in parts)
+    except ValueError:
+        pair = ()
+    if len(pair) != 2 or not all(map(math.isfinite, pair)):
+        raise argparse.ArgumentTypeError(f"{text!r} must read A,B (two finite numbers)")
+    return pair
+
+
+def plot_parser(sub) -> None:
+    from .common import add_style
+
+    p = sub.add_parser("plot", help="draw a stored run's figure again: any output of a map, and its title, "
+                                    "colours, range and size")
+    p.add_argument("journal", metavar="RUN.mcap", help="a stored run (a finalised journal)")
+    p.add_argument("--output", default=None, metavar="NAME",
+                   help="the per-orbit output a map or 1-D scan shows: fli, sup_fli, lyapunov, megno, sali, "
+                        "gali_2, ... (those the journal holds; default: the one it is read by)")
+    p.add_argument("--title", default=None, metavar="TEXT", help="the figure's title (default: the run's own)")
+    p.add_argument("--cmap", default=None, metavar="NAME", help="a matplotlib colour map for a map's colours "
+                   "(default: the reading's diverging scale, viridis for another output)")
+    p.add_argument("--range", type=_pair, default=None, metavar="LO,HI", dest="value_range",
+                   help="the values the colours span (a map) or the value axis (a 1-D scan)")
+    p.add_argument("--size", type=_pair, default=None, metavar="W,H", help="the figure's size in inches")
+    add_style(p)
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="the .png or .pdf to write (default: beside the .mcap, NAME.png, or NAME_OUTPUT.png "
+                        "with --output)")
+    p.add_argument("--overwrite", action="store_true", help="replace a file that nonschw-ti did not write")
+    p.set_defaults(func=cmd_plot)
+
+
+def cmd_plot(args) -> int:
+    from ..products import plots
+    from ..scan import read_dataset
+
+    journal = pathlib.Path(args.journal)
+    if journal.suffix != ".mcap":
+        raise NonschwError(f"{journal}: not a journal (.mcap); plot draws a stored run")
+    out = args.out or journal.with_name(journal.stem + (f"_{args.output}" if args.output else "") + ".png")
+    plots.check_figure_path(out, overwrite=args.overwrite)  # (before the journal is read)
+    ds = read_dataset(journal, tolerate_truncation=False)
+    path = plots.plot_journal(ds, out, output=args.output, title=args.title, cmap=args.cmap,
+                              value_range=args.value_range, size=args.size, style=args.style,
+                              overwrite=args.overwrite)
+    print(path)
+    return 0
+
+
 def export_rrd_parser(sub) -> None:
     p = sub.add_parser("export-rrd", help="write the rerun recording (.rrd) of a stored run (= export --format rrd)")
     p.add_argument("run", metavar="RUN.mcap", help="a stored run (a finalised journal)")
@@ -138,9 +193,9 @@ def cmd_view(args) -> int:
     if viewer and has_screen and not args.print_only:
         subprocess.Popen(command, start_new_session=True)
         print(f"opened the rerun viewer on {', '.join(map(str, targets))}")
-    else:
+    else:  # (the program by its name, as one types it: the full path of a venv says nothing useful)
         print("no screen here to open the viewer on; open the recording with:")
-        print("  " + " ".join(command))
+        print("  " + " ".join(["rerun", *map(str, targets)]))
     return 0
 
 

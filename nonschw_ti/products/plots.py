@@ -6,7 +6,7 @@ from __future__ import annotations
 import contextlib
 import math
 import pathlib
-import textwrap
+import re
 
 import numpy as np
 
@@ -73,13 +73,17 @@ def _size(width: float, height: float) -> tuple[float, float]:
     return (PAPER_WIDTH, PAPER_WIDTH * height / width) if _style[-1] == "paper" else (width, height)
 
 
-def _write(fig, path: pathlib.Path) -> None:
+def _write(fig, path: pathlib.Path, description: str | None = None) -> None:
     """savefig with the package's name in the metadata (so ``files.is_our_figure`` knows the
-    file), written aside and moved in complete (``files.replaced_atomically``)."""
-    key = "Creator" if path.suffix.lower() == ".pdf" else "Software"
+    file), and a stored run's ``description`` (its spec's), written aside and moved in complete
+    (``files.replaced_atomically``)."""
+    pdf = path.suffix.lower() == ".pdf"
+    metadata = {"Creator" if pdf else "Software": "nonschw-ti"}
+    if description:
+        metadata["Subject" if pdf else "Description"] = description
     with replaced_atomically(path) as tmp:
         dpi = 300 if _style[-1] == "paper" else 150
-        fig.savefig(tmp, dpi=dpi, metadata={key: "nonschw-ti"}, format=path.suffix.lower().lstrip("."))
+        fig.savefig(tmp, dpi=dpi, metadata=metadata, format=path.suffix.lower().lstrip("."))
 
 
 def check_figure_path(path, *, overwrite: bool = False) -> pathlib.Path:
@@ -112,9 +116,9 @@ def section_figure(result, labels=None, ax=None):
         d = pts.points(i)
         label = labels[i] if labels is not None else f"r0 = {result.initial[i, 0]:g}"
         ax.plot(d["r"], d["p_r"], ".", ms=1.5, label=f"{label} ({d['r'].size})")
-    ax.set_xlabel("r  [M]")
-    ax.set_ylabel("p_r")
-    ax.set_title("Poincare section  theta = pi/2, p_theta > 0" if result.section is not None else "")
+    ax.set_xlabel("$r$  [M]")
+    ax.set_ylabel("$p_r$")
+    ax.set_title("Poincaré section  $\\theta = \\pi/2$, $p_\\theta > 0$" if result.section is not None else "")
     ax.legend(markerscale=6, fontsize="small", loc="best")
     return fig if fig is not None else ax.figure
 
@@ -148,11 +152,30 @@ def axis_label(ds, name: str) -> str:
 
 
 def _title(ds) -> str:
-    """A stored run's title: the first clause of its spec's description (up to the first ';'),
-    wrapped; the run's name where it has none."""
-    text = (ds.spec.get("description") or "").split(";")[0].strip() or ds.name
-    width = 70 if _style[-1] == "paper" else 90
-    return "\n".join(textwrap.wrap(text, width)[:3])
+    """A stored run's title, short and true for the run as it was made: its name, preset and grid
+    ("map_Q_k0 (tiny): 6 x 6 over (Q, k0)"); the reading and the time are on the figure beside
+    it, the spec's description in the file's metadata (``_write``)."""
+    preset = ds.spec.get("preset")
+    head = ds.name + (f" ({preset})" if preset else "")
+    axes, parts = ds.axes, []
+    if len(axes) > 1:
+        parts.append(" × ".join(str(len(a["values"])) for a in axes)
+                     + f" over ({', '.join(a['name'] for a in axes)})")
+    elif axes:
+        parts.append(f"{len(axes[0]['values'])} values of {axes[0]['name']}")
+    if ds.kind != "fli":
+        parts.append(f"{ds.n_orbits} orbit{'s' if ds.n_orbits != 1 else ''}")
+    if ds.refine is not None:
+        parts.append(f"refined in {ds.refine.levels} levels")
+    return f"{head}: {', '.join(parts)}" if parts else head
+
+
+def math_name(name: str) -> str:
+    """A coordinate's name as mathtext: theta -> $\\theta$, p_theta -> $p_\\theta$, p_r -> $p_r$."""
+    greek = {"theta": r"\theta", "tau": r"\tau", "phi": r"\phi"}
+    base, _, sub = name.partition("_")
+    sub = greek.get(sub, sub)
+    return f"${greek.get(base, base)}_{{{sub}}}$" if sub else f"${greek.get(base, base)}$"
 
 
 def _scientific(ax, *axes: str) -> None:
@@ -427,12 +450,13 @@ def sections_plot(ds):
                 continue
             ax.plot(pts[x], pts[px], ".", ms=1.2, label=f"{first} = {pts[first]:g}")
         ax.set_title(f"({chr(97 + p)}) {titles[p]}", fontsize=9)
-        ax.set_xlabel("r  [M]" if x == "r" else system.label(x))
+        ax.set_xlabel(f"{math_name(x)}  [M]" if x == "r" else system.label(x))
         if p == 0:
-            ax.set_ylabel(px)
+            ax.set_ylabel(math_name(px))
         ax.legend(markerscale=6, fontsize="xx-small", loc="upper right")
-    at = "pi/2" if plane == "theta" else f"{system.section_at:g}"
-    fig.suptitle(f"{_title(ds)}\nPoincare sections {plane} = {at}, {p_plane} > 0", fontsize="medium")
+    at = r"$\pi/2$" if plane == "theta" else f"{system.section_at:g}"
+    fig.suptitle(f"{_title(ds)}\nPoincaré sections {math_name(plane)} = {at}, {math_name(p_plane)} > 0, "
+                 f"{_span_label(ds)}", fontsize="medium")
     return fig
 
 
@@ -501,8 +525,135 @@ def export_figures(ds, out_dir=None, *, style: str = "screen") -> list:
         fig = dataset_figure(ds)
         for suffix in (".png", ".pdf"):
             path = out_dir / f"{ds.path.stem}{suffix}"
-            _write(fig, path)
+            _write(fig, path, ds.spec.get("description"))
             fig.set_layout_engine("none")  # (the PDF keeps the PNG's layout: one layout pass, not two)
             paths.append(path)
     _pyplot().close(fig)
     return paths
+
+
+# ---------------------------------------------------------------------------------------------
+# A stored run's figure drawn again (``nonschw-ti plot``): any per-orbit output, and the title,
+# colours, range and size chosen.
+
+def plottable_outputs(ds) -> tuple[str, ...]:
+    """The per-orbit outputs a map or 1-D scan of ``ds`` can be drawn by: the declared indicator
+    outputs its journal holds (some finite value), the one it is read by first."""
+    from ..indicators import declared_outputs
+
+    if ds.kind != "fli":
+        return ()
+    held = [n for n in declared_outputs() if n in ds.arrays and np.isfinite(ds.arrays[n]).any()]
+    return tuple(sorted(held, key=lambda n: n != ds.shows.name))
+
+
+def output_figure(ds, name: str):
+    """The per-orbit output ``name`` of a stored map (a 2-D picture on a plain scale, with its
+    colour bar) or 1-D scan (a curve against the axis), NaN cells left blank; ended orbits in
+    grey as on the map."""
+    from ..indicators import declared_outputs
+
+    plt = _pyplot()
+    out = declared_outputs()[name]
+    values = np.asarray(ds.arrays[name], dtype=np.float64)
+    label = f"{name} at {_span_label(ds)}"
+    if len(ds.axes) == 2:
+        fig, ax = plt.subplots(figsize=_size(6.0, 4.8), constrained_layout=True)
+        a0, a1 = ds.axes
+        x, y = np.asarray(a0["values"]), np.asarray(a1["values"])
+        grid = values.reshape(ds.grid_shape).T
+        mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(grid), shading="nearest", cmap="viridis",
+                             rasterized=grid.size > RASTER_CELLS)
+        handles = _ended_cells(ds, ax, x, y, np.where(np.isnan(grid), ds.grid("status").T, int(Status.OK)))
+        ax.figure.colorbar(mesh, ax=ax).set_label(label, fontsize=8)
+        if handles:
+            ax.legend(handles=handles, fontsize="x-small", loc="upper right", framealpha=0.8)
+        ax.set_xlabel(axis_label(ds, a0["name"]))
+        ax.set_ylabel(axis_label(ds, a1["name"]))
+        _scientific(ax, "x", "y")
+    else:
+        fig, ax = plt.subplots(figsize=_size(6.0, 4.2), constrained_layout=True)
+        keep = ds.own_points
+        ax.plot(np.asarray(ds.axes[0]["values"])[keep], values[keep], ".-", color="tab:blue", lw=0.8, ms=3.5)
+        ax.set_xlabel(axis_label(ds, ds.axes[0]["name"]))
+        ax.set_ylabel(label)
+        _scientific(ax, "x")
+    ax.set_title(f"{_title(ds)}\n{out.long_name}", fontsize="small")
+    return fig
+
+
+@contextlib.contextmanager
+def _range_error():
+    try:
+        yield
+    except ValueError as exc:  # (matplotlib's words for a norm that cannot take the range)
+        raise NonschwError(f"--range: {exc}") from None
+
+
+def restyle(fig, *, title: str | None = None, cmap: str | None = None, value_range=None, size=None):
+    """A figure of ``dataset_figure`` or ``output_figure`` with its title, colour map, range of
+    values (a map's colours; a curve's value axis) and size (inches) replaced where given."""
+    ax = fig.axes[0]
+    meshes = [c for c in ax.collections if hasattr(c, "set_clim") and c.get_array() is not None]
+    if cmap is not None:
+        if not meshes:
+            raise NonschwError("--cmap is for maps (2-D scans); this figure has no colour scale")
+        from matplotlib import colormaps
+
+        if cmap not in colormaps:
+            from ..errors import did_you_mean
+            raise NonschwError(f"unknown colour map {cmap!r}{did_you_mean(cmap, list(colormaps))}")
+        meshes[0].set_cmap(cmap)
+    if value_range is not None:
+        lo, hi = value_range
+        if meshes:
+            norm = meshes[0].norm
+            centre = getattr(norm, "vcenter", None)
+            if centre is not None and not lo < centre < hi:  # (a diverging scale needs its centre inside)
+                from matplotlib.colors import Normalize
+                meshes[0].set_norm(Normalize(lo, hi))
+            with _range_error():
+                meshes[0].set_clim(lo, hi)
+            bar = meshes[0].colorbar
+            if bar is not None:  # (the reading's note names the clip)
+                bar.set_label(re.sub(r"clipped at [^)]*", f"clipped at {lo:g} and {hi:g}", bar.ax.get_ylabel()),
+                              fontsize=8)
+        else:
+            ax.set_ylim(lo, hi)
+    if title is not None:
+        if getattr(fig, "_suptitle", None) is not None:  # (sections and curves: one title over the panels)
+            fig.suptitle(title, fontsize="medium")
+        else:
+            ax.set_title(title, fontsize="small")
+    if size is not None:
+        fig.set_size_inches(*size)
+    return fig
+
+
+def plot_journal(ds, path, *, output: str | None = None, title: str | None = None, cmap: str | None = None,
+                 value_range=None, size=None, style: str = "screen", overwrite: bool = False) -> pathlib.Path:
+    """Draw a stored run again (``nonschw-ti plot``) and write it to ``path`` (.png or .pdf): its
+    figure (``dataset_figure``), or with ``output`` that per-orbit output of a map or 1-D scan
+    (``output_figure``), restyled (``restyle``). Everything is checked before anything is drawn."""
+    path = check_figure_path(path, overwrite=overwrite)
+    if output is not None:
+        held = plottable_outputs(ds)
+        if not held:
+            raise NonschwError(f"--output is for maps and 1-D scans; {ds.path.name} is a {ds.kind} run")
+        if output not in held:
+            from ..errors import did_you_mean
+            raise NonschwError(f"{ds.path.name} holds no output {output!r}{did_you_mean(output, held)} "
+                               f"(it holds {', '.join(held)})")
+    if value_range is not None and not (all(map(math.isfinite, value_range)) and value_range[0] < value_range[1]):
+        raise NonschwError(f"--range {value_range[0]:g},{value_range[1]:g} must be two finite values, low < high")
+    if size is not None and not all(math.isfinite(v) and 0.5 <= v <= 50 for v in size):
+        raise NonschwError(f"--size {size[0]:g},{size[1]:g} must be two widths in inches, each in [0.5, 50]")
+    with styled(style):
+        plain = output is None or (output == ds.shows.name and len(ds.axes) in (1, 2))
+        fig = dataset_figure(ds) if plain else output_figure(ds, output)
+        try:
+            restyle(fig, title=title, cmap=cmap, value_range=value_range, size=size)
+            _write(fig, path, ds.spec.get("description"))
+        finally:
+            _pyplot().close(fig)
+    return path

@@ -153,8 +153,24 @@ def _reusable(path: pathlib.Path, spec: ScanSpec, resume: bool, overwrite: bool)
             return False  # recover() reads what can be kept, or refuses a damaged file
         raise
     if not reusable and not resume:
-        raise ScanError(f"{path} exists; use --resume to continue it or --overwrite to replace it")
+        raise ScanError(_in_the_way(path, spec))
     return reusable
+
+
+def _in_the_way(path: pathlib.Path, spec: ScanSpec) -> str:
+    """Why a journal already at ``path`` stops this run, and what to do: another preset of the
+    same spec (two presets share a name) is told as such, with --out."""
+    try:
+        metas = [journal.message_arrays(m) for t, m, _ in journal.read_journal(path).messages if t == "/scan/meta"]
+    except journal.JournalError:
+        metas = []
+    meta = metas[-1] if metas else None
+    if meta is not None and meta["name"] == spec.name and (meta["preset"] or None) != spec.preset:
+        other = path.parent / (spec.preset or "default")
+        return (f"{path} holds {spec.name} with preset {meta['preset'] or 'none'} (this run: preset "
+                f"{spec.preset or 'none'}; both are named {path.name}); write this one elsewhere with "
+                f"--out {other}, or replace the other with --overwrite")
+    return f"{path} exists; use --resume to continue it or --overwrite to replace it"
 
 
 def _existing_tiles(path: pathlib.Path, spec: ScanSpec, resume: bool) -> tuple[list, dict]:

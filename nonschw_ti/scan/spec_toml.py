@@ -31,6 +31,7 @@ import numpy as np
 
 from ..engine.batch import MAX_STEPS, whole_steps
 from ..errors import NonschwError, did_you_mean
+from ..files import MCAP_MAGIC
 from ..indicators import METHODS, carrier
 from ..indicators.two_particle import PULL_BACK
 from ..integrators.schemes import SCHEMES, get_scheme
@@ -751,6 +752,14 @@ def shipped_specs_dir() -> pathlib.Path:
         return checkout
 
 
+def _starts_as_mcap(path: pathlib.Path) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(5) == MCAP_MAGIC[:5]
+    except OSError:
+        return False
+
+
 def find_spec(name_or_path: str) -> pathlib.Path:
     """A spec path, or the shipped spec called ``name`` (e.g. ``fig06a``). A bare name (no folder,
     no ``.toml``) that a shipped spec has is that spec, even where a file of that name lies in
@@ -764,6 +773,9 @@ def find_spec(name_or_path: str) -> pathlib.Path:
                    else f"./{name_or_path} is passed over (give ./{name_or_path} to read that file)")
             print(f"nonschw-ti: {why}; using the shipped spec {name_or_path}", file=sys.stderr)
         return shipped
+    if p.suffix == ".mcap" or (p.is_file() and _starts_as_mcap(p)):
+        raise SpecError(f"{name_or_path} is a journal (a stored run), not a spec file; run or --resume it from its "
+                        f"spec (nonschw-ti scan SPEC --out {p.parent} --resume), or draw it with nonschw-ti plot {name_or_path}")
     if p.exists() or p.suffix == ".toml":
         return p
     if shipped.exists():

@@ -84,7 +84,7 @@ def test_map_converts_on_named_dimensions_with_the_journal_values(journals):
     assert (x.attrs["alpha"], x.attrs["sigma"], x.attrs["tau_end"]) == (integ["alpha"], integ["step"], integ["until_tau"])
     assert np.isnan(x.attrs["w_end"])  # (the map runs to a proper time)
     assert x.fli.dtype == np.float64 and x.fli.attrs["units"] == "1"
-    assert (x.tau.attrs["units"], x.tau.attrs["geometric_units"]) == ("1", "M") and "[M, G = c = 1]" in x.tau.attrs["long_name"]
+    assert (x.tau.attrs["units"], x.tau.attrs["geometric_units"]) == ("1", "M") and "in M (G = c = 1)" in x.tau.attrs["long_name"]
     import cf_units  # (UDUNITS-2, as CF checkers use it; in the test extra)
     for var in x.variables.values():
         if "units" in var.attrs:

@@ -33,7 +33,7 @@ def test_the_threshold_plot_labels_what_it_marks_and_covers_no_data(fig06a):
     assert marks and all(re.fullmatch(r"0\.000\d+ [cr]\*?", m) for m in marks), marks
     assert ax.get_xlabel() == "Q = qB  [1/M]"
     assert re.search(r"\\times\\mathdefault\{10\^\{[-\u2212]3\}\}", ax.xaxis.get_offset_text().get_text())
-    assert ax.get_title().startswith("Fig. 6a: two-particle FLI at w = 2e6 against Q")
+    assert ax.get_title() == "fig06a (quick): 29 values of Q"  # (short and true: name, preset, grid)
     assert "w = 2e6" in ax.get_ylabel()
     plots._pyplot().close(fig)
 

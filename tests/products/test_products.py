@@ -179,7 +179,8 @@ def test_view_prints_the_command_without_a_screen(runs):
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     out = subprocess.run([sys.executable, "-m", "nonschw_ti", "view", str(ds.path)], capture_output=True, text=True,
                          env=env, timeout=120)
-    assert out.returncode == 0 and "rerun " in out.stdout and files["rrd"] in out.stdout
+    assert out.returncode == 0 and files["rrd"] in out.stdout
+    assert out.stdout.splitlines()[-1] == f"  rerun {files['rrd']}"  # (the program by its name, not its venv path)
     bad = subprocess.run([sys.executable, "-m", "nonschw_ti", "view", str(ds.path) + ".nope"], capture_output=True,
                          text=True, env=env, timeout=120)
     assert bad.returncode == 2 and "not a run folder" in bad.stderr
