@@ -145,7 +145,8 @@ def add_system(p: argparse.ArgumentParser) -> None:
     from ..system.contract import DEFAULT, systems
     g = p.add_argument_group("another system (docs: Systems)")
     g.add_argument("--system", default=DEFAULT, metavar="NAME",
-                   help=f"the Hamiltonian system: {', '.join(systems())}; another system's --step and --until "
+                   help=f"the Hamiltonian system: {', '.join(systems(plugins=False))} (or an installed plugin's); "
+                        "another system's --step and --until "
                         "default to its own (henon-heiles: 0.05 to t = 1e4) (default "
                         f"{DEFAULT}, the paper's; the parameter and start options above are its own)")
     g.add_argument("--state", type=numbers, default=None, metavar="Q1,Q2,P1,P2",

@@ -35,10 +35,10 @@ from ..files import MCAP_MAGIC
 from ..indicators import METHODS, carrier
 from ..indicators.two_particle import PULL_BACK
 from ..integrators.schemes import SCHEMES, get_scheme
-from ..system.contract import DEFAULT, System, get_system
+from ..system.contract import System, get_system
 from .refine import Refine
 from .spec import (KINDS, MAX_ORBITS, NAME_PATTERN, SIDES, STATES, TRENDS, Axis, Claim, ScanSpec,
-                   SpecError, Statement, Variant)
+                   SpecError, Statement, Variant, system_name)
 
 try:  # Python >= 3.11
     import tomllib
@@ -71,7 +71,7 @@ def _start_key(keys: tuple, system: System) -> tuple:
 
 def _system(path, raw: dict) -> System:
     """system = "...": a registered system (default: the paper's metric)."""
-    name = _string(path, "system", raw.get("system", DEFAULT))
+    name = _string(path, "system", system_name(raw))  # (a spec without one is of the paper's metric)
     try:
         return get_system(name)
     except NonschwError as exc:
@@ -487,7 +487,7 @@ def _section_table(path, raw: dict, over: dict, kind: str, axes: tuple, params: 
     section_r0: tuple = ()
     if kind == "section":
         section_r0 = _section_r0(path, r0_list, int(np.prod([a.num for a in axes])) if axes else 1, key,
-                                 positive=system.name == DEFAULT or key == "r0")
+                                 positive=key in system.positive_starts)
         if key in names:
             _fail(path, f"a section scan cannot also scan {key} (section.{key} lists the orbits)")
     elif r0_list is not None:

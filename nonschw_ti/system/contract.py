@@ -89,6 +89,9 @@ class System:
     #: ...) (the metric: its time transformation, alpha and alpha_path); a kernel is built for
     #: the values a run gives them (``kernel_for``)
     kernel_options: tuple = ()
+    #: the start numbers that must be positive (a radius: the black holes' r0), refused in a spec
+    #: at or below 0
+    positive_starts: tuple[str, ...] = ()
     #: the names of a start state's columns in files (None: the state's names with a 0; the
     #: metric's are r0 theta0 pr0 p_theta0 tau0, as 0.1 named them)
     initial_names: "tuple[str, ...] | None" = None
@@ -103,6 +106,8 @@ class System:
             raise ValueError(f"system {self.name!r}: section_plane = {self.section_plane!r} must be 0 or 1")
         if len(self.start_names) != 2 or set(self.start_names) & set(self.param_names):
             raise ValueError(f"system {self.name!r}: start_names must be two names apart from the parameters'")
+        if not set(self.positive_starts) <= set(self.start_names):
+            raise ValueError(f"system {self.name!r}: positive_starts must be among the start names")
         if self.initial_names is not None and len(self.initial_names) != len(self.state_names):
             raise ValueError(f"system {self.name!r}: initial_names must name every state column")
         if not callable(self.kernel) and ":" not in str(self.kernel):
@@ -253,10 +258,13 @@ def unregister(name: str) -> None:
     _registry.pop(name, None)
 
 
-def systems() -> dict[str, System]:
-    """The registered systems by name (the shipped ones first, then those of installed plugins)."""
+def systems(plugins: bool = True) -> dict[str, System]:
+    """The registered systems by name: the shipped ones first, then (with ``plugins``) those of
+    the installed plugins (``ENTRY_POINTS``; finding them costs tens of ms: a command's ``--help``
+    text names the shipped ones and leaves them to the lookup)."""
     _load_shipped()
-    load_plugins()
+    if plugins:
+        load_plugins()
     return dict(_registry)
 
 

@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from nonschw_ti import Status
+from nonschw_ti.errors import NonschwError
 from nonschw_ti.scan import parse_spec, read_dataset, run_scan
 from nonschw_ti.scan.spec_toml import find_spec, load_spec
 from nonschw_ti.systems import henon_heiles as hh
@@ -204,6 +205,15 @@ def test_bad_specs_of_another_system_are_refused_in_one_line(tmp_path, change, m
     code, out, err = _cli("scan", spec, "--out", tmp_path / "out")
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_a_start_is_refused_at_or_below_zero_only_where_the_system_says_so():
+    # the black holes' r0 is a radius (System.positive_starts); Henon-Heiles' y0 may be negative
+    assert parse_spec(SECTION).section_r0[0][0] == -0.2
+    text = load_spec(find_spec("fig01c")).source.replace("r0 = [15.0, 50.0]", "r0 = [-15.0, 50.0]")
+    with pytest.raises(NonschwError, match=r"section.r0\[0\] = -15.0 must be > 0"):
+        parse_spec(text)
+    assert hh.SYSTEM.positive_starts == ()
 
 
 def test_the_metrics_specs_keep_their_digests_and_write_no_system_key():

@@ -124,7 +124,8 @@ SYSTEM = System(
     defaults=tuple(float(getattr(_DEFAULTS, k)) for k in PARAM_NAMES),
     hamiltonian=hamiltonian, gradient=hamiltonian_gradient, energy=energy, start_status=start_status,
     neighbour=neighbour_states, kernel="nonschw_ti.systems.deformed_schwarzschild.kernel:KERNEL",
-    section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), start=scan_start, time_factor=time_factor,
+    section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), positive_starts=("r0",), start=scan_start,
+    time_factor=time_factor,
     quantities=QUANTITIES, labels=LABELS, problem=problem, alpha_problem=alpha_problem,
     kernel_options=(("alpha", 0.0), ("alpha_path", False)), initial_names=("r0", "theta0", "pr0", "p_theta0", "tau0"))
 

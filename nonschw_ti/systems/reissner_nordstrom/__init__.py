@@ -140,5 +140,5 @@ SYSTEM = System(
     defaults=(0.995, 4.6, 1e-3, 0.0, 0.2),
     hamiltonian=hamiltonian, gradient=gradient, energy=energy, start_status=start_status,
     neighbour=neighbour_states, kernel="nonschw_ti.systems.reissner_nordstrom.kernel:KERNEL",
-    section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), start=scan_start,
+    section_plane=1, section_at=math.pi / 2, start_names=("r0", "pr0"), positive_starts=("r0",), start=scan_start,
     quantities=QUANTITIES, labels=LABELS)
