@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # the same names for static tools (type checkers, the API ref
     from .errors import DeformationError, ForbiddenOrbitError, NonschwError
     from .indicators import FLI_THRESHOLD, Section, SectionPoints, classify
     from .integrators.schemes import SCHEMES, Scheme, get_scheme
+    from .scan.maps import fli_map, scan_map
     from .systems.deformed_schwarzschild import PARAM_NAMES, STATE_NAMES, Params, hamiltonian, initial_states
     from .system import Status
 
