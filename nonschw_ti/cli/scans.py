@@ -29,6 +29,12 @@ def scan_parser(sub) -> None:
     p.add_argument("--alpha", type=finite, default=None, metavar="A",
                    help="replace the spec's integrator.alpha (A in [-4, 4]); part of the resolved spec "
                         "(default: the spec's)")
+    p.add_argument("--estimate", action="store_true",
+                   help="print what the scan will cost (orbits, orbit-steps, memory, and the time on this "
+                        "machine from a short calibration run of some of its orbits) and run nothing")
+    p.add_argument("--yes", action="store_true",
+                   help="run a scan of more than 1e12 orbit-steps (about a day on 2 cores), which is refused "
+                        "without it")
     _run_arguments(p, lanes=True)
     p.set_defaults(func=cmd_scan)
 
@@ -93,6 +99,10 @@ def _scan(args, writers) -> int:
             raise NonschwError(f"--alpha {alpha_problem(args.alpha)}")
         spec = dataclasses.replace(spec, alpha=float(args.alpha))
     log = (lambda msg: print(f"nonschw-ti scan: {msg}", file=sys.stderr))
+    if args.estimate or not args.yes:
+        done = _cost(args, spec, log)
+        if done:
+            return 0
     plots_too = not args.no_plots
     if pathlib.Path(args.out).is_dir():  # products that could not be written are refused before the run
         check_product_paths(args.out, spec.name, plots=plots_too)
@@ -100,6 +110,24 @@ def _scan(args, writers) -> int:
                        threads=args.threads, tile_size=args.tile_size, show_progress=not args.json, log=log,
                        scheduler=args.scheduler, workers=args.workers)
     return _report(args, spec, outcome, writers, plots_too, "scan")
+
+
+def _cost(args, spec, log) -> bool:
+    """With --estimate: print the cost and say the command is done (True). Else refuse a scan of
+    more than ``estimate.UNASKED_ORBIT_STEPS`` without --yes, and name the size of a long one."""
+    from ..scan import estimate
+
+    if args.estimate:
+        e = estimate.estimate(spec, threads=args.threads, arch=args.arch, lanes=args.lanes)
+        print(json.dumps(e.as_json()) if args.json else estimate.estimate_line(spec, e))
+        return True
+    w = estimate.work(spec)
+    if w.orbit_steps > estimate.UNASKED_ORBIT_STEPS:
+        raise NonschwError(f"{estimate.work_line(spec, w)}: more than {estimate.UNASKED_ORBIT_STEPS:.0e} "
+                           f"orbit-steps; --estimate says how long here, --yes runs it")
+    if w.orbit_steps > 1e10:
+        log(estimate.work_line(spec, w))
+    return False
 
 
 def _report(args, spec, outcome, writers, plots_too: bool, command: str) -> int:
