@@ -186,7 +186,7 @@ def test_the_section_scan_exports_and_plots_with_the_systems_coordinates(section
     assert {"section_y", "section_p_y", "section_x", "section_t"} <= set(x) and "section_r" not in x
     fig = plots.sections_plot(sections)
     ax = fig.axes[0]
-    assert ax.get_xlabel() == "y" and ax.get_ylabel() == "p_y" and "x = 0, p_x > 0" in fig._suptitle.get_text()
+    assert ax.get_xlabel() == "y" and ax.get_ylabel() == "$p_{y}$" and "$x$ = 0, $p_{x}$ > 0" in fig._suptitle.get_text()
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["y0 = -0.2", "y0 = 0", "y0 = 0.1"]
     assert isinstance(x, xr.Dataset)
 
