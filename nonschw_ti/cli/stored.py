@@ -37,16 +37,16 @@ def cmd_export(args) -> int:
 
 
 def _pair(text: str) -> tuple[float, float]:
-    """'A,B' as two finite numbers (argparse type of --range and --size)."""
+    """'A,B' as two finite numbers (argparse type of --range and --size; ``common.numbers``)."""
     import argparse
-    import math
 
-    parts = text.split(",")
+    from .common import numbers
+
     try:
-        pair = tuple(float(v) for v in parts)
-    except ValueError:
+        pair = numbers(text)
+    except argparse.ArgumentTypeError:
         pair = ()
-    if len(pair) != 2 or not all(map(math.isfinite, pair)):
+    if len(pair) != 2:
         raise argparse.ArgumentTypeError(f"{text!r} must read A,B (two finite numbers)")
     return pair
 

@@ -533,20 +533,23 @@ def drive(state, params, sigma, n_steps, options: RunOptions = RunOptions()) -> 
 
 def _driven(call: dict) -> OrbitResult:
     """A run's call (its arguments, as ``locals()`` holds them on entry) handed to the
-    driver of its indicator (``Indicator.driver``: the REM), which makes its own plain runs."""
+    driver of its indicator (``Indicator.driver``: the REM), which makes its own plain runs
+    (``propagate``-like: keywords of ``RunOptions``)."""
     driver = indicators.carrier(call.pop("indicator")).driver
-    return driver(_advance, call.pop("state"), call.pop("params"), call.pop("sigma"), call.pop("n_steps"), **call)
+
+    def plain(state, params, sigma, n_steps, **options):
+        return drive(state, params, sigma, n_steps, RunOptions(**options))
+
+    return driver(plain, call.pop("state"), call.pop("params"), call.pop("sigma"), call.pop("n_steps"), **call)
 
 
-def _advance(state, params, sigma, n_steps, *, scheme: str | Scheme = "S4", fused: bool = False,
-             indicator: str | None = None, d0: float = 1e-8, aux=None, section: Section | None = None,
-             samples: int | None = None, escape_radius: float = 1e5, dj_stride: int = 1,
-             status=None, arch: str = "cpu", threads: int | None = None,
-             progress: Callable[[int, int], None] | None = None, alpha: float = 0.0,
-             until_tau=None, alpha_path: bool = False, lanes: int | None = None,
-             stop_at_fli: float | None = None, stop_at: float | None = None,
-             system: str | System | None = None, carry: Carry | None = None, marks=None) -> OrbitResult:
-    """One run with the options as keywords (``RunOptions``; ``api.propagate`` documents them)."""
+def _advance(state, params, sigma, n_steps, *, scheme: str | Scheme, fused: bool, indicator: str | None, d0: float,
+             aux, section: Section | None, samples: int | None, escape_radius: float, dj_stride: int, status,
+             arch: str, threads: int | None, progress: Callable[[int, int], None] | None, alpha: float, until_tau,
+             alpha_path: bool, lanes: int | None, stop_at_fli: float | None, stop_at: float | None,
+             system: str | System | None, carry: Carry | None, marks) -> OrbitResult:
+    """One run with every option of ``RunOptions`` as a keyword (``drive``; ``api.propagate``
+    documents them): the defaults are RunOptions' alone."""
     if indicators.carrier(indicator).driver is not None:  # (read from whole runs: the REM)
         return _driven(dict(locals()))
     system = get_system(system)

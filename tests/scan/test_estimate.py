@@ -11,36 +11,10 @@ import numpy as np
 from nonschw_ti.scan import find_spec, load_spec
 from nonschw_ti.scan import estimate as est
 
-BIG = """
-name = "big"
-description = "a 2000 x 2000 map to w = 2e6"
-[params]
-E = 0.9915
-L = 4.0
-Q = 0.0008
-k0 = 0.0001
-k1 = 0.01
-k2 = 0.1
-k3 = 1.0
-r0 = 70.0
-[integrator]
-scheme = "S4"
-step = 4.0
-until = 2e6
-[indicator]
-kind = "fli"
-method = "two-particle"
-[[axes]]
-name = "Q"
-start = 0.0004
-stop = 0.0014
-num = 2000
-[[axes]]
-name = "k0"
-start = -0.01
-stop = 0.008
-num = 2000
-"""
+from test_budgets import spec_text
+
+#: a 2000 x 2000 map to w = 2e6 (test_budgets' map of that size, run longer)
+BIG = spec_text(2000, 2000).replace("until = 400.0", "until = 2e6")
 
 
 def _cli(*args, cwd):
